@@ -1,0 +1,75 @@
+"""``CovertHuntTarget-v0``: the target's side of the hunt as a Gymnasium env (for the evader).
+
+The hunters are scripted inside: at each reset one behaviour is drawn from ``hunter_policies``
+with the env's seeded generator, so a learner faces a mix (covert-aware, greedy, ...). The
+physics is the batched world with B = 1.
+
+Observation: the target's vector (``covert_hunt.world.scenario.target_layout``).
+Action: Box[-1, 1]^2, heading theta = pi a_0 and speed v = V_2 (a_1 + 1)/2.
+Reward (:func:`evader_reward`): mean hunter distance (km) per step, ``-capture_penalty`` on
+capture, ``+escape_bonus`` on reaching the horizon, ``-collision_penalty`` per contact with a
+wall or an obstacle. Terminated on capture; truncated after ``world.max_steps`` decisions.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+import numpy as np
+
+from covert_hunt.config import EnvConfig
+from covert_hunt.env.covert_hunt_v0 import observation_box, speed_bound
+from covert_hunt.policies import make_hunter_policy
+from covert_hunt.world import HuntWorld
+
+CAPTURE_PENALTY = 10.0
+ESCAPE_BONUS = 10.0
+COLLISION_PENALTY = 1.0
+
+
+def evader_reward(info, terminated, truncated, cfg: EnvConfig):
+    """The target's reward per episode (B,), see the module docstring."""
+    spread = info.distances.mean(axis=-1) / 1000.0
+    reward = spread - CAPTURE_PENALTY * terminated + ESCAPE_BONUS * truncated
+    reward = reward - COLLISION_PENALTY * info.collisions[:, -1]
+    return np.where(info.active, reward, 0.0)
+
+
+class CovertHuntTargetEnv(gymnasium.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, config: EnvConfig | None = None, hunter_policies=("covert", "greedy"),
+                 render_mode: str | None = None):
+        self.cfg = config or EnvConfig()
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode '{render_mode}' is not supported; use None or 'rgb_array'")
+        self.render_mode = render_mode
+        self.world = HuntWorld(self.cfg, batch_size=1)
+        self.hunter_policies = [make_hunter_policy(p, self.cfg) if isinstance(p, str) else p
+                                for p in hunter_policies]
+        self.hunters = self.hunter_policies[0]
+        self.observation_space = observation_box(self.world.target_layout,
+                                                 speed_bound(self.cfg, self.cfg.world.target_max_speed))
+        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.world.reset(seed=int(self.np_random.integers(2**62)))
+        self.hunters = self.hunter_policies[int(self.np_random.integers(len(self.hunter_policies)))]
+        self.hunters.reset(1)
+        return self.world.target_observation()[0], {"hunters": self.hunters.name}
+
+    def step(self, action):
+        hunter_actions = self.hunters.act(self.world.hunter_observations())
+        _, terminated, truncated, info = self.world.step(hunter_actions, np.asarray(action, dtype=float)[None])
+        reward = float(evader_reward(info, terminated, truncated, self.cfg)[0])
+        out = {"kl": float(info.kl[0]), "detected": bool(info.detected[0]),
+               "captured": bool(info.captured[0]), "hunters": self.hunters.name}
+        return self.world.target_observation()[0], reward, bool(terminated[0]), bool(truncated[0]), out
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from covert_hunt.viz.plots import render_frame
+        w = self.world
+        return render_frame(w.vehicles[0, :, :2], w.obstacles[0], self.cfg.world.arena_size,
+                            self.cfg.world.attack_radius)

@@ -1,0 +1,88 @@
+"""Run B episodes at once with any hunter and target policy; record and score them."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from covert_hunt.config import EnvConfig
+from covert_hunt.policies.base import Policy
+from covert_hunt.world import HuntWorld
+
+
+@dataclass
+class Rollout:
+    """Per-step records of a batch of episodes; arrays are (T, B, ...) with T = max length."""
+
+    positions: np.ndarray    # (T+1, B, M+1, 2) [m], step 0 is the start
+    kl: np.ndarray           # (T, B) per-step D
+    covert_ok: np.ndarray    # (T, B)
+    detected: np.ndarray     # (T, B)
+    collisions: np.ndarray   # (T, B, M+1)
+    rewards: np.ndarray      # (T, B)
+    active: np.ndarray       # (T, B) the episode was running at this step
+    captured: np.ndarray     # (B,)
+    lengths: np.ndarray      # (B,) decisions played
+    obstacles: np.ndarray    # (B, K, 3)
+    kl_bound: float
+
+
+def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed: int,
+            progress=None) -> Rollout:
+    """Play ``episodes`` episodes in one batch until every one has ended."""
+    world = HuntWorld(cfg, batch_size=episodes)
+    world.reset(seed=seed)
+    hunters.reset(episodes)
+    target.reset(episodes)
+    pos = [world.vehicles[..., :2].copy()]
+    rec = {k: [] for k in ("kl", "covert_ok", "detected", "collisions", "rewards", "active")}
+    while not world.done.all():
+        reward, _, _, info = world.step(hunters.act(world.hunter_observations()),
+                                        target.act(world.target_observation()))
+        pos.append(world.vehicles[..., :2].copy())
+        for key, val in (("kl", info.kl), ("covert_ok", info.covert_ok), ("detected", info.detected),
+                         ("collisions", info.collisions), ("rewards", reward), ("active", info.active)):
+            rec[key].append(val)
+        if progress is not None:
+            progress(int(world.done.sum()))
+    return Rollout(positions=np.stack(pos), **{k: np.stack(v) for k, v in rec.items()},
+                   captured=world.captured.copy(), lengths=world.t.copy(),
+                   obstacles=world.obstacles.copy(), kl_bound=world.kl_bound)
+
+
+def first_covert_step(ro: Rollout) -> np.ndarray:
+    """Index of the first covert step of each episode (-1 if it never was covert)."""
+    ok = ro.covert_ok & ro.active
+    first = np.argmax(ok, axis=0)
+    return np.where(ok.any(axis=0), first, -1)
+
+
+def summarise(ro: Rollout) -> dict:
+    """The evaluation metrics (section IV plus what the covertness analysis needs).
+
+    Violation rates are over all steps of all episodes, and over the steps after each
+    episode's formation first met the bound (the co-located start cannot be covert, see
+    ``docs/model.md``).
+    """
+    act = ro.active
+    steps = act.sum()
+    first = first_covert_step(ro)
+    t = np.arange(act.shape[0])[:, None]
+    after = act & (first[None] >= 0) & (t >= first[None])
+    viol = act & ~ro.covert_ok
+    hunter_hits = ro.collisions[..., :-1].any(-1) & act
+    return {
+        "episodes": int(act.shape[1]),
+        "success_rate": float(ro.captured.mean()),
+        "steps_to_capture_mean": float(ro.lengths[ro.captured].mean()) if ro.captured.any() else float("nan"),
+        "steps_to_capture_median": float(np.median(ro.lengths[ro.captured])) if ro.captured.any() else float("nan"),
+        "violation_rate": float(viol.sum() / max(steps, 1)),
+        "violation_rate_after_first_covert": float((viol & after).sum() / max(after.sum(), 1)),
+        "first_covert_step_median": float(np.median(first[first >= 0])) if (first >= 0).any() else float("nan"),
+        "never_covert_fraction": float((first < 0).mean()),
+        "detection_rate": float((ro.detected & act).sum() / max(steps, 1)),
+        "mean_kl": float(ro.kl[act].mean()),
+        "collisions_per_episode": float(hunter_hits.sum() / act.shape[1]),
+        "mean_return": float(ro.rewards.sum(0).mean()),
+    }

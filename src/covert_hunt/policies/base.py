@@ -1,0 +1,61 @@
+"""The one interface every controller, planner and learned policy implements."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from covert_hunt.config import EnvConfig
+from covert_hunt.world import scenario
+
+
+class Policy:
+    """Maps a batch of observations to a batch of normalised actions.
+
+    Stateful policies (velocity estimators, planners that keep a plan) clear their memory for
+    the episodes in ``mask`` on :meth:`reset`; evaluation calls it whenever episodes restart.
+    """
+
+    name = "policy"
+
+    def __init__(self, cfg: EnvConfig):
+        self.cfg = cfg
+        w = cfg.world
+        self.hunter_layout = scenario.hunter_layout(w.num_hunters, w.num_obstacles)
+        self.target_layout = scenario.target_layout(w.num_hunters, w.num_obstacles)
+
+    def reset(self, batch_size: int, mask: np.ndarray | None = None) -> None:
+        """Forget per-episode memory for the episodes in ``mask`` (all when None)."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+def velocity_to_action(vel: np.ndarray, vmax: float) -> np.ndarray:
+    """A desired through-water velocity (..., 2) [m/s] to a normalised action, speed capped."""
+    speed = np.minimum(np.linalg.norm(vel, axis=-1), vmax)
+    return scenario.commands_to_actions(np.arctan2(vel[..., 1], vel[..., 0]), speed, vmax)
+
+
+def cap_norm(vec: np.ndarray, limit) -> np.ndarray:
+    norm = np.linalg.norm(vec, axis=-1, keepdims=True)
+    return vec * np.minimum(1.0, np.asarray(limit)[..., None] / np.maximum(norm, 1e-12)) \
+        if np.ndim(limit) else vec * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+
+
+def avoidance(pos: np.ndarray, obstacles: np.ndarray, arena_size: float, reach: float) -> np.ndarray:
+    """Repulsive velocity (..., 2) away from obstacles and walls within ``reach`` metres.
+
+    ``pos`` (B, n, 2) metres, ``obstacles`` (B, K, 3). Strength grows linearly from 0 at
+    ``reach`` to 1 at contact, so it only bends paths that would touch something.
+    """
+    push = np.zeros_like(pos)
+    if obstacles.shape[1]:
+        rel = pos[:, :, None, :] - obstacles[:, None, :, :2]
+        dist = np.linalg.norm(rel, axis=-1)
+        clearance = dist - obstacles[:, None, :, 2]
+        strength = np.clip(1.0 - clearance / reach, 0.0, 1.0) * (obstacles[:, None, :, 2] > 0)
+        push += (strength[..., None] * rel / np.maximum(dist, 1e-9)[..., None]).sum(axis=2)
+    for axis in range(2):
+        push[..., axis] += np.clip(1.0 - pos[..., axis] / reach, 0.0, 1.0)
+        push[..., axis] -= np.clip(1.0 - (arena_size - pos[..., axis]) / reach, 0.0, 1.0)
+    return push

@@ -1,0 +1,277 @@
+"""The batched simulator core: B independent episodes of the covert hunt, stepped at once.
+
+Everything that simulates the game (datasets, evaluation, the PettingZoo and Gymnasium
+adapters) drives this one class. Arrays carry a leading episode axis B; vehicles are indexed
+``0..M-1`` for the hunters (hunter 0 carries the jammer, hunters 1..M-1 transmit in their own
+TDMA slots) and ``M`` for the target.
+
+Randomness is explicit: each episode owns a ``numpy.random.Generator`` seeded from the entropy
+``(seed, episode index, reset count)``, so a batch of B episodes reproduces B single-episode
+runs exactly, and a dataset can be replayed from its seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from covert_hunt.config import EnvConfig, validate
+from covert_hunt.physics import covert
+from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, VehicleDynamics, X, Y, ground_velocity
+from covert_hunt.world import arena, scenario
+from covert_hunt.world.current import current_velocity, initial_current, step_current
+
+#: Version of the environment's dynamics, observations and rewards. Bump on any change.
+ENV_VERSION = 0
+ENV_ID = f"covert_hunt_v{ENV_VERSION}"
+_NEVER = np.iinfo(np.int64).max // 2
+
+
+@dataclass
+class StepInfo:
+    """What happened in one decision step, per episode (arrays with leading axis B)."""
+
+    kl: np.ndarray            # per-step D = sum over transmitters of D(beta_i, L)  (B,)
+    covert_ok: np.ndarray     # D <= 2 eps^2  (B,)
+    beta: np.ndarray          # beta_T of each transmitter slot  (B, M-1)
+    detected: np.ndarray      # the target's radiometer decided H1 in some slot  (B,)
+    captured: np.ndarray      # success this step  (B,)
+    collisions: np.ndarray    # contact of each vehicle this step, hunters then target  (B, M+1)
+    distances: np.ndarray     # hunter-target distances [m]  (B, M)
+    max_gap: np.ndarray       # largest angular gap between hunters seen from the target [rad]
+    target_sensed: np.ndarray  # some hunter within R_1 of the target  (B,)
+    active: np.ndarray        # episodes that were still running and stepped  (B,)
+    reward_terms: dict = field(default_factory=dict)
+
+
+class HuntWorld:
+    """B episodes of M hunters chasing one eavesdropping target."""
+
+    def __init__(self, cfg: EnvConfig | None = None, batch_size: int = 1):
+        self.cfg = validate(cfg or EnvConfig())
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        w = self.cfg.world
+        self.B, self.M, self.K = batch_size, w.num_hunters, w.num_obstacles
+        self.N = self.M + 1
+        self.dynamics = VehicleDynamics(self.cfg.dynamics)
+        self.vmax = np.array([w.hunter_max_speed] * self.M + [w.target_max_speed])
+        self.amax = np.array([w.hunter_max_accel] * self.M + [w.target_max_accel])
+        self.hunter_layout = scenario.hunter_layout(self.M, self.K)
+        self.target_layout = scenario.target_layout(self.M, self.K)
+        self.kl_bound = covert.covert_bound(self.cfg.covert.epsilon)
+        a = self.cfg.acoustics
+        self._channel = dict(f_khz=a.frequency_khz, spreading=a.spreading,
+                             bandwidth_hz=a.bandwidth_hz, shipping=a.shipping, wind_mps=a.wind_mps)
+        self.vehicles = np.zeros((self.B, self.N, STATE_DIM))
+        self.obstacles = np.zeros((self.B, self.K, 3))
+        self.current_state = np.zeros((self.B, 2))
+        self.t = np.zeros(self.B, dtype=np.int64)
+        self.done = np.ones(self.B, dtype=bool)
+        self.captured = np.zeros(self.B, dtype=bool)
+        self.known_pos = np.zeros((self.B, self.M, 2))
+        self.known_age = np.full((self.B, self.M), _NEVER, dtype=np.int64)
+        self.alert_age = np.full(self.B, _NEVER, dtype=np.int64)
+        self.rngs: list[np.random.Generator | None] = [None] * self.B
+        self._seed: int | None = None
+        self._resets = np.zeros(self.B, dtype=np.int64)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | None = None, mask: np.ndarray | None = None,
+              episode_seeds: list | None = None) -> None:
+        """(Re)start the episodes in ``mask`` (all by default).
+
+        ``seed`` fixes the batch's base seed; episode b's k-th start is seeded with entropy
+        ``(seed, b, k)``. ``episode_seeds`` (one entropy value or tuple per episode) overrides
+        that, e.g. to replay episode b of a batch as a single run.
+        """
+        if seed is not None:
+            self._seed = int(seed)
+            self._resets[:] = 0
+        elif self._seed is None:
+            self._seed = int(np.random.SeedSequence().entropy % (2**63))
+        mask = np.ones(self.B, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        for b in np.flatnonzero(mask):
+            entropy = episode_seeds[b] if episode_seeds is not None else (self._seed, b, self._resets[b])
+            self._resets[b] += 1
+            self.rngs[b] = rng = np.random.default_rng(entropy)
+            self._reset_episode(b, rng)
+
+    def _reset_episode(self, b: int, rng: np.random.Generator) -> None:
+        w = self.cfg.world
+        start = np.array([w.start_x, w.start_y])
+        angles = 2 * np.pi * np.arange(self.M) / self.M + rng.uniform(-np.pi, np.pi)
+        hunters = start + w.start_spread * np.stack([np.cos(angles), np.sin(angles)], -1)
+        for _ in range(10000):
+            target = rng.uniform(0.0, w.arena_size, size=2)
+            if np.linalg.norm(target - start) >= w.target_min_start_distance:
+                break
+        else:
+            raise arena.LayoutError("no target start point at world.target_min_start_distance "
+                                    "from the hunters' start; lower it")
+        self.obstacles[b] = arena.sample_obstacles(rng, w, np.vstack([hunters, target]))
+        self.vehicles[b] = 0.0
+        self.vehicles[b, :self.M, X], self.vehicles[b, :self.M, Y] = hunters[:, 0], hunters[:, 1]
+        self.vehicles[b, self.M, X], self.vehicles[b, self.M, Y] = target
+        heading = rng.uniform(-np.pi, np.pi, size=self.N)
+        self.vehicles[b, :, PSI] = heading
+        self.vehicles[b, :, PSI_REF] = heading
+        self.current_state[b] = initial_current(rng, w) if w.current else 0.0
+        self.t[b] = 0
+        self.done[b] = False
+        self.captured[b] = False
+        self.known_age[b] = _NEVER
+        self.known_pos[b] = 0.0
+        self.alert_age[b] = _NEVER
+        self._update_passive_sonar(np.eye(self.B, dtype=bool)[b])
+
+    # ------------------------------------------------------------------- step
+    def step(self, hunter_actions: np.ndarray, target_actions: np.ndarray):
+        """Advance every running episode by one decision period T_d.
+
+        ``hunter_actions`` (B, M, 2) and ``target_actions`` (B, 2) are normalised actions in
+        [-1, 1]^2 (see :func:`scenario.actions_to_commands`). Finished episodes stay frozen
+        until reset. Returns ``(reward (B,), terminated (B,), truncated (B,), StepInfo)``.
+        """
+        w = self.cfg.world
+        actions = np.concatenate([np.asarray(hunter_actions, dtype=float).reshape(self.B, self.M, 2),
+                                  np.asarray(target_actions, dtype=float).reshape(self.B, 1, 2)], 1)
+        if not np.all(np.isfinite(actions)):
+            raise ValueError("actions contain NaN or inf; policies must output finite values")
+        active = ~self.done
+        commands = scenario.actions_to_commands(actions, self.vmax)
+        water = current_velocity(self.current_state)[:, None, :]
+        self.dynamics.advance(self.vehicles, commands, self.vmax, self.amax, water,
+                              w.decision_period, np.broadcast_to(active[:, None], (self.B, self.N)))
+
+        walls = arena.resolve_walls(self.vehicles, w.arena_size)
+        rocks = arena.resolve_obstacles(self.vehicles, self.obstacles)
+        crowd = np.zeros_like(walls)
+        crowd[:, :self.M] = arena.resolve_separation(self.vehicles, w.min_separation, self.M)
+        collisions = (walls | rocks | crowd) & active[:, None]
+
+        hunters, target = self.hunter_positions(), self.target_position()
+        dist = np.linalg.norm(hunters - target[:, None], axis=-1)
+        beta = covert.snr_at_target(dist[:, 1:], dist[:, :1], tx_power_w=self.cfg.acoustics.tx_power_w,
+                                    jammer_power_w=self.cfg.acoustics.jammer_power_w, **self._channel)
+        kl = covert.kl_divergence(beta, self.cfg.covert.channel_uses).sum(axis=-1)
+        covert_ok = kl <= self.kl_bound
+        detected_slots = self._radiometer(dist[:, 0], beta, active)
+        detected = detected_slots.any(axis=-1)
+        self._update_knowledge(detected_slots, active)
+
+        gap = scenario.max_angular_gap(hunters, target)
+        captured = scenario.is_captured(dist, gap, self.cfg) & active
+        reward, terms = scenario.hunter_reward(hunters, target, collisions[:, :self.M], covert_ok, self.cfg)
+        reward = np.where(active, reward, 0.0)
+
+        self.t += active
+        self.captured |= captured
+        terminated = captured
+        truncated = active & ~captured & (self.t >= w.max_steps)
+        self.done |= terminated | truncated
+        self._advance_current(active)
+        info = StepInfo(kl=np.where(active, kl, 0.0), covert_ok=covert_ok & active, beta=beta,
+                        detected=detected & active, captured=captured, collisions=collisions,
+                        distances=dist, max_gap=gap, target_sensed=self.target_sensed(),
+                        active=active, reward_terms=terms)
+        return reward, terminated, truncated, info
+
+    def _radiometer(self, jam_dist, beta, active):
+        """Each transmitter's slot: the target draws Y (eq. 7) and compares it with alpha* (eq. 8)."""
+        a = self.cfg.acoustics
+        noise = covert.noise_at_target(jam_dist, jammer_power_w=a.jammer_power_w, **self._channel)
+        y = np.zeros_like(beta)
+        L = self.cfg.covert.channel_uses
+        for b in np.flatnonzero(active):
+            y[b] = covert.radiometer_statistic(self.rngs[b], noise[b], beta[b], L)
+        return covert.radiometer_decides_h1(y, noise[:, None], beta) & active[:, None]
+
+    def _update_knowledge(self, detected_slots, active):
+        """A detection reveals the transmitter's position to the target and raises its alert."""
+        self.known_age[active] += 1
+        self.alert_age[active] += 1
+        pos = self.hunter_positions()
+        revealed = np.zeros_like(self.known_age, dtype=bool)
+        revealed[:, 1:] = detected_slots
+        self.known_pos[revealed] = pos[revealed]
+        self.known_age[revealed] = 0
+        self.alert_age[detected_slots.any(-1)] = 0
+        self._update_passive_sonar(active)
+
+    def _update_passive_sonar(self, mask):
+        pos = self.hunter_positions()
+        near = np.linalg.norm(pos - self.target_position()[:, None], axis=-1) \
+            <= self.cfg.world.target_sensing_radius
+        near &= mask[:, None]
+        self.known_pos[near] = pos[near]
+        self.known_age[near] = 0
+
+    def _advance_current(self, active):
+        if not self.cfg.world.current:
+            return
+        for b in np.flatnonzero(active):
+            self.current_state[b] = step_current(self.current_state[b],
+                                                 self.rngs[b].standard_normal(2), self.cfg.world)
+
+    # ------------------------------------------------------------ observations
+    def hunter_positions(self) -> np.ndarray:
+        return self.vehicles[:, :self.M, [X, Y]]
+
+    def target_position(self) -> np.ndarray:
+        return self.vehicles[:, self.M, [X, Y]]
+
+    def target_sensed(self) -> np.ndarray:
+        """Some hunter is within R_1 of the target: the hunters share its position (section II-D)."""
+        d = np.linalg.norm(self.hunter_positions() - self.target_position()[:, None], axis=-1)
+        return np.any(d < self.cfg.world.sensing_radius, axis=-1)
+
+    def alerted(self) -> np.ndarray:
+        return self.alert_age < self.cfg.world.alert_memory
+
+    def _common(self, idx):
+        """Own velocity, heading, position and time of vehicles ``idx``: (B, n, 7)."""
+        w = self.cfg.world
+        veh = self.vehicles[:, idx]
+        vel = ground_velocity(veh, current_velocity(self.current_state)[:, None]) / self.vmax[idx, None]
+        heading = np.stack([np.cos(veh[..., PSI]), np.sin(veh[..., PSI])], -1)
+        pos = scenario.normalise_position(veh[..., [X, Y]], w.arena_size)
+        time = np.broadcast_to((self.t / w.max_steps)[:, None, None], veh.shape[:2] + (1,))
+        return np.concatenate([vel, heading, pos, time], -1)
+
+    def _obstacle_features(self):
+        size = self.cfg.world.arena_size
+        obs = self.obstacles.copy()
+        obs[..., :2] = scenario.normalise_position(obs[..., :2], size)
+        obs[..., 2] /= size
+        return obs.reshape(self.B, 3 * self.K)
+
+    def hunter_observations(self) -> np.ndarray:
+        """(B, M, obs_dim) float32, laid out by :attr:`hunter_layout` (eq. 14)."""
+        size, M = self.cfg.world.arena_size, self.M
+        own = self._common(np.arange(M))
+        rocks = np.broadcast_to(self._obstacle_features()[:, None], (self.B, M, 3 * self.K))
+        pos = scenario.normalise_position(self.hunter_positions(), size)
+        others = np.stack([np.delete(pos, i, axis=1).reshape(self.B, -1) for i in range(M)], 1)
+        sensed = self.target_sensed()
+        tgt = np.concatenate([scenario.normalise_position(self.target_position(), size)
+                              * sensed[:, None], sensed[:, None]], -1)
+        tgt = np.broadcast_to(tgt[:, None], (self.B, M, 3))
+        ids = np.broadcast_to(np.eye(M), (self.B, M, M))
+        return np.concatenate([own, rocks, others, tgt, ids], -1).astype(np.float32)
+
+    def target_observation(self) -> np.ndarray:
+        """(B, obs_dim) float32, laid out by :attr:`target_layout`."""
+        size = self.cfg.world.arena_size
+        own = self._common(np.array([self.M]))[:, 0]
+        known = self.known_age <= self.cfg.world.alert_memory
+        hunters = np.concatenate([scenario.normalise_position(self.known_pos, size) * known[..., None],
+                                  known[..., None]], -1).reshape(self.B, -1)
+        return np.concatenate([own, self._obstacle_features(), hunters,
+                               self.alerted()[:, None]], -1).astype(np.float32)
+
+    def global_state(self) -> np.ndarray:
+        """(B, state_dim) float32: every vehicle's own features and the obstacles (for CTDE)."""
+        own = self._common(np.arange(self.N)).reshape(self.B, -1)
+        return np.concatenate([own, self._obstacle_features()], -1).astype(np.float32)

@@ -1,0 +1,126 @@
+"""The hunting game's rules: observations (eq. 14), actions (eq. 15), rewards (eq. 16-19),
+capture (section II-D). Pure functions of the world's arrays; no state of their own.
+
+Observation vectors are flat float32 arrays whose layout is described by :class:`ObsLayout`,
+so scripted controllers and learners decode them the same way. Positions are normalised to
+[-1, 1] over the arena, velocities by the vehicle's speed limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from covert_hunt.config import EnvConfig
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Named slices of one agent's observation vector."""
+
+    slices: dict[str, slice]
+    dim: int
+
+    def __getitem__(self, name: str) -> slice:
+        return self.slices[name]
+
+    def take(self, obs: np.ndarray, name: str) -> np.ndarray:
+        return obs[..., self.slices[name]]
+
+
+def _layout(parts: list[tuple[str, int]]) -> ObsLayout:
+    slices, start = {}, 0
+    for name, width in parts:
+        slices[name] = slice(start, start + width)
+        start += width
+    return ObsLayout(slices, start)
+
+
+def hunter_layout(num_hunters: int, num_obstacles: int) -> ObsLayout:
+    """Eq. 14 for hunter i, plus its heading, the elapsed time and a one-hot agent id.
+
+    velocity (2), heading cos/sin (2), position (2), time t/h (1), obstacles (K x [x, y, r]),
+    other hunters' positions in index order ((M-1) x 2), target [x, y, sensed] (3), id (M).
+    The target's entry is zero with ``sensed`` = 0 unless some hunter is within R_1 of it (the
+    hunters share what any of them senses).
+    """
+    return _layout([("velocity", 2), ("heading", 2), ("position", 2), ("time", 1),
+                    ("obstacles", 3 * num_obstacles), ("others", 2 * (num_hunters - 1)),
+                    ("target", 3), ("agent_id", num_hunters)])
+
+
+def target_layout(num_hunters: int, num_obstacles: int) -> ObsLayout:
+    """Eq. 14 for the target: what it knows of the hunters, and its alert flag.
+
+    velocity (2), heading (2), position (2), time (1), obstacles (3K), hunters
+    (M x [x, y, known]), alert (1). A hunter is known while it is inside the target's passive
+    sonar range or for ``alert_memory`` decisions after the target detected its transmission
+    (the last detected position is kept).
+    """
+    return _layout([("velocity", 2), ("heading", 2), ("position", 2), ("time", 1),
+                    ("obstacles", 3 * num_obstacles), ("hunters", 3 * num_hunters), ("alert", 1)])
+
+
+def normalise_position(pos, arena_size):
+    return 2.0 * np.asarray(pos) / arena_size - 1.0
+
+
+def denormalise_position(pos, arena_size):
+    return (np.asarray(pos) + 1.0) * 0.5 * arena_size
+
+
+def actions_to_commands(actions: np.ndarray, vmax) -> np.ndarray:
+    """Normalised actions in [-1, 1]^2 to (heading theta [rad], speed v [m/s]) of eq. 15.
+
+    theta = pi * a_0 (east = 0, counter-clockwise), v = V_max (a_1 + 1) / 2. Values outside
+    [-1, 1] are clipped, as Box action spaces are.
+    """
+    a = np.clip(actions, -1.0, 1.0)
+    return np.stack([np.pi * a[..., 0], 0.5 * (a[..., 1] + 1.0) * vmax], axis=-1)
+
+
+def commands_to_actions(heading, speed, vmax) -> np.ndarray:
+    """Inverse of :func:`actions_to_commands` (heading wrapped to [-pi, pi))."""
+    theta = (np.asarray(heading) + np.pi) % (2 * np.pi) - np.pi
+    return np.stack([theta / np.pi, 2.0 * np.asarray(speed) / vmax - 1.0], axis=-1)
+
+
+def max_angular_gap(hunters: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Largest angle (rad) between consecutive hunters' bearings as seen from the target.
+
+    ``hunters`` (B, M, 2), ``target`` (B, 2). Below pi the target lies strictly inside the
+    convex hull of the hunters: that is our definition of an encirclement.
+    """
+    rel = hunters - target[:, None, :]
+    bearing = np.sort(np.arctan2(rel[..., 1], rel[..., 0]), axis=-1)
+    gaps = np.diff(bearing, axis=-1)
+    wrap = bearing[:, :1] + 2 * np.pi - bearing[:, -1:]
+    return np.concatenate([gaps, wrap], axis=-1).max(axis=-1)
+
+
+def is_captured(distances: np.ndarray, gap: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """Success (section II-D): every hunter within R_2 and the target encircled."""
+    w = cfg.world
+    return np.all(distances < w.attack_radius, axis=-1) & (gap < np.radians(w.encirclement_max_gap_deg))
+
+
+def hunter_reward(hunters, target, collided, covert_ok, cfg: EnvConfig):
+    """Shared hunter reward R = R^E + R^C + R^P (eq. 16-19), one value per episode.
+
+    R^E (eq. 16) = -lambda sigma_s + zeta (d_g* - d_g) [when d_g <= d_g*], with d_g the distance
+    from the hunters' centroid to the target and sigma_s the standard deviation of the
+    hunter-target distances, both in ``reward.distance_unit`` metres (1 km by default, which
+    keeps zeta (d_g* - d_g) <= 720 per step, commensurate with the return scale 3000 of
+    Table I). R^C (eq. 17) = -nu if any hunter collided this step. R^P (eq. 18) = +nu if the
+    step was covert, -nu otherwise.
+    """
+    rc = cfg.reward
+    unit = rc.distance_unit
+    d_g = np.linalg.norm(hunters.mean(axis=1) - target, axis=-1) / unit
+    sigma_s = np.linalg.norm(hunters - target[:, None], axis=-1).std(axis=-1) / unit
+    d_star = rc.desired_distance / unit
+    r_e = -rc.lam * sigma_s + np.where(d_g <= d_star, rc.zeta * (d_star - d_g), 0.0)
+    r_c = np.where(np.any(collided, axis=-1), -rc.nu, 0.0)
+    r_p = np.where(covert_ok, rc.nu, -rc.nu)
+    return r_e + r_c + r_p, {"formation": r_e, "collision": r_c, "covert": r_p}
