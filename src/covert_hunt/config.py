@@ -201,7 +201,8 @@ def _set(cfg: EnvConfig, dotted: str, value: Any) -> None:
     fields = {f.name: f for f in dataclasses.fields(sub)}
     if key not in fields:
         close = difflib.get_close_matches(key, fields, n=1)
-        hint = f"did you mean '{section}.{close[0]}'?" if close else f"keys of '{section}': {', '.join(fields)}"
+        hint = (f"did you mean '{section}.{close[0]}'?" if close
+                else f"keys of '{section}': {', '.join(fields)}")
         raise ConfigError(f"unknown config key '{dotted}'; {hint}")
     kind = type(fields[key].default)
     if kind is bool:

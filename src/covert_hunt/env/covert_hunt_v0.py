@@ -105,7 +105,7 @@ class CovertHuntParallelEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def _observations(self):
-        obs = dict(zip(self.hunters, self.world.hunter_observations()[0]))
+        obs = dict(zip(self.hunters, self.world.hunter_observations()[0], strict=True))
         self._target_obs = self.world.target_observation()
         if self.target_as_agent:
             obs["target"] = self._target_obs[0]

@@ -60,7 +60,8 @@ class CovertHuntTargetEnv(gymnasium.Env):
 
     def step(self, action):
         hunter_actions = self.hunters.act(self.world.hunter_observations())
-        _, terminated, truncated, info = self.world.step(hunter_actions, np.asarray(action, dtype=float)[None])
+        target_action = np.asarray(action, dtype=float)[None]
+        _, terminated, truncated, info = self.world.step(hunter_actions, target_action)
         reward = float(evader_reward(info, terminated, truncated, self.cfg)[0])
         out = {"kl": float(info.kl[0]), "detected": bool(info.detected[0]),
                "captured": bool(info.captured[0]), "hunters": self.hunters.name}

@@ -72,14 +72,17 @@ def summarise(ro: Rollout) -> dict:
     after = act & (first[None] >= 0) & (t >= first[None])
     viol = act & ~ro.covert_ok
     hunter_hits = ro.collisions[..., :-1].any(-1) & act
+    def median_or_nan(x):
+        return float(np.median(x)) if x.size else float("nan")
+
     return {
         "episodes": int(act.shape[1]),
         "success_rate": float(ro.captured.mean()),
         "steps_to_capture_mean": float(ro.lengths[ro.captured].mean()) if ro.captured.any() else float("nan"),
-        "steps_to_capture_median": float(np.median(ro.lengths[ro.captured])) if ro.captured.any() else float("nan"),
+        "steps_to_capture_median": median_or_nan(ro.lengths[ro.captured]),
         "violation_rate": float(viol.sum() / max(steps, 1)),
         "violation_rate_after_first_covert": float((viol & after).sum() / max(after.sum(), 1)),
-        "first_covert_step_median": float(np.median(first[first >= 0])) if (first >= 0).any() else float("nan"),
+        "first_covert_step_median": median_or_nan(first[first >= 0]),
         "never_covert_fraction": float((first < 0).mean()),
         "detection_rate": float((ro.detected & act).sum() / max(steps, 1)),
         "mean_kl": float(ro.kl[act].mean()),
