@@ -79,12 +79,15 @@ def radiometer_statistic(rng: np.random.Generator, noise_power, beta, channel_us
     Y = N_T chi^2_L / L under H_0 and N_T (1 + beta) chi^2_L / L under H_1: the energy of L
     real Gaussian samples.
     """
-    noise_power = np.asarray(noise_power, dtype=float)
-    beta = np.asarray(beta, dtype=float)
-    shape = np.broadcast_shapes(noise_power.shape, beta.shape)
-    chi2 = rng.chisquare(channel_uses, size=shape) / channel_uses
-    gain = np.where(transmitting, 1.0 + beta, 1.0)
-    return noise_power * gain * chi2
+    shape = np.broadcast_shapes(np.shape(noise_power), np.shape(beta))
+    return radiometer_from_chi2(rng.chisquare(channel_uses, size=shape) / channel_uses,
+                                noise_power, beta, transmitting)
+
+
+def radiometer_from_chi2(chi2_over_l, noise_power, beta, transmitting=True):
+    """Y of eq. 7 from given chi^2_L / L draws (the simulator pre-draws them per episode)."""
+    gain = np.where(transmitting, 1.0 + np.asarray(beta, dtype=float), 1.0)
+    return np.asarray(noise_power, dtype=float) * gain * chi2_over_l
 
 
 def radiometer_decides_h1(y, noise_power, beta):

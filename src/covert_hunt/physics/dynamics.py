@@ -31,7 +31,7 @@ X, Y, PSI, U, V, R, PSI_REF, U_REF = range(STATE_DIM)
 
 # Gain of the reference filter: large enough that the acceleration cap, not the filter, sets
 # how fast the reference moves.
-_REF_GAIN = 1.0
+_REF_GAIN = 0.5
 
 
 def model_parameters(cfg: DynamicsConfig) -> np.ndarray:
@@ -61,9 +61,9 @@ def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-@numba.njit(cache=True)
-def _rates(s, out, theta_c, v_c, vmax, amax, cx, cy, p):
-    """Time derivative of one vehicle's closed-loop state (writes ``out``)."""
+@numba.njit(cache=True, inline="always")
+def _rates(s, theta_c, v_c, vmax, amax, cx, cy, p):
+    """Time derivative of one vehicle's closed-loop state (an 8-tuple in, an 8-tuple out)."""
     m11, m22, m23, m33 = p[0], p[1], p[2], p[3]
     d11, d22, d33 = p[4], p[5], p[6]
     xuu, yvv, nrr, yuv = p[7], p[8], p[9], p[10]
@@ -95,49 +95,47 @@ def _rates(s, out, theta_c, v_c, vmax, amax, cx, cy, p):
     det = m22 * m33 - m23 * m23
     g3 = moment - f3
     c, sn = math.cos(psi), math.sin(psi)
-    out[0] = u * c - v * sn + cx
-    out[1] = u * sn + v * c + cy
-    out[2] = r
-    out[3] = (thrust - f1) / m11
-    out[4] = (-m33 * f2 - m23 * g3) / det
-    out[5] = (m22 * g3 + m23 * f2) / det
-    out[6] = rd
-    out[7] = at
+    return (u * c - v * sn + cx, u * sn + v * c + cy, r, (thrust - f1) / m11,
+            (-m33 * f2 - m23 * g3) / det, (m22 * g3 + m23 * f2) / det, rd, at)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def _axpy(s, k, h):
+    return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3],
+            s[4] + h * k[4], s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7])
+
+
+@numba.njit(cache=True, parallel=True)
 def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
-    n = states.shape[0]
-    s = np.empty(STATE_DIM)
-    tmp = np.empty(STATE_DIM)
-    k1 = np.empty(STATE_DIM)
-    k2 = np.empty(STATE_DIM)
-    k3 = np.empty(STATE_DIM)
-    k4 = np.empty(STATE_DIM)
-    for i in range(n):
+    for i in numba.prange(states.shape[0]):
         if not active[i]:
             continue
         th, vc, vm, am = commands[i, 0], commands[i, 1], vmax[i], amax[i]
         cx, cy = current[i, 0], current[i, 1]
-        for j in range(STATE_DIM):
-            s[j] = states[i, j]
+        s = (states[i, 0], states[i, 1], states[i, 2], states[i, 3],
+             states[i, 4], states[i, 5], states[i, 6], states[i, 7])
         for _ in range(substeps):
-            _rates(s, k1, th, vc, vm, am, cx, cy, p)
-            for j in range(STATE_DIM):
-                tmp[j] = s[j] + 0.5 * dt * k1[j]
-            _rates(tmp, k2, th, vc, vm, am, cx, cy, p)
-            for j in range(STATE_DIM):
-                tmp[j] = s[j] + 0.5 * dt * k2[j]
-            _rates(tmp, k3, th, vc, vm, am, cx, cy, p)
-            for j in range(STATE_DIM):
-                tmp[j] = s[j] + dt * k3[j]
-            _rates(tmp, k4, th, vc, vm, am, cx, cy, p)
-            for j in range(STATE_DIM):
-                s[j] += dt / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        s[PSI] = _wrap(s[PSI])
-        s[PSI_REF] = _wrap(s[PSI_REF])
-        for j in range(STATE_DIM):
-            states[i, j] = s[j]
+            k1 = _rates(s, th, vc, vm, am, cx, cy, p)
+            k2 = _rates(_axpy(s, k1, 0.5 * dt), th, vc, vm, am, cx, cy, p)
+            k3 = _rates(_axpy(s, k2, 0.5 * dt), th, vc, vm, am, cx, cy, p)
+            k4 = _rates(_axpy(s, k3, dt), th, vc, vm, am, cx, cy, p)
+            s = (s[0] + dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+                 s[1] + dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+                 s[2] + dt / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+                 s[3] + dt / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+                 s[4] + dt / 6.0 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+                 s[5] + dt / 6.0 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+                 s[6] + dt / 6.0 * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+                 s[7] + dt / 6.0 * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]))
+        states[i, 0], states[i, 1], states[i, 2] = s[0], s[1], _wrap(s[2])
+        states[i, 3], states[i, 4], states[i, 5] = s[3], s[4], s[5]
+        states[i, 6], states[i, 7] = _wrap(s[6]), s[7]
+
+
+@numba.njit(cache=True)
+def _rates_array(state, theta_c, v_c, vmax, amax, cx, cy, p):
+    s = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
+    return np.array(_rates(s, theta_c, v_c, vmax, amax, cx, cy, p))
 
 
 class VehicleDynamics:
@@ -172,10 +170,8 @@ class VehicleDynamics:
 
     def rates(self, state, command, vmax, amax, current=(0.0, 0.0)):
         """Closed-loop state derivative of one vehicle (for tests and analysis)."""
-        out = np.empty(STATE_DIM)
-        _rates(np.asarray(state, dtype=float), out, float(command[0]), float(command[1]),
-               float(vmax), float(amax), float(current[0]), float(current[1]), self.params)
-        return out
+        return _rates_array(np.asarray(state, dtype=float), float(command[0]), float(command[1]),
+                            float(vmax), float(amax), float(current[0]), float(current[1]), self.params)
 
 
 def ground_velocity(states, current=None):

@@ -26,6 +26,9 @@ from covert_hunt.world.current import current_velocity, initial_current, step_cu
 ENV_VERSION = 0
 ENV_ID = f"covert_hunt_v{ENV_VERSION}"
 _NEVER = np.iinfo(np.int64).max // 2
+# Decisions of per-episode randomness drawn at once: per-step draws then cost no Python loop
+# over episodes, and each episode's stream stays its own (batch == single runs).
+_CHUNK = 64
 
 
 @dataclass
@@ -74,6 +77,9 @@ class HuntWorld:
         self.known_age = np.full((self.B, self.M), _NEVER, dtype=np.int64)
         self.alert_age = np.full(self.B, _NEVER, dtype=np.int64)
         self.rngs: list[np.random.Generator | None] = [None] * self.B
+        self._chi2 = np.ones((self.B, _CHUNK, self.M - 1))
+        self._normals = np.zeros((self.B, _CHUNK, 2))
+        self._cursor = np.zeros(self.B, dtype=np.int64)
         self._seed: int | None = None
         self._resets = np.zeros(self.B, dtype=np.int64)
 
@@ -118,6 +124,7 @@ class HuntWorld:
         self.vehicles[b, :, PSI] = heading
         self.vehicles[b, :, PSI_REF] = heading
         self.current_state[b] = initial_current(rng, w) if w.current else 0.0
+        self._draw_chunk(b)
         self.t[b] = 0
         self.done[b] = False
         self.captured[b] = False
@@ -171,21 +178,26 @@ class HuntWorld:
         terminated = captured
         truncated = active & ~captured & (self.t >= w.max_steps)
         self.done |= terminated | truncated
-        self._advance_current(active)
+        self._advance_randomness(active)
         info = StepInfo(kl=np.where(active, kl, 0.0), covert_ok=covert_ok & active, beta=beta,
                         detected=detected & active, captured=captured, collisions=collisions,
                         distances=dist, max_gap=gap, target_sensed=self.target_sensed(),
                         active=active, reward_terms=terms)
         return reward, terminated, truncated, info
 
+    def _draw_chunk(self, b: int) -> None:
+        rng, L = self.rngs[b], self.cfg.covert.channel_uses
+        self._chi2[b] = rng.chisquare(L, size=self._chi2.shape[1:]) / L
+        if self.cfg.world.current:
+            self._normals[b] = rng.standard_normal(self._normals.shape[1:])
+        self._cursor[b] = 0
+
     def _radiometer(self, jam_dist, beta, active):
         """Each transmitter's slot: the target draws Y (eq. 7) and compares it with alpha* (eq. 8)."""
         a = self.cfg.acoustics
         noise = covert.noise_at_target(jam_dist, jammer_power_w=a.jammer_power_w, **self._channel)
-        y = np.zeros_like(beta)
-        L = self.cfg.covert.channel_uses
-        for b in np.flatnonzero(active):
-            y[b] = covert.radiometer_statistic(self.rngs[b], noise[b], beta[b], L)
+        chi2 = self._chi2[np.arange(self.B), self._cursor]
+        y = covert.radiometer_from_chi2(chi2, noise[:, None], beta)
         return covert.radiometer_decides_h1(y, noise[:, None], beta) & active[:, None]
 
     def _update_knowledge(self, detected_slots, active):
@@ -208,12 +220,15 @@ class HuntWorld:
         self.known_pos[near] = pos[near]
         self.known_age[near] = 0
 
-    def _advance_current(self, active):
-        if not self.cfg.world.current:
-            return
-        for b in np.flatnonzero(active):
-            self.current_state[b] = step_current(self.current_state[b],
-                                                 self.rngs[b].standard_normal(2), self.cfg.world)
+    def _advance_randomness(self, active):
+        """Step the current with this decision's draws, then move every running cursor on."""
+        if self.cfg.world.current:
+            noise = self._normals[np.arange(self.B), self._cursor]
+            stepped = step_current(self.current_state.T, noise.T, self.cfg.world).T
+            self.current_state[active] = stepped[active]
+        self._cursor += active
+        for b in np.flatnonzero(self._cursor >= _CHUNK):
+            self._draw_chunk(b)
 
     # ------------------------------------------------------------ observations
     def hunter_positions(self) -> np.ndarray:
