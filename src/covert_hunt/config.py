@@ -75,6 +75,11 @@ class CovertConfig:
 
     epsilon: float = param(0.04, "covertness level eps; bound is D <= 2 eps^2", 0.0, 1.0, lo_open=True)
     channel_uses: int = param(1, "channel uses L per transmitter per step", 1, 100000)
+    detector: str = param("radiometer", "target's detector: 'radiometer' (eq. 7-8, every step on its "
+                          "own) or 'sequential' (CUSUM of the radiometer's log-likelihood ratios)",
+                          choices=("radiometer", "sequential"))
+    sequential_threshold: float = param(4.6, "CUSUM alarm threshold h [nats] (4.6 = ln 100)",
+                                        0.0, 1e4, lo_open=True)
 
 
 @dataclass
@@ -211,6 +216,11 @@ def _set(cfg: EnvConfig, dotted: str, value: Any) -> None:
     elif kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"config key '{dotted}' must be an integer, got {value!r}")
+    elif kind is str:
+        choices = fields[key].metadata.get("choices")
+        if not isinstance(value, str) or (choices and value not in choices):
+            allowed = ", ".join(choices or ())
+            raise ConfigError(f"config key '{dotted}' must be one of {allowed}, got {value!r}")
     elif kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"config key '{dotted}' must be a number, got {value!r}")

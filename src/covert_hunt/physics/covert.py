@@ -95,6 +95,17 @@ def radiometer_decides_h1(y, noise_power, beta):
     return np.asarray(y) > detection_threshold(noise_power, beta)
 
 
+def log_likelihood_ratio(y, noise_power, beta, channel_uses=1):
+    """ln q_1(Y) / q_0(Y) of one radiometer reading (eq. 7): (L/2)[(Y/N_T) beta/(1+beta) - ln(1+beta)].
+
+    Its mean is D(Q_1||Q_0) = (L/2)[beta - ln(1+beta)] under H_1 and -D(Q_0||Q_1) under H_0, so a
+    sequential test on it detects at a rate set by the per-step KL that eq. 11 bounds.
+    """
+    beta = np.asarray(beta, dtype=float)
+    ratio = np.asarray(y, dtype=float) / np.asarray(noise_power, dtype=float)
+    return 0.5 * channel_uses * (ratio * beta / (1.0 + beta) - np.log1p(beta))
+
+
 def error_probabilities(beta, channel_uses=1):
     """Exact (P_FA, P_MD) of the radiometer with threshold alpha* (chi-square tails)."""
     beta = np.asarray(beta, dtype=float)

@@ -80,6 +80,7 @@ class HuntWorld:
         self._chi2 = np.ones((self.B, _CHUNK, self.M - 1))
         self._normals = np.zeros((self.B, _CHUNK, 2))
         self._cursor = np.zeros(self.B, dtype=np.int64)
+        self.cusum = np.zeros(self.B)
         self._seed: int | None = None
         self._resets = np.zeros(self.B, dtype=np.int64)
 
@@ -131,6 +132,7 @@ class HuntWorld:
         self.known_age[b] = _NEVER
         self.known_pos[b] = 0.0
         self.alert_age[b] = _NEVER
+        self.cusum[b] = 0.0
         self._update_passive_sonar(np.eye(self.B, dtype=bool)[b])
 
     # ------------------------------------------------------------------- step
@@ -193,12 +195,23 @@ class HuntWorld:
         self._cursor[b] = 0
 
     def _radiometer(self, jam_dist, beta, active):
-        """Each transmitter's slot: the target draws Y (eq. 7) and compares it with alpha* (eq. 8)."""
-        a = self.cfg.acoustics
+        """The target listens to each transmitter's slot and draws Y (eq. 7).
+
+        ``radiometer``: a slot is detected when Y > alpha* (eq. 8), each step on its own.
+        ``sequential``: the target sums the readings' log-likelihood ratios in a CUSUM and
+        detects every slot when the sum reaches ``covert.sequential_threshold`` (then restarts).
+        """
+        a, c = self.cfg.acoustics, self.cfg.covert
         noise = covert.noise_at_target(jam_dist, jammer_power_w=a.jammer_power_w, **self._channel)
         chi2 = self._chi2[np.arange(self.B), self._cursor]
         y = covert.radiometer_from_chi2(chi2, noise[:, None], beta)
-        return covert.radiometer_decides_h1(y, noise[:, None], beta) & active[:, None]
+        if c.detector == "radiometer":
+            return covert.radiometer_decides_h1(y, noise[:, None], beta) & active[:, None]
+        llr = covert.log_likelihood_ratio(y, noise[:, None], beta, c.channel_uses).sum(axis=-1)
+        self.cusum = np.where(active, np.maximum(0.0, self.cusum + llr), self.cusum)
+        alarm = active & (self.cusum >= c.sequential_threshold)
+        self.cusum[alarm] = 0.0
+        return np.broadcast_to(alarm[:, None], beta.shape).copy()
 
     def _update_knowledge(self, detected_slots, active):
         """A detection reveals the transmitter's position to the target and raises its alert."""
