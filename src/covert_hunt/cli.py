@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from covert_hunt.config import ConfigError, EnvConfig, describe
+from covert_hunt.data.schema import DatasetError
 
 
 def _load_config(args) -> EnvConfig:
@@ -83,6 +84,89 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_train_evader(args) -> int:
+    """Train the target's DDPG escape policy (resumable: rerun to continue)."""
+    from covert_hunt.learn.evader_ddpg import EvaderTrainConfig, train_evader
+
+    cfg = _load_config(args)
+    if args.steps < 1:
+        raise ConfigError(f"--steps must be >= 1, got {args.steps}")
+    tcfg = EvaderTrainConfig(steps=args.steps, seed=args.seed)
+    path = train_evader(cfg, tcfg, args.out, progress=not args.quiet)
+    print(f"wrote {path}; use it with --target ddpg --evader {path}, or copy it to "
+          "src/covert_hunt/assets/ to ship it")
+    return 0
+
+
+def cmd_evaluate_evader(args) -> int:
+    """Escape rate of target policies against each hunter behaviour (one batch per pair)."""
+    from covert_hunt.evaluation.rollout import rollout, summarise
+    from covert_hunt.policies import make_hunter_policy, make_target_policy
+
+    cfg = _load_config(args)
+    rows = []
+    print(f"{'hunters':14s} {'target':10s} {'escape':>8s} {'capture steps':>14s} {'detection':>10s}")
+    for hunters in args.hunters:
+        for target in args.targets:
+            kwargs = {"weights": args.evader} if target == "ddpg" and args.evader else {}
+            ro = rollout(cfg, make_hunter_policy(hunters, cfg), make_target_policy(target, cfg, **kwargs),
+                         args.episodes, args.seed)
+            m = summarise(ro)
+            rows.append({"hunters": hunters, "target": target, "escape_rate": 1 - m["success_rate"], **m})
+            print(f"{hunters:14s} {target:10s} {1 - m['success_rate']:8.1%} "
+                  f"{m['steps_to_capture_mean']:14.1f} {m['detection_rate']:10.1%}")
+    if args.out:
+        import json
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(rows, indent=2))
+    return 0
+
+
+def cmd_collect(args) -> int:
+    """Collect an offline dataset tier against the target policy; write FILE.h5 and its card."""
+    from tqdm import tqdm
+
+    from covert_hunt.data.card import dataset_card, format_card
+    from covert_hunt.data.collect import collect, fit_normalisers
+    from covert_hunt.data.schema import DatasetError, read_dataset, write_dataset
+
+    cfg = _load_config(args)
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise DatasetError(f"'{out}' exists; pass --overwrite to replace it or choose another --out")
+    start = time.perf_counter()
+    with tqdm(total=args.episodes, desc=f"collect {args.tier}", unit="ep", disable=args.quiet) as bar:
+        arrays, episodes, attrs = collect(cfg, args.tier, args.episodes, args.seed, target=args.target,
+                                          batch_size=args.batch_size, progress=bar.update)
+    attrs["collection_wall_time_s"] = time.perf_counter() - start
+    write_dataset(out, arrays, episodes, attrs, fit_normalisers(arrays), overwrite=args.overwrite)
+    card = dataset_card(read_dataset(out))
+    _write_card(out, card)
+    print(format_card(card), end="")
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in {attrs['collection_wall_time_s']:.1f} s")
+    return 0
+
+
+def _write_card(path: Path, card: dict) -> None:
+    import json
+
+    from covert_hunt.data.card import format_card
+
+    path.with_suffix(".card.json").write_text(json.dumps(card, indent=2))
+    path.with_suffix(".card.md").write_text(format_card(card))
+
+
+def cmd_dataset_info(args) -> int:
+    """Print (and save beside it) the card of a dataset file."""
+    from covert_hunt.data.card import dataset_card, format_card
+    from covert_hunt.data.schema import read_dataset
+
+    card = dataset_card(read_dataset(args.file))
+    _write_card(Path(args.file), card)
+    print(format_card(card), end="")
+    return 0
+
+
 def _print_table(metrics: dict, title: str) -> None:
     rows = [("episodes", "episodes", "{:.0f}"), ("success rate", "success_rate", "{:.1%}"),
             ("steps to capture (mean)", "steps_to_capture_mean", "{:.1f}"),
@@ -119,6 +203,49 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.set_defaults(func=cmd_simulate)
 
+    p = sub.add_parser("train-evader", help="train the target's DDPG escape policy",
+                       description=cmd_train_evader.__doc__)
+    p.add_argument("--steps", type=int, default=60_000, help="environment steps of training")
+    p.add_argument("--seed", type=int, default=0, help="seed")
+    p.add_argument("--out", default="runs/evader", help="run folder (checkpoints; rerun to resume)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_train_evader)
+
+    p = sub.add_parser("evaluate-evader", help="escape rates of target policies vs hunter behaviours",
+                       description=cmd_evaluate_evader.__doc__)
+    p.add_argument("--hunters", nargs="+", default=["covert", "greedy", "noisy-covert", "noisy-greedy"],
+                   choices=sorted(HUNTER_POLICIES), help="hunter behaviours")
+    p.add_argument("--targets", nargs="+", default=["ddpg", "scripted"], choices=sorted(TARGET_POLICIES),
+                   help="target policies")
+    p.add_argument("--evader", help="DDPG weights (.npz); default: the shipped ones")
+    p.add_argument("--episodes", type=int, default=200, help="episodes per pair")
+    p.add_argument("--seed", type=int, default=0, help="seed (the same episodes for every pair)")
+    p.add_argument("--out", help="write the table as JSON here")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_evaluate_evader)
+
+    from covert_hunt.data.collect import TIERS
+
+    p = sub.add_parser("collect", help="collect an offline dataset tier (HDF5)",
+                       description=cmd_collect.__doc__)
+    p.add_argument("--tier", required=True, choices=list(TIERS),
+                   help="expert (covert), medium (noisy/late covert), mixed, random")
+    p.add_argument("--episodes", type=int, default=200, help="episodes to collect")
+    p.add_argument("--seed", type=int, default=0, help="seed; the same seed gives the same file")
+    p.add_argument("--out", required=True, help="output FILE.h5 (written atomically)")
+    p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
+                   help="target policy (default: the shipped DDPG evader)")
+    p.add_argument("--batch-size", type=int, default=256, help="episodes simulated at once")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing file")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_config_args(p)
+    p.set_defaults(func=cmd_collect)
+
+    p = sub.add_parser("dataset-info", help="print a dataset's card", description=cmd_dataset_info.__doc__)
+    p.add_argument("file", help="dataset FILE.h5")
+    p.set_defaults(func=cmd_dataset_info)
+
     p = sub.add_parser("config", help="list every config key with its default and meaning",
                        description=cmd_config.__doc__)
     p.add_argument("--yaml", action="store_true", help="print the resolved config as YAML")
@@ -131,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ConfigError as exc:
+    except (ConfigError, DatasetError) as exc:
         print(f"covert-hunt: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:

@@ -48,7 +48,8 @@ class DynamicsConfig:
     yaw_time_constant: float = param(1.0, "linear yaw damping time constant [s]", 0.01, 1e3)
     max_force: float = param(10.0, "surge thrust saturation |X| [N]", 0.01, 1e4)
     max_moment: float = param(1.0, "yaw moment saturation |N| [N m] (low-speed yaw thruster)", 0.001, 1e3)
-    max_turn_rate: float = param(0.1, "reference-model turn-rate cap [rad/s]", 0.001, 10.0)
+    max_turn_rate: float = param(0.06, "reference-model turn-rate cap [rad/s] (the 1 N m moment "
+                                 "sustains ~0.068 rad/s against yaw damping)", 0.001, 10.0)
     accel_margin: float = param(0.9, "reference acceleration as a fraction of a_max", 0.1, 1.0)
     heading_bandwidth: float = param(0.5, "heading PD natural frequency [rad/s]", 0.01, 10.0)
     surge_gain: float = param(0.2, "surge speed feedback gain [1/s]", 0.001, 10.0)
@@ -222,6 +223,12 @@ def _set(cfg: EnvConfig, dotted: str, value: Any) -> None:
             allowed = ", ".join(choices or ())
             raise ConfigError(f"config key '{dotted}' must be one of {allowed}, got {value!r}")
     elif kind is float:
+        if isinstance(value, str):
+            # YAML 1.1 reads '1e-3' as a string; accept anything float() reads.
+            try:
+                value = float(value)
+            except ValueError:
+                pass
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"config key '{dotted}' must be a number, got {value!r}")
         value = float(value)

@@ -21,7 +21,7 @@ from covert_hunt.env.covert_hunt_v0 import observation_box, speed_bound
 from covert_hunt.policies import make_hunter_policy
 from covert_hunt.world import HuntWorld
 
-CAPTURE_PENALTY = 10.0
+CAPTURE_PENALTY = 50.0
 ESCAPE_BONUS = 10.0
 COLLISION_PENALTY = 1.0
 

@@ -70,11 +70,13 @@ def _rates(s, theta_c, v_c, vmax, amax, cx, cy, p):
     xmax, nmax, rmax, margin, kp, kd, ku = p[11], p[12], p[13], p[14], p[15], p[16], p[17]
     psi, u, v, r, psir, ur = s[2], s[3], s[4], s[5], s[6], s[7]
 
-    # Reference model: turn and speed up as fast as the acceleration budget allows.
+    # Reference model: turn and speed up as fast as the acceleration budget allows. The
+    # centripetal term uses the larger of the reference's and the vehicle's speed, so a vehicle
+    # still faster than its reference is not asked for a turn it cannot take within budget.
     rd = min(max(_REF_GAIN * _wrap(theta_c - psir), -rmax), rmax)
     at = _REF_GAIN * (min(v_c, vmax) - ur)
     budget = margin * amax
-    norm = math.sqrt(at * at + (ur * rd) ** 2)
+    norm = math.sqrt(at * at + (max(ur, u) * rd) ** 2)
     if norm > budget:
         at *= budget / norm
         rd *= budget / norm
@@ -86,6 +88,10 @@ def _rates(s, theta_c, v_c, vmax, amax, cx, cy, p):
 
     # Feedback linearisation: choose X, N so that u' and r' follow the PD laws.
     du = at + ku * (ur - u)
+    # What the vehicle's own turn (u r) leaves of the acceleration limit bounds its surge
+    # acceleration: tracking errors must never be corrected faster than a_max allows.
+    du_max = math.sqrt(max(amax * amax - (u * r) ** 2, 0.0))
+    du = min(max(du, -du_max), du_max)
     dr = kp * _wrap(psir - psi) + kd * (rd - r)
     thrust = min(max(m11 * du + f1, -xmax), xmax)
     dv = (-f2 - m23 * dr) / m22

@@ -3,11 +3,22 @@
 from __future__ import annotations
 
 from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.policies import behaviour
+from covert_hunt.policies.ddpg_evader import DDPGEvader
 from covert_hunt.policies.scripted_evader import ScriptedEvader, StationaryTarget
 from covert_hunt.policies.scripted_hunters import CovertEncirclement, GreedyPursuit, RandomHunters
 
-HUNTER_POLICIES = {p.name: p for p in (CovertEncirclement, GreedyPursuit, RandomHunters)}
-TARGET_POLICIES = {p.name: p for p in (ScriptedEvader, StationaryTarget)}
+#: name -> factory(cfg, **kwargs); each entry's docstring is its one-line description.
+HUNTER_POLICIES = {
+    "covert": CovertEncirclement,
+    "greedy": GreedyPursuit,
+    "random": RandomHunters,
+    "noisy-covert": behaviour.noisy_covert,
+    "noisy-greedy": behaviour.noisy_greedy,
+    "late-covert": behaviour.LateFormation,
+    "wrong-roles": behaviour.wrong_roles,
+}
+TARGET_POLICIES = {"ddpg": DDPGEvader, "scripted": ScriptedEvader, "stationary": StationaryTarget}
 
 
 def make_hunter_policy(name: str, cfg: EnvConfig, **kwargs):

@@ -17,9 +17,15 @@ from covert_hunt.policies.decode import decode_hunters
 class _Pursuer(Policy):
     """Shared plumbing: target-velocity estimate, search when blind, obstacle avoidance."""
 
-    def __init__(self, cfg, reach: float = 60.0, gain: float = 0.02):
+    def __init__(self, cfg, reach: float = 60.0, gain: float = 0.02, roles=None):
         super().__init__(cfg)
         self.reach, self.gain = reach, gain
+        # roles[k] = the hunter this controller drives as role k (role 0 jams). A permutation
+        # other than the identity is a wrong role assignment: the physical jammer is hunter 0.
+        M = cfg.world.num_hunters
+        self.roles = np.arange(M) if roles is None else np.asarray(roles)
+        if sorted(self.roles.tolist()) != list(range(M)):
+            raise ValueError(f"roles must be a permutation of 0..{M - 1}, got {list(self.roles)}")
         self._prev = None
         self._vel = None
 
@@ -60,12 +66,15 @@ class _Pursuer(Policy):
     def act(self, obs):
         w = self.cfg.world
         view = decode_hunters(obs, self.hunter_layout, w.arena_size, w.hunter_max_speed)
+        view.hunters, view.velocity = view.hunters[:, self.roles], view.velocity[:, self.roles]
         tvel = self._target_velocity(view.target, view.sensed)
         target = np.where(view.sensed[:, None], view.target, self._search_point(view))
         desired = self._desired_velocity(view, target, np.where(view.sensed[:, None], tvel, 0.0))
         desired = desired + w.hunter_max_speed * avoidance(view.hunters, view.obstacles,
                                                            w.arena_size, self.reach)
-        return velocity_to_action(desired, w.hunter_max_speed)
+        actions = np.empty_like(desired)
+        actions[:, self.roles] = velocity_to_action(desired, w.hunter_max_speed)
+        return actions
 
     def _desired_velocity(self, view, target, tvel):
         raise NotImplementedError

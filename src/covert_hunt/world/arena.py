@@ -100,6 +100,10 @@ def resolve_separation(states, min_separation, count: int):
     if hit.any():
         safe = np.where(dist > 1e-9, dist, 1.0)
         unit = rel / safe[..., None]
+        # Coincident vehicles have no line of centres: part them along a fixed direction, by index.
+        i, j = np.meshgrid(np.arange(count), np.arange(count), indexing="ij")
+        fixed = np.sign(i - j)[..., None] * np.array([1.0, 0.0])
+        unit = np.where((dist <= 1e-9)[..., None], fixed, unit)
         push = np.where(close, 0.5 * (min_separation - dist), 0.0)[..., None] * unit
         pos = pos + push.sum(axis=2)
         states[:, :count, X], states[:, :count, Y] = pos[..., 0], pos[..., 1]

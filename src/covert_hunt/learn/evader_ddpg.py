@@ -1,0 +1,106 @@
+"""Train the target's escape policy with stable-baselines3's DDPG (section III-C).
+
+The target env (``CovertHuntTarget-v0``) draws its hunters from a mix of behaviours at each
+reset, so the evader learns against covert-aware, greedy and noisy formations and sees its
+eavesdropped knowledge (revealed positions, alert flag) in its observation. Checkpoints (model
+and replay buffer) every ``checkpoint_every`` steps make the run resumable: rerunning the same
+command continues from the last one.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from covert_hunt.config import EnvConfig
+
+
+@dataclass
+class EvaderTrainConfig:
+    """DDPG hyper-parameters (SB3 defaults where not stated)."""
+
+    steps: int = 60_000
+    """environment steps (decisions) of training"""
+    seed: int = 0
+    """seed of the env, the policy and the exploration noise"""
+    hunters: list = field(default_factory=lambda: ["covert", "greedy", "noisy-covert", "noisy-greedy"])
+    """hunter behaviours drawn at each reset"""
+    net_arch: list = field(default_factory=lambda: [64, 64])
+    """hidden layers of actor and critic (small: the actor ships inside the package)"""
+    learning_rate: float = 1e-3
+    """Adam learning rate"""
+    gamma: float = 0.98
+    """discount factor"""
+    batch_size: int = 256
+    """minibatch size"""
+    buffer_size: int = 200_000
+    """replay buffer size"""
+    learning_starts: int = 2000
+    """random steps before learning"""
+    action_noise: float = 0.2
+    """std of the Gaussian exploration noise on normalised actions"""
+    checkpoint_every: int = 10_000
+    """steps between checkpoints"""
+
+
+def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progress: bool = True) -> Path:
+    """Train (or resume) a DDPG evader in ``out``; export its actor to ``out/ddpg_evader.npz``."""
+    import torch
+    from stable_baselines3 import DDPG
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from covert_hunt.env.target_env import CovertHuntTargetEnv
+    from covert_hunt.policies.ddpg_evader import export_actor
+    from covert_hunt.provenance import provenance
+
+    torch.set_num_threads(1)
+    out = Path(out)
+    ckpt_dir = out / "checkpoints"
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    (out / "train_config.json").write_text(json.dumps(asdict(tcfg), indent=2))
+    (out / "env_config.json").write_text(cfg.to_json())
+    env = Monitor(CovertHuntTargetEnv(cfg, hunter_policies=tuple(tcfg.hunters)), str(out / "monitor"))
+    env.reset(seed=tcfg.seed)
+    noise = NormalActionNoise(np.zeros(2), tcfg.action_noise * np.ones(2))
+    last = _latest_checkpoint(ckpt_dir)
+    if last is not None:
+        model = DDPG.load(last, env=env, action_noise=noise)
+        buffer = last.with_name(last.stem + "_buffer.pkl")
+        if buffer.exists():
+            model.load_replay_buffer(buffer)
+    else:
+        model = DDPG("MlpPolicy", env, learning_rate=tcfg.learning_rate, gamma=tcfg.gamma,
+                     batch_size=tcfg.batch_size, buffer_size=tcfg.buffer_size,
+                     learning_starts=tcfg.learning_starts, action_noise=noise, seed=tcfg.seed,
+                     policy_kwargs={"net_arch": tcfg.net_arch}, verbose=0, device="cpu")
+
+    class Checkpoint(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % tcfg.checkpoint_every == 0:
+                path = ckpt_dir / f"step_{self.num_timesteps:09d}"
+                self.model.save(path)
+                self.model.save_replay_buffer(path.with_name(path.name + "_buffer.pkl"))
+                for old in sorted(ckpt_dir.glob("step_*.zip"))[:-1]:
+                    old.unlink()
+                    old.with_name(old.stem + "_buffer.pkl").unlink(missing_ok=True)
+            return True
+
+    remaining = tcfg.steps - model.num_timesteps
+    start = time.perf_counter()
+    if remaining > 0:
+        model.learn(remaining, callback=Checkpoint(), progress_bar=progress, reset_num_timesteps=False)
+    meta = {"train_config": asdict(tcfg), "env_config": json.loads(cfg.to_json()),
+            "timesteps": int(model.num_timesteps), "wall_time_s": time.perf_counter() - start,
+            "provenance": provenance()}
+    return export_actor(model.actor.mu, out / "ddpg_evader.npz", meta)
+
+
+def _latest_checkpoint(folder: Path) -> Path | None:
+    found = sorted(folder.glob("step_*.zip"))
+    return found[-1] if found else None

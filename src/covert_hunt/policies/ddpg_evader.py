@@ -1,0 +1,70 @@
+"""The pre-trained DDPG escape policy of the target (section III-C), as a NumPy MLP.
+
+The actor trained by ``covert-hunt train-evader`` (stable-baselines3 DDPG) is exported to a
+small ``.npz`` of weights; inference here needs neither torch nor stable-baselines3. The
+shipped weights live in ``covert_hunt/assets/ddpg_evader.npz`` with ``ddpg_evader.json`` (the
+config, seed, steps and measured quality that made them).
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from covert_hunt.config import ConfigError
+from covert_hunt.policies.base import Policy
+
+ASSET = "ddpg_evader.npz"
+
+
+def shipped_weights() -> Path:
+    return Path(str(resources.files("covert_hunt") / "assets" / ASSET))
+
+
+class DDPGEvader(Policy):
+    """tanh(MLP(obs)) with ReLU hidden layers: the deterministic DDPG actor."""
+
+    name = "ddpg"
+
+    def __init__(self, cfg, weights: str | Path | None = None):
+        super().__init__(cfg)
+        path = Path(weights) if weights else shipped_weights()
+        if not path.is_file():
+            raise ConfigError(f"DDPG evader weights '{path}' not found; train them with "
+                              "`covert-hunt train-evader` or use --target scripted")
+        try:
+            data = np.load(path)
+            self.layers = [(data[f"w{i}"], data[f"b{i}"]) for i in range(int(data["num_layers"]))]
+            meta = json.loads(str(data["meta"]))
+        except (KeyError, ValueError, OSError) as exc:
+            raise ConfigError(f"DDPG evader weights '{path}' are unreadable ({exc}); retrain them") from None
+        if self.layers[0][0].shape[0] != self.target_layout.dim:
+            raise ConfigError(f"DDPG evader '{path}' expects {self.layers[0][0].shape[0]} observation "
+                              f"features, this world gives {self.target_layout.dim} (M, obstacles "
+                              "differ); retrain with `covert-hunt train-evader` for this config")
+        self.meta = meta
+
+    def act(self, obs):
+        x = np.asarray(obs, dtype=np.float32)
+        for i, (w, b) in enumerate(self.layers):
+            x = x @ w + b
+            x = np.maximum(x, 0.0) if i < len(self.layers) - 1 else np.tanh(x)
+        return x.astype(np.float64)
+
+
+def export_actor(mu, path: str | Path, meta: dict) -> Path:
+    """Write the Linear layers of an SB3 actor network ``mu`` (torch Sequential) to ``path``."""
+    import torch
+
+    linear = [m for m in mu if isinstance(m, torch.nn.Linear)]
+    arrays = {}
+    for i, layer in enumerate(linear):
+        arrays[f"w{i}"] = layer.weight.detach().cpu().numpy().T.astype(np.float32)
+        arrays[f"b{i}"] = layer.bias.detach().cpu().numpy().astype(np.float32)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, num_layers=len(linear), meta=json.dumps(meta), **arrays)
+    return path

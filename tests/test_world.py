@@ -1,0 +1,461 @@
+"""The batched world: seeding, batch == single runs, contacts, observations, rules, rewards."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import random_actions
+from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.physics.dynamics import PSI, PSI_REF, U, V, X, Y
+from covert_hunt.policies.scripted_evader import ScriptedEvader, StationaryTarget
+from covert_hunt.policies.scripted_hunters import CovertEncirclement, GreedyPursuit
+from covert_hunt.world import HuntWorld, scenario
+from covert_hunt.world.current import current_velocity
+
+
+def _positions(world):
+    return world.vehicles[..., [X, Y]]
+
+
+# ------------------------------------------------------------------ seeding and batching
+def test_batch_reproduces_single_episode_runs(cfg):
+    batch = HuntWorld(cfg, batch_size=4)
+    batch.reset(seed=7)
+    hunters, target = CovertEncirclement(cfg), ScriptedEvader(cfg)
+    hunters.reset(4)
+    target.reset(4)
+    singles = []
+    for b in range(4):
+        w = HuntWorld(cfg, batch_size=1)
+        w.reset(episode_seeds=[(7, b, 0)])
+        h, t = CovertEncirclement(cfg), ScriptedEvader(cfg)  # stateful: one per world
+        h.reset(1)
+        t.reset(1)
+        singles.append((w, h, t))
+    np.testing.assert_array_equal(batch.obstacles, np.concatenate([s[0].obstacles for s in singles]))
+    heard = np.zeros(4, dtype=bool)
+    for _ in range(100):
+        r, term, trunc, info = batch.step(hunters.act(batch.hunter_observations()),
+                                          target.act(batch.target_observation()))
+        for b, (w, h, t) in enumerate(singles):
+            r1, term1, trunc1, info1 = w.step(h.act(w.hunter_observations()),
+                                              t.act(w.target_observation()))
+            np.testing.assert_allclose(w.vehicles[0], batch.vehicles[b], rtol=0, atol=1e-9)
+            assert r1[0] == pytest.approx(r[b], abs=1e-9)
+            assert info1.kl[0] == pytest.approx(info.kl[b], rel=1e-9, abs=1e-15)
+            assert info1.detected[0] == info.detected[b]
+            assert term1[0] == term[b] and trunc1[0] == trunc[b]
+        heard |= info.detected
+    # The hunters moved and the target detected them: the comparison is not vacuous.
+    assert heard.any()
+    assert np.all(np.linalg.norm(_positions(batch)[:, 0] - [500.0, 500.0], axis=-1) > 50.0)
+
+
+def _run(seed, steps, cfg, batch=3, action_seed=11):
+    w = HuntWorld(cfg, batch_size=batch)
+    w.reset(seed=seed)
+    rng = np.random.default_rng(action_seed)
+    traj, rewards, detected = [w.vehicles.copy()], [], []
+    for _ in range(steps):
+        r, _, _, info = w.step(*random_actions(rng, batch, w.M))
+        traj.append(w.vehicles.copy())
+        rewards.append(r)
+        detected.append(info.detected)
+    return np.array(traj), np.array(rewards), np.array(detected), w
+
+
+def test_same_seed_same_trajectory_over_many_steps(cfg):
+    a = _run(3, 200, cfg)
+    b = _run(3, 200, cfg)
+    for x, y in zip(a[:3], b[:3], strict=True):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a[3].obstacles, b[3].obstacles)
+
+
+def test_different_seed_different_world(cfg):
+    a, b = _run(3, 5, cfg), _run(4, 5, cfg)
+    assert not np.allclose(a[0][0], b[0][0])
+    assert not np.allclose(a[3].obstacles, b[3].obstacles)
+
+
+def test_reset_without_seed_continues_the_stream(cfg):
+    w = HuntWorld(cfg, batch_size=2)
+    w.reset(seed=5)
+    first = w.vehicles.copy()
+    w.reset()  # second start of each episode: entropy (5, b, 1)
+    second = w.vehicles.copy()
+    assert not np.allclose(first, second)
+    w.reset(seed=5)
+    np.testing.assert_array_equal(w.vehicles, first)
+
+
+# --------------------------------------------------------------------- contacts
+def test_random_actions_respect_arena_obstacles_and_separation(cfg):
+    w = HuntWorld(cfg, batch_size=8)
+    w.reset(seed=1)
+    rng = np.random.default_rng(0)
+    size, r_min = cfg.world.arena_size, cfg.world.min_separation
+    for _ in range(200):
+        w.step(*random_actions(rng, 8, w.M))
+        pos = _positions(w)
+        assert np.all(np.isfinite(w.vehicles))
+        assert np.all((pos >= 0.0) & (pos <= size))
+        rocks = w.obstacles[:, None]
+        gap = np.linalg.norm(pos[:, :, None] - rocks[..., :2], axis=-1) - rocks[..., 2]
+        assert gap.min() >= -1e-6
+        hp = pos[:, : w.M]
+        d = np.linalg.norm(hp[:, :, None] - hp[:, None], axis=-1) + np.eye(w.M) * 1e9
+        # Separation is resolved in one pass, so only check it loosely.
+        assert d.min() >= 0.5 * r_min
+
+
+def _hand_world(hunters, obstacles=(), target=(100.0, 100.0)):
+    M = len(hunters)
+    sets = [f"world.num_hunters={M}", f"world.num_obstacles={len(obstacles)}",
+            "world.obstacle_clearance=0"]
+    if M == 2:
+        sets.append("world.encirclement_max_gap_deg=200")
+    w = HuntWorld(EnvConfig().override(sets), batch_size=1)
+    w.reset(seed=0)
+    w.vehicles[0] = 0.0
+    for i, (x, y) in enumerate([*hunters, target]):
+        w.vehicles[0, i, X], w.vehicles[0, i, Y] = x, y
+    if obstacles:
+        w.obstacles[0] = np.array(obstacles, dtype=float)
+    return w
+
+
+def test_single_vehicle_is_stopped_by_obstacle_and_wall():
+    w = _hand_world([(500.0, 500.0), (300.0, 300.0), (300.0, 340.0)], [(560.0, 500.0, 40.0)],
+                    target=(1150.0, 600.0))
+    go_east = np.array([[[0.0, 1.0], [-1.0, -1.0], [-1.0, -1.0]]])
+    hits = []
+    for _ in range(20):
+        _, _, _, info = w.step(go_east, np.array([[0.0, 1.0]]))
+        hits.append(info.collisions[0].copy())
+        d = np.linalg.norm(_positions(w)[0, 0] - [560.0, 500.0])
+        assert d >= 40.0 - 1e-6
+    hits = np.array(hits)
+    assert hits[:, 0].any()           # hunter 0 touched the rock
+    assert hits[:, -1].any()          # the target touched the east wall
+    assert _positions(w)[0, -1, 0] == pytest.approx(1200.0)
+    assert _positions(w)[0, 0, 0] == pytest.approx(520.0, abs=0.5)  # resting on the rock's face
+
+
+def test_column_of_hunters_against_an_obstacle():
+    w = _hand_world([(555.0, 500.0), (546.0, 500.0), (300.0, 300.0)], [(600.0, 500.0, 40.0)])
+    act = np.array([[[0.0, 1.0], [0.0, 1.0], [-1.0, -1.0]]])
+    for _ in range(8):
+        w.step(act, np.array([[0.0, -1.0]]))
+        p = _positions(w)[0, :2]
+        assert np.all(np.linalg.norm(p - [600.0, 500.0], axis=-1) >= 40.0 - 1e-6)
+        assert np.linalg.norm(p[0] - p[1]) >= 5.0
+
+
+def test_hunters_crowding_a_corner_stay_in_the_arena():
+    w = _hand_world([(1190.0, 1190.0), (1185.0, 1195.0), (1195.0, 1185.0)])
+    for _ in range(10):
+        w.step(np.array([[[0.25, 1.0]] * 3]), np.array([[0.0, -1.0]]))
+        p = _positions(w)[0]
+        assert np.all((p >= 0.0) & (p <= 1200.0)), p
+
+
+def test_obstacles_are_disjoint_inside_and_clear_of_starts():
+    cfg = EnvConfig().override(["world.num_obstacles=6"])
+    w = HuntWorld(cfg, batch_size=6)
+    w.reset(seed=21)
+    wc = cfg.world
+    starts = _positions(w)
+    for b in range(6):
+        obs = w.obstacles[b]
+        assert obs.shape == (6, 3)
+        r = obs[:, 2]
+        assert np.all((r >= wc.obstacle_radius_min) & (r <= wc.obstacle_radius_max))
+        assert np.all(obs[:, :2] - r[:, None] >= 0) and np.all(obs[:, :2] + r[:, None] <= wc.arena_size)
+        centre = np.linalg.norm(obs[:, None, :2] - obs[None, :, :2], axis=-1)
+        gaps = centre - r[:, None] - r[None, :] + np.eye(6) * 1e9
+        assert gaps.min() >= wc.obstacle_clearance - 1e-9
+        to_start = np.linalg.norm(starts[b][:, None] - obs[None, :, :2], axis=-1) - r[None]
+        assert to_start.min() >= wc.obstacle_clearance - 1e-9
+        # Hunters start on the circle round (start_x, start_y); the target far enough away.
+        hd = np.linalg.norm(starts[b, : w.M] - [wc.start_x, wc.start_y], axis=-1)
+        np.testing.assert_allclose(hd, wc.start_spread)
+        assert np.linalg.norm(starts[b, -1] - [wc.start_x, wc.start_y]) >= wc.target_min_start_distance
+
+
+# ------------------------------------------------------------------ observations
+@pytest.mark.parametrize("M, K", [(3, 4), (2, 0), (5, 6)])
+def test_observation_shapes_match_layouts(M, K):
+    sets = [f"world.num_hunters={M}", f"world.num_obstacles={K}"]
+    if M == 2:
+        sets.append("world.encirclement_max_gap_deg=200")
+    w = HuntWorld(EnvConfig().override(sets), batch_size=2)
+    w.reset(seed=0)
+    ho, to = w.hunter_observations(), w.target_observation()
+    assert w.hunter_layout.dim == 7 + 3 * K + 2 * (M - 1) + 3 + M
+    assert w.target_layout.dim == 7 + 3 * K + 3 * M + 1
+    assert ho.shape == (2, M, w.hunter_layout.dim) and ho.dtype == np.float32
+    assert to.shape == (2, w.target_layout.dim) and to.dtype == np.float32
+    assert w.global_state().shape == (2, 7 * (M + 1) + 3 * K)
+    np.testing.assert_array_equal(w.hunter_layout.take(ho, "agent_id")[0], np.eye(M))
+    # Own position decodes back to metres.
+    pos = scenario.denormalise_position(w.hunter_layout.take(ho, "position"), 1200.0)
+    np.testing.assert_allclose(pos, _positions(w)[:, :M], atol=1e-3)
+
+
+def test_target_hidden_beyond_sensing_radius():
+    w = HuntWorld(EnvConfig().override(["world.sensing_radius=10"]), batch_size=3)
+    w.reset(seed=2)
+    tgt = w.hunter_layout.take(w.hunter_observations(), "target")
+    np.testing.assert_array_equal(tgt, 0.0)
+    assert not w.target_sensed().any()
+
+
+def test_target_shared_within_sensing_radius(cfg):
+    w = HuntWorld(cfg, batch_size=8)
+    w.reset(seed=2)
+    pos = _positions(w)
+    sensed = np.linalg.norm(pos[:, : w.M] - pos[:, -1:], axis=-1).min(axis=1) < cfg.world.sensing_radius
+    assert sensed.any()
+    tgt = w.hunter_layout.take(w.hunter_observations(), "target")
+    np.testing.assert_array_equal(tgt[:, 0, 2], sensed.astype(np.float32))
+    expected = (2 * pos[:, -1] / 1200.0 - 1) * sensed[:, None]
+    np.testing.assert_allclose(tgt[:, 0, :2], expected, atol=1e-6)
+    # Every hunter sees the same shared target entry.
+    np.testing.assert_array_equal(tgt, np.broadcast_to(tgt[:, :1], tgt.shape))
+
+
+def test_others_entry_lists_teammates_in_index_order(cfg):
+    w = HuntWorld(cfg, batch_size=1)
+    w.reset(seed=0)
+    others = w.hunter_layout.take(w.hunter_observations(), "others")[0]
+    pos = 2 * _positions(w)[0, : w.M] / 1200.0 - 1
+    np.testing.assert_allclose(others[1].reshape(-1, 2), pos[[0, 2]], atol=1e-6)
+
+
+# ---------------------------------------------------------------------- rewards
+def _hand_reward(hunters, target, collided, covert_ok, lam=20.0, zeta=6000.0, nu=10.0, d_star=0.12):
+    """Eq. 16-19 written out with math: distances in km."""
+    d = [math.dist(h, target) / 1000.0 for h in hunters]
+    mean = sum(d) / len(d)
+    sigma = math.sqrt(sum((x - mean) ** 2 for x in d) / len(d))
+    cx = sum(h[0] for h in hunters) / len(hunters)
+    cy = sum(h[1] for h in hunters) / len(hunters)
+    d_g = math.dist((cx, cy), target) / 1000.0
+    r_e = -lam * sigma + (zeta * (d_star - d_g) if d_g <= d_star else 0.0)
+    r_c = -nu if any(collided) else 0.0
+    r_p = nu if covert_ok else -nu
+    return r_e, r_c, r_p
+
+
+def test_hunter_reward_eq_16_to_19(cfg):
+    s3 = 30.0 * math.sqrt(3.0)
+    cases = [  # (hunters, target, collided, covert_ok)
+        ([(560.0, 500.0), (470.0, 500.0 + s3), (470.0, 500.0 - s3)], (500.0, 500.0), [0, 0, 0], True),
+        ([(600.0, 500.0), (700.0, 500.0), (800.0, 500.0)], (500.0, 500.0), [0, 1, 0], False),
+        ([(560.0, 500.0), (500.0, 520.0), (420.0, 500.0)], (500.0, 500.0), [1, 1, 0], True),
+    ]
+    hunters = np.array([c[0] for c in cases])
+    target = np.array([c[1] for c in cases])
+    collided = np.array([c[2] for c in cases], dtype=bool)
+    covert_ok = np.array([c[3] for c in cases])
+    reward, terms = scenario.hunter_reward(hunters, target, collided, covert_ok, cfg)
+    for i, case in enumerate(cases):
+        r_e, r_c, r_p = _hand_reward(*case)
+        assert terms["formation"][i] == pytest.approx(r_e, abs=1e-9)
+        assert terms["collision"][i] == pytest.approx(r_c)
+        assert terms["covert"][i] == pytest.approx(r_p)
+        assert reward[i] == pytest.approx(r_e + r_c + r_p, abs=1e-9)
+    # Numbers written out: a perfect ring on the target earns zeta d* + nu = 730.
+    assert reward[0] == pytest.approx(730.0, abs=1e-9)
+    # A line at 100/200/300 m: centroid 200 m off, no bonus; sigma = 81.65 m.
+    assert reward[1] == pytest.approx(-20 * 0.1 * math.sqrt(2 / 3) - 10 - 10, abs=1e-9)
+
+
+def test_world_step_reports_eq_16_19_reward(cfg):
+    w = HuntWorld(cfg, batch_size=2)
+    w.reset(seed=9)
+    r, _, _, info = w.step(*random_actions(np.random.default_rng(1), 2, w.M))
+    hunters, target = _positions(w)[:, : w.M], _positions(w)[:, -1]
+    for b in range(2):
+        parts = _hand_reward([tuple(h) for h in hunters[b]], tuple(target[b]),
+                             info.collisions[b, : w.M], bool(info.covert_ok[b]))
+        assert r[b] == pytest.approx(sum(parts), abs=1e-9)
+    # The co-located start is never covert (D ~ 0.07, MODEL.md).
+    assert not info.covert_ok.any()
+    assert np.all(info.kl > w.kl_bound)
+
+
+# ------------------------------------------------------------------ capture rule
+def _ring(target, radius, bearings_deg):
+    t = np.asarray(target, dtype=float)
+    a = np.radians(bearings_deg)
+    return t + radius * np.stack([np.cos(a), np.sin(a)], -1)
+
+
+def test_angular_gap_and_capture_triangle(cfg):
+    target = np.array([[500.0, 500.0]])
+    hunters = _ring(target[0], 100.0, [10.0, 130.0, 250.0])[None]
+    gap = scenario.max_angular_gap(hunters, target)
+    assert gap[0] == pytest.approx(math.radians(120.0))
+    dist = np.linalg.norm(hunters - target[:, None], axis=-1)
+    assert scenario.is_captured(dist, gap, cfg)[0]
+    # One hunter outside R_2 = 150 m: not captured though encircled.
+    far = hunters.copy()
+    far[0, 0] = _ring(target[0], 200.0, [10.0])[0]
+    far_d = np.linalg.norm(far - target[:, None], axis=-1)
+    assert not scenario.is_captured(far_d, scenario.max_angular_gap(far, target), cfg)[0]
+
+
+def test_hunters_on_one_side_do_not_capture(cfg):
+    target = np.array([[500.0, 500.0]])
+    hunters = _ring(target[0], 60.0, [-170.0, 170.0, 150.0])[None]  # 150..190 deg, across +-180
+    gap = scenario.max_angular_gap(hunters, target)
+    assert gap[0] == pytest.approx(math.radians(320.0))
+    dist = np.linalg.norm(hunters - target[:, None], axis=-1)
+    assert not scenario.is_captured(dist, gap, cfg)[0]
+
+
+def test_two_hunters_need_gap_above_180():
+    with pytest.raises(ConfigError, match="encirclement_max_gap_deg"):
+        EnvConfig().override(["world.num_hunters=2"])
+    cfg = EnvConfig().override(["world.num_hunters=2", "world.encirclement_max_gap_deg=200"])
+    target = np.array([[500.0, 500.0], [500.0, 500.0]])
+    hunters = np.stack([_ring(target[0], 80.0, [0.0, 170.0]), _ring(target[0], 80.0, [0.0, 150.0])])
+    gap = scenario.max_angular_gap(hunters, target)
+    np.testing.assert_allclose(np.degrees(gap), [190.0, 210.0])
+    dist = np.linalg.norm(hunters - target[:, None], axis=-1)
+    np.testing.assert_array_equal(scenario.is_captured(dist, gap, cfg), [True, False])
+
+
+# ---------------------------------------------------------------------- actions
+def test_actions_commands_round_trip():
+    vmax = np.array([0.3, 0.3, 0.2])
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1.0, 1.0, (5, 3, 2))
+    cmds = scenario.actions_to_commands(actions, vmax)
+    np.testing.assert_allclose(cmds[..., 0], math.pi * actions[..., 0])
+    np.testing.assert_allclose(cmds[..., 1], vmax * (actions[..., 1] + 1) / 2)
+    back = scenario.commands_to_actions(cmds[..., 0], cmds[..., 1], vmax)
+    np.testing.assert_allclose(back, actions, atol=1e-12)
+
+
+def test_actions_are_clipped():
+    cmds = scenario.actions_to_commands(np.array([[2.0, 5.0], [-3.0, -7.0], [0.5, 0.0]]), 0.3)
+    np.testing.assert_allclose(cmds, [[math.pi, 0.3], [-math.pi, 0.0], [math.pi / 2, 0.15]])
+
+
+def test_commands_to_actions_wraps_heading():
+    out = scenario.commands_to_actions(np.array([1.5 * math.pi, -1.5 * math.pi, 0.0]),
+                                       np.array([0.0, 0.3, 0.15]), 0.3)
+    np.testing.assert_allclose(out, [[-0.5, -1.0], [0.5, 1.0], [0.0, 0.0]], atol=1e-12)
+
+
+def test_non_finite_actions_rejected(cfg):
+    w = HuntWorld(cfg, batch_size=1)
+    w.reset(seed=0)
+    bad = np.zeros((1, w.M, 2))
+    bad[0, 1, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        w.step(bad, np.zeros((1, 2)))
+
+
+# ------------------------------------------------------------- episode lifecycle
+def test_finished_episodes_stay_frozen():
+    cfg = EnvConfig().override(["world.max_steps=30", "world.current=true"])
+    w = HuntWorld(cfg, batch_size=3)
+    w.reset(seed=4)
+    hunters, target = GreedyPursuit(cfg), StationaryTarget(cfg)
+    hunters.reset(3)
+    truncated_any = np.zeros(3, dtype=bool)
+    for _ in range(30):
+        _, _, trunc, _ = w.step(hunters.act(w.hunter_observations()), target.act(w.target_observation()))
+        truncated_any |= trunc
+    assert w.done.all() and truncated_any.all()
+    np.testing.assert_array_equal(w.t, 30)
+    frozen, current, obs = w.vehicles.copy(), w.current_state.copy(), w.hunter_observations()
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        r, term, trunc, info = w.step(*random_actions(rng, 3, w.M))
+        np.testing.assert_array_equal(w.vehicles, frozen)
+        np.testing.assert_array_equal(w.current_state, current)
+        np.testing.assert_array_equal(r, 0.0)
+        np.testing.assert_array_equal(info.kl, 0.0)
+        assert not (term.any() or trunc.any() or info.detected.any() or info.active.any())
+        assert not info.collisions.any()
+    np.testing.assert_array_equal(w.t, 30)
+    np.testing.assert_array_equal(w.hunter_observations(), obs)
+
+
+def test_partial_reset_restarts_only_masked_episodes(cfg):
+    w = HuntWorld(cfg, batch_size=3)
+    w.reset(seed=1)
+    w.step(*random_actions(np.random.default_rng(0), 3, w.M))
+    before = w.vehicles.copy()
+    w.reset(mask=np.array([False, True, False]))
+    np.testing.assert_array_equal(w.vehicles[[0, 2]], before[[0, 2]])
+    assert not np.allclose(w.vehicles[1], before[1])
+    np.testing.assert_array_equal(w.t, [1, 0, 1])
+
+
+@pytest.mark.parametrize("M", [2, 3, 5])
+def test_hunter_counts_run(M):
+    sets = [f"world.num_hunters={M}", "world.max_steps=25"]
+    if M == 2:
+        sets.append("world.encirclement_max_gap_deg=200")
+    cfg = EnvConfig().override(sets)
+    w = HuntWorld(cfg, batch_size=2)
+    w.reset(seed=M)
+    pol, tgt = CovertEncirclement(cfg), ScriptedEvader(cfg)
+    pol.reset(2)
+    for _ in range(25):
+        r, _, _, info = w.step(pol.act(w.hunter_observations()), tgt.act(w.target_observation()))
+        assert np.all(np.isfinite(r)) and np.all(np.isfinite(w.vehicles))
+        assert info.beta.shape == (2, M - 1) and info.distances.shape == (2, M)
+        assert info.collisions.shape == (2, M + 1)
+    assert w.done.all()
+    assert w.hunter_observations().shape == (2, M, w.hunter_layout.dim)
+
+
+def _hold_still(w):
+    """Actions that keep every vehicle's heading and ask for zero through-water speed."""
+    act = scenario.commands_to_actions(w.vehicles[..., PSI], np.zeros((w.B, w.N)), w.vmax)
+    return act[:, : w.M], act[:, w.M]
+
+
+def test_ocean_current_drifts_stopped_vehicles():
+    cfg = EnvConfig().override(["world.current=true", "world.num_obstacles=0"])
+    w = HuntWorld(cfg, batch_size=4)
+    w.reset(seed=3)
+    speed = w.current_state[:, 0]
+    assert np.all((speed >= 0) & (speed <= cfg.world.current_max)) and np.any(speed > 0)
+    states = []
+    for _ in range(5):
+        hold, stop = _hold_still(w)
+        before, flow = _positions(w).copy(), current_velocity(w.current_state).copy()
+        w.step(hold, stop)
+        states.append(w.current_state.copy())
+        drift = np.broadcast_to(flow[:, None] * cfg.world.decision_period, before.shape)
+        np.testing.assert_allclose(_positions(w) - before, drift, atol=1e-6)
+        np.testing.assert_allclose(w.vehicles[..., [U, V]], 0.0, atol=1e-9)
+    states = np.array(states)
+    assert np.all(np.diff(states, axis=0) != 0)  # speed and direction both evolve
+    assert np.all((states[..., 0] >= 0) & (states[..., 0] <= cfg.world.current_max))
+
+
+def test_current_off_means_still_water(cfg):
+    w = HuntWorld(cfg, batch_size=2)
+    w.reset(seed=3)
+    np.testing.assert_array_equal(w.current_state, 0.0)
+    before = _positions(w).copy()
+    w.step(*_hold_still(w))
+    np.testing.assert_allclose(_positions(w), before, atol=1e-9)
+
+
+def test_reset_state_is_at_rest_with_matching_reference(cfg):
+    w = HuntWorld(cfg, batch_size=2)
+    w.reset(seed=0)
+    np.testing.assert_array_equal(w.vehicles[..., [U, V]], 0.0)
+    np.testing.assert_array_equal(w.vehicles[..., PSI], w.vehicles[..., PSI_REF])
+    assert not w.done.any()
