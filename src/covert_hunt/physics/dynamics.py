@@ -111,7 +111,6 @@ def _axpy(s, k, h):
             s[4] + h * k[4], s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7])
 
 
-@numba.njit(cache=True, parallel=True)
 def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
     for i in numba.prange(states.shape[0]):
         if not active[i]:
@@ -136,6 +135,12 @@ def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
         states[i, 0], states[i, 1], states[i, 2] = s[0], s[1], _wrap(s[2])
         states[i, 3], states[i, 4], states[i, 5] = s[3], s[4], s[5]
         states[i, 6], states[i, 7] = _wrap(s[6]), s[7]
+
+
+# Threads pay off only for big batches; small ones (single envs, tests) run the serial build.
+_integrate_serial = numba.njit(cache=True)(_integrate)
+_integrate_parallel = numba.njit(cache=True, parallel=True)(_integrate)
+_PARALLEL_FROM = 512  # vehicles
 
 
 @numba.njit(cache=True)
@@ -163,7 +168,8 @@ class VehicleDynamics:
         substeps = int(round(duration / self.cfg.dt))
         if active is None:
             active = np.ones(lead, dtype=bool)
-        _integrate(flat,
+        kernel = _integrate_parallel if flat.shape[0] >= _PARALLEL_FROM else _integrate_serial
+        kernel(flat,
                    np.ascontiguousarray(np.broadcast_to(commands, lead + (2,)).reshape(-1, 2)),
                    np.ascontiguousarray(np.broadcast_to(vmax, lead).reshape(-1), dtype=float),
                    np.ascontiguousarray(np.broadcast_to(amax, lead).reshape(-1), dtype=float),
