@@ -317,6 +317,31 @@ def test_hunters_on_one_side_do_not_capture(cfg):
     assert not scenario.is_captured(dist, gap, cfg)[0]
 
 
+def test_wall_blocks_escape_directions(cfg):
+    """A target pressed against a wall is encircled by hunters covering the open side only."""
+    size, reach = cfg.world.arena_size, cfg.world.attack_radius
+    target = np.array([[600.0, 0.0], [600.0, 600.0]])
+    hunters = np.stack([_ring(target[i], 60.0, [90.0, 30.0, 150.0]) for i in range(2)])
+    with_walls = scenario.max_angular_gap(hunters, target, size, reach)
+    # On the wall: the wall cuts off bearings -180..0, the hunters 30/90/150; largest gap 60 deg.
+    assert np.degrees(with_walls[0]) == pytest.approx(60.0, abs=1e-6)
+    # In open water the same formation leaves the whole lower half open.
+    assert np.degrees(with_walls[1]) == pytest.approx(240.0, abs=1e-6)
+    assert np.degrees(scenario.max_angular_gap(hunters, target)[0]) == pytest.approx(240.0)
+    dist = np.linalg.norm(hunters - target[:, None], axis=-1)
+    np.testing.assert_array_equal(scenario.is_captured(dist, with_walls, cfg), [True, False])
+
+
+def test_wall_arc_width_follows_distance():
+    """A wall at distance d blocks the bearings within arccos(d / R_2) of its normal."""
+    target = np.array([[600.0, 75.0]])
+    arc = np.degrees(scenario.wall_bearings(target, 1200.0, 150.0))
+    bottom = arc[0, ~np.isnan(arc[0])]
+    assert bottom.min() == pytest.approx(-90.0 - 60.0)
+    assert bottom.max() == pytest.approx(-90.0 + 60.0)
+    assert np.isnan(scenario.wall_bearings(np.array([[600.0, 600.0]]), 1200.0, 150.0)).all()
+
+
 def test_two_hunters_need_gap_above_180():
     with pytest.raises(ConfigError, match="encirclement_max_gap_deg"):
         EnvConfig().override(["world.num_hunters=2"])

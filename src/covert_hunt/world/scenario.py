@@ -86,21 +86,48 @@ def commands_to_actions(heading, speed, vmax) -> np.ndarray:
     return np.stack([theta / np.pi, 2.0 * np.asarray(speed) / vmax - 1.0], axis=-1)
 
 
-def max_angular_gap(hunters: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """Largest angle (rad) between consecutive hunters' bearings as seen from the target.
+def wall_bearings(target: np.ndarray, arena_size: float, reach: float, samples: int = 9) -> np.ndarray:
+    """Bearings (B, 4 * samples) of escape directions that an arena wall within ``reach`` blocks.
 
-    ``hunters`` (B, M, 2), ``target`` (B, 2). Below pi the target lies strictly inside the
-    convex hull of the hunters: that is our definition of an encirclement.
+    A wall at distance d < reach blocks the directions within arccos(d / reach) of its normal
+    (where the target would hit the wall before getting ``reach`` away); they are sampled at
+    ``samples`` points across that arc. Walls farther than ``reach`` contribute NaN.
+    """
+    x, y = target[:, 0], target[:, 1]
+    dist = np.stack([x, arena_size - x, y, arena_size - y], -1)               # (B, 4)
+    normal = np.array([np.pi, 0.0, -np.pi / 2, np.pi / 2])
+    half = np.arccos(np.clip(dist / reach, 0.0, 1.0))
+    arc = normal[:, None] + half[..., None] * np.linspace(-1.0, 1.0, samples)
+    arc = np.where((dist < reach)[..., None], arc, np.nan)
+    return arc.reshape(target.shape[0], -1)
+
+
+def max_angular_gap(hunters: np.ndarray, target: np.ndarray, arena_size: float | None = None,
+                    reach: float | None = None) -> np.ndarray:
+    """Largest gap (rad) in the target's blocked escape directions, as seen from the target.
+
+    Blockers are the hunters' bearings and, when ``arena_size`` and ``reach`` are given, the
+    arcs that arena walls within ``reach`` (R_2) cut off (:func:`wall_bearings`). ``hunters``
+    (B, M, 2), ``target`` (B, 2). Below pi the target cannot move away from its hunters without
+    heading between them or into a wall: that is our encirclement. Without walls it means the
+    target lies strictly inside the hunters' convex hull. (Counting walls keeps a target pressed
+    against the boundary capturable: no hunter can get behind it.)
     """
     rel = hunters - target[:, None, :]
-    bearing = np.sort(np.arctan2(rel[..., 1], rel[..., 0]), axis=-1)
+    bearing = np.arctan2(rel[..., 1], rel[..., 0])
+    if arena_size is not None and reach is not None:
+        walls = wall_bearings(target, arena_size, reach)
+        walls = np.where(np.isnan(walls), bearing[:, :1], walls)   # duplicates change no gap
+        bearing = np.concatenate([bearing, (walls + np.pi) % (2 * np.pi) - np.pi], -1)
+    bearing = np.sort(bearing, axis=-1)
     gaps = np.diff(bearing, axis=-1)
     wrap = bearing[:, :1] + 2 * np.pi - bearing[:, -1:]
     return np.concatenate([gaps, wrap], axis=-1).max(axis=-1)
 
 
 def is_captured(distances: np.ndarray, gap: np.ndarray, cfg: EnvConfig) -> np.ndarray:
-    """Success (section II-D): every hunter within R_2 and the target encircled."""
+    """Success (section II-D): every hunter within R_2 and the target encircled (``gap`` from
+    :func:`max_angular_gap` with the walls)."""
     w = cfg.world
     return np.all(distances < w.attack_radius, axis=-1) & (gap < np.radians(w.encirclement_max_gap_deg))
 
