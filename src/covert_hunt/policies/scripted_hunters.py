@@ -46,13 +46,16 @@ class _Pursuer(Policy):
         self._prev = np.where(sensed[:, None], target, np.nan)
         return cap_norm(self._vel, self.cfg.world.target_max_speed)
 
-    def _inside_bearing(self, target, radius, angle, margin=15.0):
+    wall_margin = 20.0  # metres the controllers keep their aim points off the walls
+
+    def _inside_bearing(self, target, radius, angle):
         """The bearing nearest ``angle`` whose point at ``radius`` from ``target`` lies inside
         the arena: a slot behind a wall is moved round the circle, never pulled closer."""
         size = self.cfg.world.arena_size
         cand = angle[:, None] + np.linspace(-np.pi, np.pi, 73)[None, :-1]
         pts = target[:, None] + radius[:, None, None] * np.stack([np.cos(cand), np.sin(cand)], -1)
-        inside = np.all((pts >= margin) & (pts <= size - margin), axis=-1)
+        m = self.wall_margin
+        inside = np.all((pts >= m) & (pts <= size - m), axis=-1)
         off = np.abs(np.linspace(-np.pi, np.pi, 73)[:-1])
         score = np.where(inside, off[None], np.inf)
         best = np.argmin(score, axis=1)
@@ -94,7 +97,7 @@ class CovertEncirclement(_Pursuer):
 
     name = "covert"
 
-    def __init__(self, cfg, jammer_standoff: float = 20.0, margin: float = 0.8, **kw):
+    def __init__(self, cfg, jammer_standoff: float = 15.0, margin: float = 0.6, **kw):
         super().__init__(cfg, **kw)
         self.jammer_standoff, self.margin = jammer_standoff, margin
         a, c = cfg.acoustics, cfg.covert
@@ -127,6 +130,7 @@ class CovertEncirclement(_Pursuer):
         # Jammer: lead the target by the time it takes to close, stop at the standoff.
         lead = np.clip(dist[:, 0] / V1, 0.0, 300.0)[:, None]
         aim = target + tvel * lead + self.jammer_standoff * radial[:, 0]
+        aim = np.clip(aim, self.wall_margin, w.arena_size - self.wall_margin)
         out[:, 0] = cap_norm(self.gain * 3 * (aim - view.hunters[:, 0]), V1) + tvel
 
         # Transmitters: polar slot-keeping around the target.
