@@ -98,6 +98,70 @@ def cmd_train_evader(args) -> int:
     return 0
 
 
+def _algo_overrides(items) -> dict:
+    import yaml
+
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ConfigError(f"--opt '{item}' must look like key=value, e.g. --opt train_steps=5000")
+        key, raw = item.split("=", 1)
+        out[key.strip()] = yaml.safe_load(raw)
+    return out
+
+
+def cmd_train(args) -> int:
+    """Train an offline learner on a dataset (resumable: rerun the same command to continue)."""
+    from covert_hunt.data.schema import read_dataset
+    from covert_hunt.learn import amadp
+
+    if args.algorithm != "amadp":
+        raise ConfigError(f"algorithm '{args.algorithm}' is not implemented yet; available: amadp")
+    import torch
+
+    torch.set_num_threads(args.threads)
+    ds = read_dataset(args.dataset)
+    cfg = amadp.make_config(args.preset, **_algo_overrides(args.opt))
+    ckpt = amadp.train(ds, cfg, args.out, target=args.target, progress=not args.quiet)
+    print(f"wrote {ckpt}; evaluate with `covert-hunt evaluate {args.out}`")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    """Evaluate a trained planner: metrics, per-step D trace (Fig. 3b data), trajectory figure."""
+    import json
+
+    import numpy as np
+
+    from covert_hunt.evaluation.rollout import rollout, summarise
+    from covert_hunt.learn import amadp
+    from covert_hunt.policies import make_target_policy
+    from covert_hunt.viz import plots
+
+    overrides = {k: v for k, v in (("sampler", args.sampler), ("steps", args.steps),
+                                   ("replan_every", args.replan_every)) if v is not None}
+    policy = amadp.load_policy(args.run, **overrides)
+    cfg = policy.cfg
+    start = time.perf_counter()
+    ro = rollout(cfg, policy, make_target_policy(args.target, cfg), args.episodes, args.seed)
+    metrics = summarise(ro)
+    metrics.update(wall_time_s=time.perf_counter() - start, network_calls=policy.network_calls,
+                   sampler=policy.scheduler.__class__.__name__, sampling_steps=policy.steps)
+    _print_table(metrics, f"evaluate {args.run} vs {args.target}, {args.episodes} episodes")
+    out = Path(args.out or Path(args.run) / "eval")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    np.savez_compressed(out / "kl_trace.npz", kl=ro.kl, active=ro.active, bound=ro.kl_bound)
+    shown = int(ro.captured.argmax()) if ro.captured.any() else 0
+    T = int(ro.lengths[shown])
+    w = cfg.world
+    plots.trajectory_figure(ro.positions[:T + 1, shown], ro.obstacles[shown], ro.kl[:T, shown], ro.kl_bound,
+                            w.arena_size, w.attack_radius, bool(ro.captured[shown]), out / "trajectory.png")
+    plots.kl_figure(ro.kl, ro.active, ro.kl_bound, w.decision_period, out / "kl_per_step.png")
+    print(f"wrote {out}/metrics.json, kl_trace.npz, trajectory.png, kl_per_step.png")
+    return 0
+
+
 def cmd_evaluate_evader(args) -> int:
     """Escape rate of target policies against each hunter behaviour (one batch per pair)."""
     from covert_hunt.evaluation.rollout import rollout, summarise
@@ -211,6 +275,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
     p.set_defaults(func=cmd_train_evader)
+
+    p = sub.add_parser("train", help="train an offline learner (amadp) on a dataset",
+                       description=cmd_train.__doc__)
+    p.add_argument("algorithm", choices=["amadp", "madiff", "macql", "omar", "bc"],
+                   help="learner (only amadp exists so far)")
+    p.add_argument("--dataset", required=True, help="dataset FILE.h5 from `covert-hunt collect`")
+    p.add_argument("--preset", default="paper", help="hyper-parameter preset: paper (Table I) or quick")
+    p.add_argument("--opt", action="append", metavar="KEY=VALUE",
+                   help="override one hyper-parameter, e.g. --opt train_steps=5000 (repeatable)")
+    p.add_argument("--out", required=True, help="run folder (checkpoints, metrics.csv, tensorboard)")
+    p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
+                   help="target policy of the periodic evaluations")
+    p.add_argument("--threads", type=int, default=2, help="torch threads")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="evaluate a trained planner run", description=cmd_evaluate.__doc__)
+    p.add_argument("run", help="run folder (or its checkpoint.pt)")
+    p.add_argument("--episodes", type=int, default=50, help="episodes, simulated and planned as one batch")
+    p.add_argument("--seed", type=int, default=0, help="seed of the episodes")
+    p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES), help="target policy")
+    p.add_argument("--sampler", choices=["ddpm", "ddim"], help="override the run's sampler")
+    p.add_argument("--steps", type=int, help="DDIM steps")
+    p.add_argument("--replan-every", type=int, help="decisions between replans")
+    p.add_argument("--out", help="output folder (default RUN/eval)")
+    p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("evaluate-evader", help="escape rates of target policies vs hunter behaviours",
                        description=cmd_evaluate_evader.__doc__)

@@ -1,0 +1,109 @@
+"""A diffusion planner is a policy: observations in, actions out, its plan kept for inspection.
+
+Planning (Decision Diffuser / MADiff style): sample a joint trajectory of H plan states with the
+scheduler's reverse process, the first step inpainted with the current (joint-view) state and
+classifier-free guidance toward a target return; then each hunter acts with its own inverse
+dynamics f_phi^i(s_now^i, s_next^i) toward the next planned state. Plans are made for every
+running episode (and, decentralised, for every hunter's own view) in one batched network call
+per denoising step, and remade every ``replan_every`` decisions.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from diffusers import DDIMScheduler, DDPMScheduler
+
+from covert_hunt.learn.features import joint_view, plan_features
+from covert_hunt.policies.base import Policy
+
+
+def make_scheduler(kind: str, config: dict):
+    """DDPM or DDIM built from the same recorded training-scheduler arguments."""
+    if kind == "ddpm":
+        return DDPMScheduler.from_config(config)
+    if kind == "ddim":
+        return DDIMScheduler.from_config(config)
+    raise ValueError(f"sampler must be 'ddpm' or 'ddim', got '{kind}'")
+
+
+@torch.no_grad()
+def sample_plans(net, scheduler, first, returns, episode_time, steps: int, guidance: float,
+                 temperature: float, generator: torch.Generator) -> torch.Tensor:
+    """Reverse diffusion of joint plans (B, M, H, F) with the first step fixed to ``first``."""
+    B, M, F = first.shape
+    H = net.horizon
+    scheduler.set_timesteps(steps)
+    x = temperature * torch.randn((B, M, H, F), generator=generator)
+    keep = torch.cat([torch.ones(B), torch.zeros(B)])
+    for k in scheduler.timesteps:
+        x[:, :, 0] = first
+        kk = torch.full((2 * B,), int(k), dtype=torch.long)
+        eps = net(x.repeat(2, 1, 1, 1), kk, returns.repeat(2, 1), episode_time.repeat(2), keep)
+        eps_c, eps_u = eps[:B], eps[B:]
+        x = scheduler.step(eps_u + guidance * (eps_c - eps_u), k, x, generator=generator).prev_sample
+    x[:, :, 0] = first
+    return x
+
+
+class DiffusionPlanner(Policy):
+    """Acts through a trained planner (AMADP or MADiff), batched over episodes and hunters."""
+
+    def __init__(self, cfg, net, inverse_dynamics, scheduler_config: dict, target_return: float,
+                 sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
+                 replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner"):
+        super().__init__(cfg)
+        self.net, self.inv = net.eval(), inverse_dynamics.eval()
+        self.scheduler = make_scheduler(sampler, scheduler_config)
+        self.steps = steps if sampler == "ddim" else scheduler_config["num_train_timesteps"]
+        self.guidance, self.temperature = guidance, temperature
+        self.target_return, self.replan_every = target_return, replan_every
+        self.decentralised, self.name = decentralised, name
+        self.generator = torch.Generator().manual_seed(seed)
+        self.M = cfg.world.num_hunters
+        self.plan = None          # (B, M, H, F): each hunter's own planned trajectory
+        self.age = None           # decisions since each episode's plan was made
+        self.network_calls = 0
+
+    def reset(self, batch_size, mask=None):
+        if self.age is None or mask is None or len(self.age) != batch_size:
+            self.age = np.full(batch_size, 10**9)
+            self.plan = None
+        else:
+            self.age[np.asarray(mask, dtype=bool)] = 10**9
+
+    def _replan(self, obs, which):
+        M, lay = self.M, self.hunter_layout
+        sub = obs[which]                                                        # (b, M, D)
+        tnow = torch.as_tensor(lay.take(sub[:, 0], "time")[:, 0], dtype=torch.float32)
+        if self.decentralised:
+            views = np.stack([joint_view(sub[:, i], lay, i, M) for i in range(M)], 1)   # (b, M, M, F)
+            first = torch.as_tensor(views.reshape(-1, M, views.shape[-1]))
+            tnow = tnow.repeat_interleave(M)
+        else:
+            first = torch.as_tensor(plan_features(sub, lay), dtype=torch.float32)
+        returns = torch.full((first.shape[0], 1), float(self.target_return))
+        plans = sample_plans(self.net, self.scheduler, first, returns, tnow, self.steps, self.guidance,
+                             self.temperature, self.generator).numpy()
+        self.network_calls += self.steps
+        if self.decentralised:  # keep hunter i's slice of the plan it made from its own view
+            plans = plans.reshape(len(sub), M, M, *plans.shape[2:])[:, np.arange(M), np.arange(M)]
+        if self.plan is None or self.plan.shape[0] != obs.shape[0]:
+            self.plan = np.zeros((obs.shape[0],) + plans.shape[1:], dtype=np.float32)
+        self.plan[which] = plans
+        self.age[which] = 0
+
+    def act(self, obs):
+        obs = np.asarray(obs, dtype=np.float32)
+        if self.age is None or len(self.age) != obs.shape[0]:
+            self.reset(obs.shape[0])
+        due = self.age >= self.replan_every
+        if due.any():
+            self._replan(obs, due)
+        H = self.plan.shape[2]
+        nxt = self.plan[np.arange(len(obs)), :, np.minimum(self.age + 1, H - 1)]       # (B, M, F)
+        now = plan_features(obs, self.hunter_layout)
+        with torch.no_grad():
+            act = self.inv(torch.as_tensor(now), torch.as_tensor(nxt)).numpy()
+        self.age += 1
+        return act.astype(np.float64)
