@@ -163,11 +163,7 @@ def test_split_episodes_sums_exactly(tier, n):
 
 @pytest.mark.parametrize("tier, n", [
     ("expert", 7), ("medium", 7), ("random", 3), ("mixed", 7), ("mixed", 100),
-    pytest.param("mixed", 5, marks=pytest.mark.xfail(strict=True, reason=(
-        "collect.split_episodes sorts remainders by (-x) % 1, which is 0 for an integral share, "
-        "so 'covert' (2.0 of 5) takes a remainder episode before the 0.75 shares"))),
-    pytest.param("mixed", 10, marks=pytest.mark.xfail(strict=True, reason=(
-        "split_episodes remainder key: 'covert' gets 5 of 10 episodes instead of 4"))),
+    ("mixed", 5), ("mixed", 10),
 ])
 def test_split_episodes_rounds_each_share_by_at_most_one(tier, n):
     """Largest-remainder rounding: each count is the floor or the ceiling of share * n."""
@@ -502,9 +498,6 @@ def test_dataset_card(capturing, tmp_path):
     assert text.startswith(f"# Dataset card: {path}") and "per behaviour policy" in text
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError, reason=(
-    "card.dataset_card json.loads(ds.attrs['policies']), but collect() returns it as a list (only "
-    "the HDF5 file stores it as JSON), so a card of an in-memory Dataset raises TypeError"))
 def test_dataset_card_of_an_in_memory_dataset(short):
     _, a, ep, attrs = short
     card = dataset_card(Dataset(a, ep, attrs))

@@ -217,9 +217,6 @@ def test_unreadable_weights(cfg, tmp_path):
 
 
 @pytest.mark.parametrize("damage", ["truncated", "empty"])
-@pytest.mark.xfail(strict=True, reason=(
-    "ddpg_evader.DDPGEvader.__init__ catches only KeyError/ValueError/OSError; a truncated or "
-    "empty .npz raises zipfile.BadZipFile / EOFError, which escape as a traceback"))
 def test_damaged_weights_are_a_config_error(cfg, tmp_path, damage):
     path = export_actor(_actor(_target_dim(cfg)), tmp_path / "w.npz", {"timesteps": 1})
     data = path.read_bytes()

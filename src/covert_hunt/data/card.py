@@ -29,7 +29,8 @@ def dataset_card(ds: Dataset, grid: int = 10) -> dict:
     coverage = len(np.unique(cells[:, 0] * grid + cells[:, 1])) / grid**2
     returns = ep["returns"]
     per_policy = {}
-    for idx, name in enumerate(json.loads(ds.attrs["policies"])):
+    names = ds.attrs["policies"]
+    for idx, name in enumerate(json.loads(names) if isinstance(names, str) else names):
         sel = ep["policy"] == idx
         per_policy[name] = {"episodes": int(sel.sum()), "success_rate": float(ep["success"][sel].mean())}
     return {

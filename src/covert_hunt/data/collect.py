@@ -31,7 +31,8 @@ def split_episodes(tier: str, episodes: int) -> list[tuple[str, int]]:
         raise ConfigError(f"unknown tier '{tier}'; choose one of {', '.join(TIERS)}")
     mix = TIERS[tier]
     counts = [int(np.floor(share * episodes)) for _, share in mix]
-    for i in np.argsort([-(share * episodes) % 1 for _, share in mix])[: episodes - sum(counts)]:
+    remainders = [-((share * episodes) % 1) for _, share in mix]
+    for i in np.argsort(remainders, kind="stable")[: episodes - sum(counts)]:
         counts[i] += 1
     return [(name, n) for (name, _), n in zip(mix, counts, strict=True) if n > 0]
 

@@ -6,9 +6,14 @@ physics is the batched world with B = 1.
 
 Observation: the target's vector (``covert_hunt.world.scenario.target_layout``).
 Action: Box[-1, 1]^2, heading theta = pi a_0 and speed v = V_2 (a_1 + 1)/2.
-Reward (:func:`evader_reward`): mean hunter distance (km) per step, ``-capture_penalty`` on
-capture, ``+escape_bonus`` on reaching the horizon, ``-collision_penalty`` per contact with a
-wall or an obstacle. Terminated on capture; truncated after ``world.max_steps`` decisions.
+Reward (:func:`evader_reward`): ``ALIVE_BONUS`` per decision survived plus half the mean
+hunter distance in km, ``-CAPTURE_PENALTY`` on capture, ``+ESCAPE_BONUS`` on reaching the
+horizon, ``-COLLISION_PENALTY`` per contact with a wall or an obstacle. Terminated on capture;
+truncated after ``world.max_steps`` decisions.
+
+With ``base_policy`` (e.g. the scripted evader) the action is a *residual*: the learner's
+output bends the base policy's velocity (:func:`covert_hunt.policies.ddpg_evader.apply_residual`),
+so learning starts from the base behaviour and can only add to it.
 """
 
 from __future__ import annotations
@@ -18,18 +23,20 @@ import numpy as np
 
 from covert_hunt.config import EnvConfig
 from covert_hunt.env.covert_hunt_v0 import observation_box, speed_bound
-from covert_hunt.policies import make_hunter_policy
+from covert_hunt.policies import make_hunter_policy, make_target_policy
+from covert_hunt.policies.ddpg_evader import apply_residual
 from covert_hunt.world import HuntWorld
 
-CAPTURE_PENALTY = 50.0
+ALIVE_BONUS = 0.1
+CAPTURE_PENALTY = 20.0
 ESCAPE_BONUS = 10.0
-COLLISION_PENALTY = 1.0
+COLLISION_PENALTY = 0.5
 
 
 def evader_reward(info, terminated, truncated, cfg: EnvConfig):
     """The target's reward per episode (B,), see the module docstring."""
     spread = info.distances.mean(axis=-1) / 1000.0
-    reward = spread - CAPTURE_PENALTY * terminated + ESCAPE_BONUS * truncated
+    reward = ALIVE_BONUS + 0.5 * spread - CAPTURE_PENALTY * terminated + ESCAPE_BONUS * truncated
     reward = reward - COLLISION_PENALTY * info.collisions[:, -1]
     return np.where(info.active, reward, 0.0)
 
@@ -38,7 +45,7 @@ class CovertHuntTargetEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, config: EnvConfig | None = None, hunter_policies=("covert", "greedy"),
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, base_policy=None, residual_scale: float = 1.0):
         self.cfg = config or EnvConfig()
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode '{render_mode}' is not supported; use None or 'rgb_array'")
@@ -47,6 +54,8 @@ class CovertHuntTargetEnv(gymnasium.Env):
         self.hunter_policies = [make_hunter_policy(p, self.cfg) if isinstance(p, str) else p
                                 for p in hunter_policies]
         self.hunters = self.hunter_policies[0]
+        self.base = make_target_policy(base_policy, self.cfg) if isinstance(base_policy, str) else base_policy
+        self.residual_scale = residual_scale
         self.observation_space = observation_box(self.world.target_layout,
                                                  speed_bound(self.cfg, self.cfg.world.target_max_speed))
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
@@ -56,11 +65,17 @@ class CovertHuntTargetEnv(gymnasium.Env):
         self.world.reset(seed=int(self.np_random.integers(2**62)))
         self.hunters = self.hunter_policies[int(self.np_random.integers(len(self.hunter_policies)))]
         self.hunters.reset(1)
+        if self.base is not None:
+            self.base.reset(1)
         return self.world.target_observation()[0], {"hunters": self.hunters.name}
 
     def step(self, action):
         hunter_actions = self.hunters.act(self.world.hunter_observations())
         target_action = np.asarray(action, dtype=float)[None]
+        if self.base is not None:
+            obs = self.world.target_observation()
+            target_action = apply_residual(self.base.act(obs), target_action, self.residual_scale,
+                                           self.cfg.world.target_max_speed)
         _, terminated, truncated, info = self.world.step(hunter_actions, target_action)
         reward = float(evader_reward(info, terminated, truncated, self.cfg)[0])
         out = {"kl": float(info.kl[0]), "detected": bool(info.detected[0]),

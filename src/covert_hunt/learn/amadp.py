@@ -207,7 +207,7 @@ def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", 
         ema.update_parameters(net)
         step += 1
         bar.update(1)
-        if step % 50 == 0 or step == end:
+        if step % 50 == 0 or step == cfg.train_steps:
             logger.log(step, {"train/loss": loss.item(), **scalars})
         if cfg.eval_every and step % cfg.eval_every == 0:
             policy = make_policy(env_cfg, ema.module, inv, cfg, target_return)

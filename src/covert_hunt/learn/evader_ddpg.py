@@ -45,6 +45,10 @@ class EvaderTrainConfig:
     """std of the Gaussian exploration noise on normalised actions"""
     checkpoint_every: int = 10_000
     """steps between checkpoints"""
+    residual: str | None = "scripted"
+    """learn a residual on this target policy (None: learn the action from scratch)"""
+    residual_scale: float = 1.0
+    """the residual's velocity is up to this fraction of V_2"""
 
 
 def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progress: bool = True) -> Path:
@@ -65,7 +69,8 @@ def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progr
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     (out / "train_config.json").write_text(json.dumps(asdict(tcfg), indent=2))
     (out / "env_config.json").write_text(cfg.to_json())
-    env = Monitor(CovertHuntTargetEnv(cfg, hunter_policies=tuple(tcfg.hunters)), str(out / "monitor"))
+    env = Monitor(CovertHuntTargetEnv(cfg, hunter_policies=tuple(tcfg.hunters), base_policy=tcfg.residual,
+                                      residual_scale=tcfg.residual_scale), str(out / "monitor"))
     env.reset(seed=tcfg.seed)
     noise = NormalActionNoise(np.zeros(2), tcfg.action_noise * np.ones(2))
     last = _latest_checkpoint(ckpt_dir)
@@ -96,7 +101,8 @@ def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progr
     if remaining > 0:
         model.learn(remaining, callback=Checkpoint(), progress_bar=progress, reset_num_timesteps=False)
     meta = {"train_config": asdict(tcfg), "env_config": json.loads(cfg.to_json()),
-            "timesteps": int(model.num_timesteps), "wall_time_s": time.perf_counter() - start,
+            "timesteps": int(model.num_timesteps), "residual": tcfg.residual,
+            "residual_scale": tcfg.residual_scale, "wall_time_s": time.perf_counter() - start,
             "provenance": provenance()}
     return export_actor(model.actor.mu, out / "ddpg_evader.npz", meta)
 

@@ -9,13 +9,17 @@ config, seed, steps and measured quality that made them).
 from __future__ import annotations
 
 import json
+import os
+import zipfile
+import zlib
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from covert_hunt.config import ConfigError
-from covert_hunt.policies.base import Policy
+from covert_hunt.policies.base import Policy, velocity_to_action
+from covert_hunt.world.scenario import actions_to_commands
 
 ASSET = "ddpg_evader.npz"
 
@@ -24,8 +28,21 @@ def shipped_weights() -> Path:
     return Path(str(resources.files("covert_hunt") / "assets" / ASSET))
 
 
+def apply_residual(base_action, residual, scale: float, vmax: float) -> np.ndarray:
+    """Bend a base policy's action by a learned residual, in velocity space.
+
+    The base action's velocity v_b (heading, speed) plus ``scale`` * V_max * residual, capped at
+    V_max, back to a normalised action. Adding in velocity space avoids the heading wrap at +-1.
+    """
+    cmd = actions_to_commands(np.asarray(base_action, dtype=float), vmax)
+    vel = cmd[..., 1:2] * np.stack([np.cos(cmd[..., 0]), np.sin(cmd[..., 0])], -1)
+    vel = vel + scale * vmax * np.clip(residual, -1.0, 1.0)
+    return velocity_to_action(vel, vmax)
+
+
 class DDPGEvader(Policy):
-    """tanh(MLP(obs)) with ReLU hidden layers: the deterministic DDPG actor."""
+    """tanh(MLP(obs)) with ReLU hidden layers: the deterministic DDPG actor (as a residual on
+    the scripted evader when it was trained as one; ``meta['residual']`` says)."""
 
     name = "ddpg"
 
@@ -39,20 +56,33 @@ class DDPGEvader(Policy):
             data = np.load(path)
             self.layers = [(data[f"w{i}"], data[f"b{i}"]) for i in range(int(data["num_layers"]))]
             meta = json.loads(str(data["meta"]))
-        except (KeyError, ValueError, OSError) as exc:
+        except (KeyError, ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
             raise ConfigError(f"DDPG evader weights '{path}' are unreadable ({exc}); retrain them") from None
         if self.layers[0][0].shape[0] != self.target_layout.dim:
             raise ConfigError(f"DDPG evader '{path}' expects {self.layers[0][0].shape[0]} observation "
                               f"features, this world gives {self.target_layout.dim} (M, obstacles "
                               "differ); retrain with `covert-hunt train-evader` for this config")
         self.meta = meta
+        base = meta.get("residual")
+        self.base = None
+        if base:
+            from covert_hunt.policies.registry import make_target_policy
+            self.base = make_target_policy(base, cfg)
+        self.residual_scale = float(meta.get("residual_scale", 1.0))
+
+    def reset(self, batch_size, mask=None):
+        if self.base is not None:
+            self.base.reset(batch_size, mask)
 
     def act(self, obs):
         x = np.asarray(obs, dtype=np.float32)
         for i, (w, b) in enumerate(self.layers):
             x = x @ w + b
             x = np.maximum(x, 0.0) if i < len(self.layers) - 1 else np.tanh(x)
-        return x.astype(np.float64)
+        x = x.astype(np.float64)
+        if self.base is not None:
+            x = apply_residual(self.base.act(obs), x, self.residual_scale, self.cfg.world.target_max_speed)
+        return x
 
 
 def export_actor(mu, path: str | Path, meta: dict) -> Path:
@@ -66,5 +96,7 @@ def export_actor(mu, path: str | Path, meta: dict) -> Path:
         arrays[f"b{i}"] = layer.bias.detach().cpu().numpy().astype(np.float32)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(path, num_layers=len(linear), meta=json.dumps(meta), **arrays)
+    tmp = path.with_name(path.stem + ".partial.npz")  # a killed export leaves no half file
+    np.savez_compressed(tmp, num_layers=len(linear), meta=json.dumps(meta), **arrays)
+    os.replace(tmp, path)
     return path

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from covert_hunt.config import EnvConfig, validate
+from covert_hunt.config import ConfigError, EnvConfig, validate
 from covert_hunt.physics import covert
 from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, VehicleDynamics, X, Y, ground_velocity
 from covert_hunt.world import arena, scenario
@@ -153,6 +153,9 @@ class HuntWorld:
         water = current_velocity(self.current_state)[:, None, :]
         self.dynamics.advance(self.vehicles, commands, self.vmax, self.amax, water,
                               w.decision_period, np.broadcast_to(active[:, None], (self.B, self.N)))
+        if not np.all(np.isfinite(self.vehicles)):
+            raise ConfigError(f"the vehicle dynamics diverged with dynamics.dt = {self.cfg.dynamics.dt} s "
+                              "for these speed/acceleration limits; lower dynamics.dt (e.g. 0.1)")
 
         collisions = self._resolve_contacts() & active[:, None]
 
