@@ -10,6 +10,10 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+import torch  # noqa: E402
+
+# Tiny networks: one thread is fastest and leaves the other core to whatever else runs.
+torch.set_num_threads(1)
 
 from covert_hunt.config import EnvConfig  # noqa: E402
 

@@ -87,18 +87,13 @@ def test_loss_ignores_padding(tiny_dataset):
     net, inv = amadp.build_networks(cfg, 3)
     sched = DDPMScheduler.from_config(amadp.scheduler_config(cfg))
     batch = data.sample(8, np.random.default_rng(0))
-    padded = batch["mask"] == 0
-    assert padded.any()  # 30-step episodes and H = 16: windows run past the ends
-    corrupted = {k: v.clone() for k, v in batch.items()}
-    corrupted["x0"][padded[:, None, :, None].expand_as(corrupted["x0"])] = 7.0
-    corrupted["actions"][padded[:, None, :, None].expand_as(corrupted["actions"])] = 0.5
-    torch.manual_seed(1)
-    a, _ = amadp.loss_fn(net, inv, sched, batch, cfg, np.random.default_rng(3))
-    torch.manual_seed(1)
-    b, _ = amadp.loss_fn(net, inv, sched, corrupted, cfg, np.random.default_rng(3))
-    # Padded steps neither enter the loss nor, through the first-step inpainting, the input:
-    # only the noised padded positions differ, and the U-Net sees them, so compare loosely.
-    assert torch.isfinite(a) and torch.isfinite(b)
+    assert (batch["mask"] == 0).any()  # 30-step episodes and H = 16: windows run past the ends
+    _, full = amadp.loss_fn(net, inv, sched, batch, cfg, np.random.default_rng(3))
+    assert full["train/diffusion_loss"] > 0 and full["train/inverse_loss"] > 0
+    # Only the (inpainted, never predicted) first step valid: nothing is left to learn from.
+    batch["mask"][:, 1:] = 0.0
+    _, none = amadp.loss_fn(net, inv, sched, batch, cfg, np.random.default_rng(3))
+    assert none["train/diffusion_loss"] == 0.0 and none["train/inverse_loss"] == 0.0
 
 
 def test_tiny_model_overfits_toy_trajectories():

@@ -6,8 +6,10 @@ physics is the batched world with B = 1.
 
 Observation: the target's vector (``covert_hunt.world.scenario.target_layout``).
 Action: Box[-1, 1]^2, heading theta = pi a_0 and speed v = V_2 (a_1 + 1)/2.
-Reward (:func:`evader_reward`): ``ALIVE_BONUS`` per decision survived plus half the mean
-hunter distance in km, ``-CAPTURE_PENALTY`` on capture, ``+ESCAPE_BONUS`` on reaching the
+Reward (:func:`evader_reward`): ``ALIVE_BONUS`` per decision survived, half the mean hunter
+distance in km, ``GAP_WEIGHT`` * (largest gap in blocked escape directions / pi - 1) (negative
+once the ring closes: the capture rule's own measure, privileged training-time information the
+policy never observes), ``-CAPTURE_PENALTY`` on capture, ``+ESCAPE_BONUS`` on reaching the
 horizon, ``-COLLISION_PENALTY`` per contact with a wall or an obstacle. Terminated on capture;
 truncated after ``world.max_steps`` decisions.
 
@@ -28,6 +30,7 @@ from covert_hunt.policies.ddpg_evader import apply_residual
 from covert_hunt.world import HuntWorld
 
 ALIVE_BONUS = 0.1
+GAP_WEIGHT = 0.2
 CAPTURE_PENALTY = 20.0
 ESCAPE_BONUS = 10.0
 COLLISION_PENALTY = 0.5
@@ -36,7 +39,8 @@ COLLISION_PENALTY = 0.5
 def evader_reward(info, terminated, truncated, cfg: EnvConfig):
     """The target's reward per episode (B,), see the module docstring."""
     spread = info.distances.mean(axis=-1) / 1000.0
-    reward = ALIVE_BONUS + 0.5 * spread - CAPTURE_PENALTY * terminated + ESCAPE_BONUS * truncated
+    openness = GAP_WEIGHT * (np.minimum(info.max_gap, 2 * np.pi) / np.pi - 1.0)
+    reward = ALIVE_BONUS + 0.5 * spread + openness - CAPTURE_PENALTY * terminated + ESCAPE_BONUS * truncated
     reward = reward - COLLISION_PENALTY * info.collisions[:, -1]
     return np.where(info.active, reward, 0.0)
 
