@@ -27,6 +27,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_data.py
+	$(BIN)/python benchmarks/bench_amadp.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix src tests benchmarks

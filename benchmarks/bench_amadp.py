@@ -1,0 +1,102 @@
+"""AMADP cost on this machine: training step, planning call, and the speed/quality trade-off.
+
+    python benchmarks/bench_amadp.py                      # timings with an untrained network
+    python benchmarks/bench_amadp.py --run runs/amadp     # plus success rate per sampler setting
+
+Timings are medians of repeats; run nothing else meanwhile.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+import torch
+from diffusers import DDPMScheduler
+
+from covert_hunt.config import EnvConfig
+from covert_hunt.learn import amadp
+from covert_hunt.learn.features import FEATURES
+from covert_hunt.learn.planner import make_scheduler, sample_plans
+
+
+def _median_time(fn, repeats=5):
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--run", help="trained AMADP run folder: also measure success per setting")
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--out", help="write the rows as JSON")
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    cfg = amadp.make_config("paper")
+    M = 3
+    net, inv = amadp.build_networks(cfg, M)
+    print(f"AMADP paper preset: {sum(p.numel() for p in net.parameters()):,} denoiser parameters, "
+          f"{args.threads} torch threads")
+    opt = torch.optim.Adam(net.parameters(), cfg.learning_rate)
+    sched = DDPMScheduler.from_config(amadp.scheduler_config(cfg))
+    x0 = torch.randn(cfg.batch_size, M, cfg.horizon, FEATURES)
+
+    def train_step():
+        k = torch.randint(0, cfg.diffusion_steps, (cfg.batch_size,))
+        noise = torch.randn_like(x0)
+        loss = ((net(sched.add_noise(x0, noise, k), k, torch.zeros(cfg.batch_size, 1),
+                     torch.zeros(cfg.batch_size)) - noise) ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    step = _median_time(lambda: [train_step() for _ in range(5)]) / 5
+    print(f"train step (batch 32): {step * 1e3:.0f} ms -> {cfg.train_steps} steps in "
+          f"{step * cfg.train_steps / 60:.1f} min")
+    net.eval()
+    plans = args.episodes * M  # decentralised: one joint plan per hunter per episode
+    first = torch.zeros(plans, M, FEATURES)
+    rows = []
+    for sampler, steps in (("ddim", 5), ("ddim", 10), ("ddim", 20), ("ddpm", 200)):
+        s = make_scheduler(sampler, amadp.scheduler_config(cfg))
+
+        def plan(sampler=sampler, steps=steps, s=s):
+            sample_plans(net, s, first, torch.ones(plans, 1), torch.zeros(plans), steps, cfg.guidance,
+                         0.5, torch.Generator().manual_seed(0))
+
+        per_call = _median_time(plan, repeats=3 if steps <= 20 else 1)
+        calls = 500 / cfg.replan_every  # worst case: every episode runs the full horizon
+        row = {"sampler": sampler, "steps": steps, "plan_call_s": per_call,
+               "eval_upper_bound_s": per_call * calls}
+        print(f"{sampler}-{steps:<4d} one planning call for {args.episodes} episodes x {M} hunters: "
+              f"{per_call:.2f} s; {args.episodes} full-length episodes <= {per_call * calls / 60:.1f} min")
+        rows.append(row)
+    if args.run:
+        from covert_hunt.evaluation.rollout import rollout, summarise
+        from covert_hunt.policies import make_target_policy
+
+        env = EnvConfig()
+        for row in rows:
+            policy = amadp.load_policy(args.run, sampler=row["sampler"], steps=row["steps"])
+            t = time.perf_counter()
+            m = summarise(rollout(policy.cfg, policy, make_target_policy("ddpg", env), args.episodes, seed=0))
+            row.update(success_rate=m["success_rate"], violation_rate=m["violation_rate"],
+                       eval_wall_s=time.perf_counter() - t)
+            print(f"{row['sampler']}-{row['steps']}: success {m['success_rate']:.1%}, "
+                  f"violations {m['violation_rate']:.1%}, {row['eval_wall_s']:.0f} s")
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(rows, f, indent=2)
+    np.set_printoptions()
+
+
+if __name__ == "__main__":
+    main()
