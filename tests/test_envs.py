@@ -28,7 +28,9 @@ def _cfg(M=3, K=4, current=False, extra=()):
     (3, 6, True, True),
 ])
 def test_parallel_api(M, K, current, target_as_agent):
-    env = covert_hunt_v0.parallel_env(_cfg(M, K, current), target_as_agent=target_as_agent)
+    # The shipped DDPG evader reads the default layout (M = 3, 4 obstacles); others use the scripted one.
+    target = "ddpg" if (M, K) == (3, 4) else "scripted"
+    env = covert_hunt_v0.parallel_env(_cfg(M, K, current), target_as_agent=target_as_agent, target_policy=target)
     parallel_api_test(env, num_cycles=100)
     expected = [f"hunter_{i}" for i in range(M)] + (["target"] if target_as_agent else [])
     assert env.possible_agents == expected

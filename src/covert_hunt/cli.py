@@ -257,8 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description=cmd_simulate.__doc__)
     p.add_argument("--hunters", default="covert", choices=sorted(HUNTER_POLICIES),
                    help="hunter controller: covert (covert-aware encirclement), greedy, random")
-    p.add_argument("--target", default="scripted", choices=sorted(TARGET_POLICIES),
-                   help="target policy (default: the scripted evader)")
+    p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
+                   help="target policy (default: the shipped DDPG evader)")
     p.add_argument("--episodes", type=int, default=20, help="episodes, simulated as one batch")
     p.add_argument("--seed", type=int, default=0, help="base seed; episode b uses (seed, b)")
     p.add_argument("--out", default="runs/simulate", help="output folder")

@@ -6,8 +6,8 @@ there and only there.
 Agents
     ``hunter_0`` (carries the jammer, never transmits), ``hunter_1`` ... ``hunter_{M-1}``
     (transmit once per decision in their own TDMA slot). With ``target_as_agent=True`` the
-    target is the agent ``target``; otherwise a target policy runs inside (the scripted evader
-    by default).
+    target is the agent ``target``; otherwise a target policy runs inside (the shipped DDPG
+    evader by default; ``target_policy="scripted"`` for the scripted one).
 
 Spaces
     ======== ================================================================ ==========
@@ -71,7 +71,7 @@ def speed_bound(cfg: EnvConfig, vmax: float) -> float:
 class CovertHuntParallelEnv(ParallelEnv):
     metadata = {"name": ENV_ID, "render_modes": ["rgb_array"], "is_parallelizable": True}
 
-    def __init__(self, config: EnvConfig | None = None, target_policy: str | Policy = "scripted",
+    def __init__(self, config: EnvConfig | None = None, target_policy: str | Policy = "ddpg",
                  target_as_agent: bool = False, render_mode: str | None = None):
         self.cfg = config or EnvConfig()
         if render_mode not in (None, "rgb_array"):

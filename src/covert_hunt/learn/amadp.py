@@ -47,8 +47,8 @@ class AMADPConfig:
     """returns-to-go are divided by this (Table I)"""
     horizon: int = 40
     """H, planning-ahead decisions (Table I); divisible by 8"""
-    dim: int = 32
-    """U-Net base channels (stages dim x (1, 2, 4))"""
+    dim: int = 24
+    """U-Net base channels (stages dim x (1, 2, 4)); 24 trains the preset in ~20 min on 2 cores"""
     attention: str = "adaptive"
     """agent attention: off, self or adaptive (eq. 21)"""
     attention_at: str = "bottleneck"
@@ -65,11 +65,11 @@ class AMADPConfig:
     """evaluation sampler: ddpm (all K steps) or ddim"""
     sampling_steps: int = 10
     """DDIM steps at evaluation"""
-    replan_every: int = 4
-    """decisions between replans"""
+    replan_every: int = 8
+    """decisions between replans (8 x 20 s = 160 s of a 800 s plan)"""
     decentralised: bool = True
     """CTDE: each hunter plans from its own observation"""
-    eval_every: int = 2000
+    eval_every: int = 4000
     """steps between success-rate evaluations (0: never)"""
     eval_episodes: int = 10
     """episodes per periodic evaluation"""
