@@ -47,8 +47,8 @@ class AMADPConfig:
     """returns-to-go are divided by this (Table I)"""
     horizon: int = 40
     """H, planning-ahead decisions (Table I); divisible by 8"""
-    dim: int = 24
-    """U-Net base channels (stages dim x (1, 2, 4)); 24 trains the preset in ~20 min on 2 cores"""
+    dim: int = 16
+    """U-Net base channels (stages dim x (1, 2, 4)); 16 trains the preset in < 20 min on 2 cores"""
     attention: str = "adaptive"
     """agent attention: off, self or adaptive (eq. 21)"""
     attention_at: str = "bottleneck"
