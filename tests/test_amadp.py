@@ -183,3 +183,11 @@ def test_resume_equals_uninterrupted_and_policy_acts(tiny_dataset, tmp_path):
         assert act.shape == (3, 3, 2) and np.all(np.abs(act) <= 1)
         world.step(act, target.act(world.target_observation()))
     assert policy.network_calls == 2 * 2  # replanned at steps 0 and 3, one batched call each
+
+
+def test_command_line_options_are_typed_by_the_config():
+    cfg = amadp.make_config("paper", attention="off", train_steps="5000", learning_rate="1e-4",
+                            decentralised="false")
+    assert (cfg.attention, cfg.train_steps, cfg.learning_rate, cfg.decentralised) == ("off", 5000, 1e-4, False)
+    with pytest.raises(ConfigError, match="train_steps"):
+        amadp.make_config("paper", train_steps="many")

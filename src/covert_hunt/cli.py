@@ -99,14 +99,12 @@ def cmd_train_evader(args) -> int:
 
 
 def _algo_overrides(items) -> dict:
-    import yaml
-
     out = {}
     for item in items or []:
         if "=" not in item:
             raise ConfigError(f"--opt '{item}' must look like key=value, e.g. --opt train_steps=5000")
         key, raw = item.split("=", 1)
-        out[key.strip()] = yaml.safe_load(raw)
+        out[key.strip()] = raw.strip()  # typed by the algorithm's config
     return out
 
 

@@ -89,16 +89,31 @@ PRESETS = {
 def make_config(preset: str = "paper", **overrides) -> AMADPConfig:
     if preset not in PRESETS:
         raise ConfigError(f"unknown preset '{preset}'; choose one of {', '.join(PRESETS)}")
-    known = {f.name for f in fields(AMADPConfig)}
-    bad = sorted(set(overrides) - known)
+    known = {f.name: f.default for f in fields(AMADPConfig)}
+    bad = sorted(set(overrides) - set(known))
     if bad:
         raise ConfigError(f"unknown AMADP option(s) {bad}; allowed: {', '.join(sorted(known))}")
-    cfg = AMADPConfig(**{**PRESETS[preset], **overrides})
+    typed = {k: _coerce(k, v, known[k]) for k, v in overrides.items()}
+    cfg = AMADPConfig(**{**PRESETS[preset], **typed})
     if cfg.horizon % 8:
         raise ConfigError(f"horizon {cfg.horizon} must be divisible by 8 (three down-sampling stages)")
     if cfg.attention not in ("off", "self", "adaptive"):
         raise ConfigError(f"attention '{cfg.attention}' must be off, self or adaptive")
     return cfg
+
+
+def _coerce(key, value, default):
+    """Command-line strings to the option's type (so 'off' stays a string, '1e-4' a float)."""
+    if not isinstance(value, str) or isinstance(default, str):
+        return value
+    try:
+        if isinstance(default, bool):
+            if value.lower() not in ("true", "false"):
+                raise ValueError
+            return value.lower() == "true"
+        return type(default)(float(value)) if isinstance(default, int) else type(default)(value)
+    except ValueError:
+        raise ConfigError(f"AMADP option '{key}' must be a {type(default).__name__}, got '{value}'") from None
 
 
 def scheduler_config(cfg: AMADPConfig) -> dict:
