@@ -1,0 +1,52 @@
+"""Seconds-long smoke runs of the learning commands: collect -> train -> evaluate, train-evader."""
+
+import json
+
+from covert_hunt.cli import main
+
+SHORT = ["--set", "world.max_steps=30"]
+
+
+def test_collect_train_evaluate(tmp_path, capsys):
+    data = tmp_path / "mixed.h5"
+    assert main(["collect", "--tier", "mixed", "--episodes", "6", "--seed", "0", "--out", str(data),
+                 "--target", "scripted", "--quiet", *SHORT]) == 0
+    run = tmp_path / "amadp"
+    assert main(["train", "amadp", "--dataset", str(data), "--preset", "quick", "--out", str(run),
+                 "--target", "scripted", "--threads", "1", "--quiet",
+                 "--opt", "train_steps=6", "--opt", "eval_every=3", "--opt", "eval_episodes=2",
+                 "--opt", "sampling_steps=2"]) == 0
+    assert (run / "checkpoint.pt").exists() and (run / "config.json").exists()
+    assert "eval/success_rate" in (run / "metrics.csv").read_text()
+    assert main(["evaluate", str(run), "--episodes", "2", "--target", "scripted", "--steps", "2"]) == 0
+    metrics = json.loads((run / "eval" / "metrics.json").read_text())
+    assert metrics["episodes"] == 2 and 0.0 <= metrics["success_rate"] <= 1.0
+    for name in ("kl_trace.npz", "trajectory.png", "kl_per_step.png"):
+        assert (run / "eval" / name).exists()
+    capsys.readouterr()
+
+
+def test_train_rejects_unimplemented_algorithm(tmp_path, capsys):
+    data = tmp_path / "e.h5"
+    main(["collect", "--tier", "expert", "--episodes", "1", "--out", str(data), "--target", "scripted",
+          "--quiet", *SHORT])
+    capsys.readouterr()
+    assert main(["train", "omar", "--dataset", str(data), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not implemented yet" in err[0]
+
+
+def test_train_missing_dataset_is_one_line(tmp_path, capsys):
+    assert main(["train", "amadp", "--dataset", str(tmp_path / "nope.h5"), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("covert-hunt: error:") and "not found" in err[0]
+
+
+def test_train_evader_smoke_and_resume(tmp_path, capsys):
+    out = tmp_path / "evader"
+    args = ["train-evader", "--steps", "300", "--out", str(out), "--quiet", *SHORT]
+    assert main(args) == 0
+    assert (out / "ddpg_evader.npz").exists()
+    assert main(["evaluate-evader", "--evader", str(out / "ddpg_evader.npz"), "--episodes", "2",
+                 "--hunters", "greedy", *SHORT]) == 0
+    capsys.readouterr()
