@@ -165,10 +165,43 @@ def loss_fn(net, inv, scheduler, batch: dict, cfg: AMADPConfig, rng: np.random.G
     diffusion = ((eps[:, :, 1:] - noise[:, :, 1:]) ** 2 * w).sum() / (w.sum() * M * x0.shape[-1]).clamp(min=1)
     pair = (mask[:, :-1] * mask[:, 1:])[:, :, None, None]          # (B, H-1, 1, 1)
     s, s1 = x0[:, :, :-1].transpose(1, 2), x0[:, :, 1:].transpose(1, 2)   # (B, H-1, M, F)
-    a_hat = inv(s.reshape(-1, M, s.shape[-1]), s1.reshape(-1, M, s.shape[-1])).reshape(B, -1, M, 2)
-    a = batch["actions"][:, :, :-1].transpose(1, 2)
-    inverse = (((a_hat - a) ** 2) * pair).sum() / (pair.sum() * M * 2).clamp(min=1)
+    inverse = inverse_loss(inv, s, s1, batch["actions"][:, :, :-1].transpose(1, 2), pair)
     return diffusion + inverse, {"train/diffusion_loss": diffusion.item(), "train/inverse_loss": inverse.item()}
+
+
+def inverse_loss(inv, s, s1, actions, pair):
+    """Sum_i ||a^i - f_phi^i(s^i, s'^i)||^2 on (cos, sin, a_1), over valid pairs (B, H-1, M, .)."""
+    B, T, M, F = s.shape
+    pred = inv.circular(s.reshape(-1, M, F), s1.reshape(-1, M, F)).reshape(B, T, M, 3)
+    err = ((pred - inv.circular_target(actions)) ** 2) * pair
+    return err.sum() / (pair.sum() * M * 3).clamp(min=1)
+
+
+def refit_inverse_dynamics(run: str | Path, ds: Dataset, steps: int = 3000, seed: int = 0) -> None:
+    """Train a run's inverse dynamics afresh on its dataset, leaving the denoiser untouched
+    (eq. 24's two terms share no parameters); for runs made before the circular heading."""
+    run = Path(run)
+    state = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=False)
+    import json
+    cfg = AMADPConfig(**json.loads((run / "config.json").read_text())["amadp"])
+    data = WindowBatches(ds, cfg)
+    M = ds.config.world.num_hunters
+    torch.manual_seed(seed)
+    inv = InverseDynamics(FEATURES, M)
+    opt = torch.optim.Adam(inv.parameters(), lr=1e-3)
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        b = data.sample(256, rng)
+        x0, mask = b["x0"], b["mask"]
+        pair = (mask[:, :-1] * mask[:, 1:])[:, :, None, None]
+        loss = inverse_loss(inv, x0[:, :, :-1].transpose(1, 2), x0[:, :, 1:].transpose(1, 2),
+                            b["actions"][:, :, :-1].transpose(1, 2), pair)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    state["modules"]["inv"] = inv.state_dict()
+    state["extra"]["inverse_dynamics_refit"] = {"steps": steps, "final_loss": loss.item()}
+    torch.save(state, run / "checkpoint.pt")
 
 
 def make_policy(env_cfg, net, inv, cfg: AMADPConfig, target_return: float, **overrides) -> DiffusionPlanner:

@@ -161,16 +161,33 @@ class TemporalUNet(nn.Module):
 
 
 class InverseDynamics(nn.Module):
-    """a_t^i = f_phi^i(s_t^i, s_{t+1}^i) (eq. 23): one MLP per hunter, tanh to [-1, 1]."""
+    """a_t^i = f_phi^i(s_t^i, s_{t+1}^i) (eq. 23): one MLP per hunter.
 
-    def __init__(self, features: int, num_agents: int, hidden: int = 128, action_dim: int = 2):
+    The commanded heading theta = pi a_0 wraps at a_0 = +-1 (due west), so regressing a_0
+    directly would average west-bound commands to a_0 ~ 0, due east. The MLP therefore predicts
+    (cos theta, sin theta, a_1) (:meth:`circular`) and the action is recovered with atan2.
+    """
+
+    def __init__(self, features: int, num_agents: int, hidden: int = 128):
         super().__init__()
         self.nets = nn.ModuleList([
             nn.Sequential(nn.Linear(2 * features, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
-                          nn.ReLU(), nn.Linear(hidden, action_dim), nn.Tanh())
+                          nn.ReLU(), nn.Linear(hidden, 3))
             for _ in range(num_agents)])
 
-    def forward(self, s, s_next):
-        """s, s_next (B, M, F) -> actions (B, M, action_dim)."""
+    def circular(self, s, s_next):
+        """s, s_next (B, M, F) -> (cos theta, sin theta, a_1) (B, M, 3), a_1 in (-1, 1)."""
         x = torch.cat([s, s_next], -1)
-        return torch.stack([net(x[:, i]) for i, net in enumerate(self.nets)], 1)
+        out = torch.stack([net(x[:, i]) for i, net in enumerate(self.nets)], 1)
+        return torch.cat([out[..., :2], torch.tanh(out[..., 2:])], -1)
+
+    @staticmethod
+    def circular_target(actions):
+        """Normalised actions (..., 2) -> the (cos theta, sin theta, a_1) regression target."""
+        theta = torch.pi * actions[..., 0]
+        return torch.stack([torch.cos(theta), torch.sin(theta), actions[..., 1]], -1)
+
+    def forward(self, s, s_next):
+        """s, s_next (B, M, F) -> normalised actions (B, M, 2) in [-1, 1]."""
+        c = self.circular(s, s_next)
+        return torch.stack([torch.atan2(c[..., 1], c[..., 0]) / torch.pi, c[..., 2]], -1)
