@@ -23,7 +23,7 @@ from covert_hunt.config import ConfigError
 from covert_hunt.data.samplers import TrajectoryWindows
 from covert_hunt.data.schema import Dataset
 from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
-from covert_hunt.learn.features import FEATURES, mask_to_view, plan_features
+from covert_hunt.learn.features import FEATURES, mask_to_view, plan_features, to_plan_frame
 from covert_hunt.learn.networks import InverseDynamics, TemporalUNet
 from covert_hunt.learn.planner import DiffusionPlanner
 from covert_hunt.world.scenario import hunter_layout
@@ -151,16 +151,19 @@ class WindowBatches:
 
 def loss_fn(net, inv, scheduler, batch: dict, cfg: AMADPConfig, rng: np.random.Generator):
     """Eq. 24: ||eps - eps_theta(tau_k, (1-beta) y + beta 0, k)||^2 + sum_i ||a^i - f_phi^i||^2."""
-    x0, mask, B = batch["x0"], batch["mask"], batch["x0"].shape[0]
-    M = x0.shape[1]
+    absolute, mask, B = batch["x0"], batch["mask"], batch["x0"].shape[0]
+    M = absolute.shape[1]
+    origin = absolute[:, :, 0, 4:6].numpy()
+    x0 = torch.as_tensor(to_plan_frame(absolute.numpy(), origin))
     viewer = rng.integers(M, size=B)
-    first = torch.as_tensor(mask_to_view(x0[:, :, 0].numpy(), viewer))
+    state = mask_to_view(absolute[:, :, 0].numpy(), viewer)          # what the viewer knows now
+    first = torch.as_tensor(to_plan_frame(state, origin))
     k = torch.as_tensor(rng.integers(cfg.diffusion_steps, size=B))
     noise = torch.randn_like(x0)
     xk = scheduler.add_noise(x0, noise, k)
     xk[:, :, 0] = first
     keep = torch.as_tensor(rng.random(B) >= cfg.condition_dropout, dtype=torch.float32)
-    eps = net(xk, k, batch["returns"], batch["time"], keep)
+    eps = net(xk, k, batch["returns"], batch["time"], keep, torch.as_tensor(state))
     w = mask[:, None, 1:, None]                                    # planned steps that exist
     diffusion = ((eps[:, :, 1:] - noise[:, :, 1:]) ** 2 * w).sum() / (w.sum() * M * x0.shape[-1]).clamp(min=1)
     pair = (mask[:, :-1] * mask[:, 1:])[:, :, None, None]          # (B, H-1, 1, 1)
@@ -192,7 +195,8 @@ def refit_inverse_dynamics(run: str | Path, ds: Dataset, steps: int = 3000, seed
     rng = np.random.default_rng(seed)
     for _ in range(steps):
         b = data.sample(256, rng)
-        x0, mask = b["x0"], b["mask"]
+        mask = b["mask"]
+        x0 = torch.as_tensor(to_plan_frame(b["x0"].numpy(), b["x0"][:, :, 0, 4:6].numpy()))
         pair = (mask[:, :-1] * mask[:, 1:])[:, :, None, None]
         loss = inverse_loss(inv, x0[:, :, :-1].transpose(1, 2), x0[:, :, 1:].transpose(1, 2),
                             b["actions"][:, :, :-1].transpose(1, 2), pair)

@@ -39,6 +39,27 @@ def joint_view(obs_i: np.ndarray, layout: ObsLayout, viewer: int, num_agents: in
     return view
 
 
+#: Positions in a plan are displacements from the planning hunter's own position when the plan
+#: starts, scaled so that 40 decisions at full speed (240 m) span about +-1: the denoiser learns
+#: motion, not where in the arena it happens (the absolute state is its condition).
+REL_SCALE = 2.5
+_POS, _TGT, _SENSED = slice(4, 6), slice(6, 8), 8
+
+
+def to_plan_frame(x, origin):
+    """Features (..., M, [H,] F) in the absolute frame -> the plan frame around ``origin``.
+
+    ``origin`` (..., M, 2): each hunter's own normalised position at the plan's start; a plan of
+    shape (..., M, H, F) takes it broadcast over H. The target's entry stays zero when unsensed.
+    """
+    out = np.array(x, dtype=np.float32, copy=True)
+    o = origin if out.ndim == np.ndim(origin) else np.expand_dims(origin, -2)
+    out[..., _POS] = (out[..., _POS] - o) * REL_SCALE
+    sensed = out[..., _SENSED:_SENSED + 1] > 0.5
+    out[..., _TGT] = np.where(sensed, (out[..., _TGT] - o) * REL_SCALE, 0.0)
+    return out
+
+
 def mask_to_view(first: np.ndarray, viewer: np.ndarray) -> np.ndarray:
     """Zero teammates' velocity and heading in true joint first steps (B, M, 9), per viewer (B,)."""
     out = first.copy()

@@ -94,9 +94,9 @@ class TemporalUNet(nn.Module):
     ``attention_at`` chooses where agents exchange information: ``"bottleneck"`` (AMADP: one
     module between the down and the up path) or ``"bottleneck+skips"`` (MADiff: also on each
     encoder feature before it is concatenated in the decoder); ``attention`` is ``off``,
-    ``self`` or ``adaptive``. The condition y = (return-to-go, episode time) is embedded and
-    added in every residual block of the down path, the bottleneck and the up path; the
-    current state enters by inpainting the first planned step (see the planner).
+    ``self`` or ``adaptive``. The condition y = (current state, return-to-go, episode time) is
+    embedded and added in every residual block of the down path, the bottleneck and the up
+    path; the current state also enters by inpainting the first planned step (see the planner).
     """
 
     def __init__(self, features: int, num_agents: int, horizon: int, dim: int = 32,
@@ -107,7 +107,8 @@ class TemporalUNet(nn.Module):
                              f"({len(mults)} down-sampling stages)")
         self.num_agents, self.dim, self.horizon = num_agents, dim, horizon
         self.attention, self.attention_at = attention, attention_at
-        cond_dim = dim * 3
+        cond_dim = dim * 4
+        self.state_mlp = nn.Sequential(nn.Linear(features, dim), nn.Mish(), nn.Linear(dim, dim))
         self.step_mlp = nn.Sequential(nn.Linear(dim, dim * 2), nn.Mish(), nn.Linear(dim * 2, dim))
         self.return_mlp = nn.Sequential(nn.Linear(1, dim), nn.Mish(), nn.Linear(dim, dim))
         self.time_mlp = nn.Sequential(nn.Linear(dim, dim), nn.Mish(), nn.Linear(dim, dim))
@@ -137,15 +138,18 @@ class TemporalUNet(nn.Module):
         BM, C, T = h.shape
         return module(h.reshape(B, self.num_agents, C, T)).reshape(BM, C, T)
 
-    def forward(self, x, k, returns, episode_time, cond_mask=None):
-        """x (B, M, H, F), k (B,), returns (B, 1), episode_time (B,), cond_mask (B,) 1 = keep y."""
+    def forward(self, x, k, returns, episode_time, cond_mask=None, state=None):
+        """x (B, M, H, F), k (B,), returns (B, 1), episode_time (B,), cond_mask (B,) 1 = keep
+        the return and time condition; state (B, M, F) the current state (absolute frame; the
+        first planned step when None), embedded per hunter and never dropped."""
         B, M, H, F = x.shape
+        state = x[:, :, 0] if state is None else state
         y_ret = self.return_mlp(returns)
         y_time = self.time_mlp(sinusoidal(episode_time * 1000.0, self.dim))
         if cond_mask is not None:
             y_ret, y_time = y_ret * cond_mask[:, None], y_time * cond_mask[:, None]
         cond = torch.cat([self.step_mlp(sinusoidal(k, self.dim)), y_ret, y_time], -1)
-        cond = cond.repeat_interleave(M, dim=0)
+        cond = torch.cat([cond.repeat_interleave(M, dim=0), self.state_mlp(state.reshape(B * M, F))], -1)
         h = x.reshape(B * M, H, F).transpose(1, 2)
         skips = []
         for i, (block, down) in enumerate(self.down):

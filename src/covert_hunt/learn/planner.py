@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler
 
-from covert_hunt.learn.features import joint_view, plan_features
+from covert_hunt.learn.features import joint_view, plan_features, to_plan_frame
 from covert_hunt.policies.base import Policy
 
 
@@ -29,17 +29,19 @@ def make_scheduler(kind: str, config: dict):
 
 @torch.no_grad()
 def sample_plans(net, scheduler, first, returns, episode_time, steps: int, guidance: float,
-                 temperature: float, generator: torch.Generator) -> torch.Tensor:
-    """Reverse diffusion of joint plans (B, M, H, F) with the first step fixed to ``first``."""
+                 temperature: float, generator: torch.Generator, state=None) -> torch.Tensor:
+    """Reverse diffusion of joint plans (B, M, H, F) with the first step fixed to ``first``
+    (plan frame) and conditioned on ``state`` (absolute frame; ``first`` when None)."""
     B, M, F = first.shape
     H = net.horizon
     scheduler.set_timesteps(steps)
     x = temperature * torch.randn((B, M, H, F), generator=generator)
     keep = torch.cat([torch.ones(B), torch.zeros(B)])
+    state2 = (first if state is None else state).repeat(2, 1, 1)
     for k in scheduler.timesteps:
         x[:, :, 0] = first
         kk = torch.full((2 * B,), int(k), dtype=torch.long)
-        eps = net(x.repeat(2, 1, 1, 1), kk, returns.repeat(2, 1), episode_time.repeat(2), keep)
+        eps = net(x.repeat(2, 1, 1, 1), kk, returns.repeat(2, 1), episode_time.repeat(2), keep, state2)
         eps_c, eps_u = eps[:B], eps[B:]
         x = scheduler.step(eps_u + guidance * (eps_c - eps_u), k, x, generator=generator).prev_sample
     x[:, :, 0] = first
@@ -61,7 +63,8 @@ class DiffusionPlanner(Policy):
         self.decentralised, self.name = decentralised, name
         self.generator = torch.Generator().manual_seed(seed)
         self.M = cfg.world.num_hunters
-        self.plan = None          # (B, M, H, F): each hunter's own planned trajectory
+        self.plan = None          # (B, M, H, F): each hunter's own planned trajectory (plan frame)
+        self.origin = None        # (B, M, 2): each hunter's position when its plan was made
         self.age = None           # decisions since each episode's plan was made
         self.network_calls = 0
 
@@ -78,19 +81,23 @@ class DiffusionPlanner(Policy):
         tnow = torch.as_tensor(lay.take(sub[:, 0], "time")[:, 0], dtype=torch.float32)
         if self.decentralised:
             views = np.stack([joint_view(sub[:, i], lay, i, M) for i in range(M)], 1)   # (b, M, M, F)
-            first = torch.as_tensor(views.reshape(-1, M, views.shape[-1]))
+            state = views.reshape(-1, M, views.shape[-1])
             tnow = tnow.repeat_interleave(M)
         else:
-            first = torch.as_tensor(plan_features(sub, lay), dtype=torch.float32)
+            state = plan_features(sub, lay).astype(np.float32)
+        first = to_plan_frame(state, state[..., 4:6])
         returns = torch.full((first.shape[0], 1), float(self.target_return))
-        plans = sample_plans(self.net, self.scheduler, first, returns, tnow, self.steps, self.guidance,
-                             self.temperature, self.generator).numpy()
+        plans = sample_plans(self.net, self.scheduler, torch.as_tensor(first), returns, tnow, self.steps,
+                             self.guidance, self.temperature, self.generator,
+                             state=torch.as_tensor(state)).numpy()
         self.network_calls += self.steps
         if self.decentralised:  # keep hunter i's slice of the plan it made from its own view
             plans = plans.reshape(len(sub), M, M, *plans.shape[2:])[:, np.arange(M), np.arange(M)]
         if self.plan is None or self.plan.shape[0] != obs.shape[0]:
             self.plan = np.zeros((obs.shape[0],) + plans.shape[1:], dtype=np.float32)
+            self.origin = np.zeros((obs.shape[0], M, 2), dtype=np.float32)
         self.plan[which] = plans
+        self.origin[which] = plan_features(sub, lay)[..., 4:6]
         self.age[which] = 0
 
     def act(self, obs):
@@ -102,7 +109,7 @@ class DiffusionPlanner(Policy):
             self._replan(obs, due)
         H = self.plan.shape[2]
         nxt = self.plan[np.arange(len(obs)), :, np.minimum(self.age + 1, H - 1)]       # (B, M, F)
-        now = plan_features(obs, self.hunter_layout)
+        now = to_plan_frame(plan_features(obs, self.hunter_layout), self.origin)
         with torch.no_grad():
             act = self.inv(torch.as_tensor(now), torch.as_tensor(nxt)).numpy()
         self.age += 1
