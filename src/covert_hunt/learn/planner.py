@@ -53,7 +53,8 @@ class DiffusionPlanner(Policy):
 
     def __init__(self, cfg, net, inverse_dynamics, scheduler_config: dict, target_return: float,
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
-                 replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner"):
+                 replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",
+                 lookahead: int = 1):
         super().__init__(cfg)
         self.net, self.inv = net.eval(), inverse_dynamics.eval()
         self.scheduler = make_scheduler(sampler, scheduler_config)
@@ -61,6 +62,7 @@ class DiffusionPlanner(Policy):
         self.guidance, self.temperature = guidance, temperature
         self.target_return, self.replan_every = target_return, replan_every
         self.decentralised, self.name = decentralised, name
+        self.lookahead = lookahead  # act toward the planned state this many decisions ahead
         self.generator = torch.Generator().manual_seed(seed)
         self.M = cfg.world.num_hunters
         self.plan = None          # (B, M, H, F): each hunter's own planned trajectory (plan frame)
@@ -108,7 +110,7 @@ class DiffusionPlanner(Policy):
         if due.any():
             self._replan(obs, due)
         H = self.plan.shape[2]
-        nxt = self.plan[np.arange(len(obs)), :, np.minimum(self.age + 1, H - 1)]       # (B, M, F)
+        nxt = self.plan[np.arange(len(obs)), :, np.minimum(self.age + self.lookahead, H - 1)]  # (B, M, F)
         now = to_plan_frame(plan_features(obs, self.hunter_layout), self.origin)
         with torch.no_grad():
             act = self.inv(torch.as_tensor(now), torch.as_tensor(nxt)).numpy()
