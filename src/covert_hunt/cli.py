@@ -130,12 +130,14 @@ def cmd_evaluate(args) -> int:
     import json
 
     import numpy as np
+    import torch
 
     from covert_hunt.evaluation.rollout import rollout, summarise
     from covert_hunt.learn import amadp
     from covert_hunt.policies import make_target_policy
     from covert_hunt.viz import plots
 
+    torch.set_num_threads(args.threads)
     overrides = {k: v for k, v in (("sampler", args.sampler), ("steps", args.steps),
                                    ("replan_every", args.replan_every)) if v is not None}
     policy = amadp.load_policy(args.run, **overrides)
@@ -298,6 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, help="DDIM steps")
     p.add_argument("--replan-every", type=int, help="decisions between replans")
     p.add_argument("--out", help="output folder (default RUN/eval)")
+    p.add_argument("--threads", type=int, default=2, help="torch threads")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("evaluate-evader", help="escape rates of target policies vs hunter behaviours",
