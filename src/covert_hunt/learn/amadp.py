@@ -11,6 +11,7 @@ MADiff differs in one place: ``attention_at="bottleneck+skips"`` with ``attentio
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
@@ -185,7 +186,6 @@ def refit_inverse_dynamics(run: str | Path, ds: Dataset, steps: int = 3000, seed
     (eq. 24's two terms share no parameters); for runs made before the circular heading."""
     run = Path(run)
     state = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=False)
-    import json
     cfg = AMADPConfig(**json.loads((run / "config.json").read_text())["amadp"])
     data = WindowBatches(ds, cfg)
     M = ds.config.world.num_hunters
@@ -275,8 +275,6 @@ def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", 
 
 def load_policy(run: str | Path, env_cfg=None, **overrides) -> DiffusionPlanner:
     """The EMA planner of a run folder (or checkpoint file) as a policy."""
-    import json
-
     from covert_hunt.config import EnvConfig
 
     run = Path(run)

@@ -36,10 +36,10 @@ def velocity_to_action(vel: np.ndarray, vmax: float) -> np.ndarray:
     return scenario.commands_to_actions(np.arctan2(vel[..., 1], vel[..., 0]), speed, vmax)
 
 
-def cap_norm(vec: np.ndarray, limit) -> np.ndarray:
+def cap_norm(vec: np.ndarray, limit: float) -> np.ndarray:
+    """Scale vectors (..., 2) down to at most ``limit`` in norm."""
     norm = np.linalg.norm(vec, axis=-1, keepdims=True)
-    return vec * np.minimum(1.0, np.asarray(limit)[..., None] / np.maximum(norm, 1e-12)) \
-        if np.ndim(limit) else vec * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
+    return vec * np.minimum(1.0, limit / np.maximum(norm, 1e-12))
 
 
 def avoidance(pos: np.ndarray, obstacles: np.ndarray, arena_size: float, reach: float) -> np.ndarray:
