@@ -21,19 +21,28 @@ def test_collect_train_evaluate(tmp_path, capsys):
     assert main(["evaluate", str(run), "--episodes", "2", "--target", "scripted", "--steps", "2"]) == 0
     metrics = json.loads((run / "eval" / "metrics.json").read_text())
     assert metrics["episodes"] == 2 and 0.0 <= metrics["success_rate"] <= 1.0
-    for name in ("kl_trace.npz", "trajectory.png", "kl_per_step.png"):
+    for name in ("rollout.npz", "trajectory.png", "kl_per_step.png"):
         assert (run / "eval" / name).exists()
     capsys.readouterr()
 
 
-def test_train_rejects_unimplemented_algorithm(tmp_path, capsys):
+def test_madiff_trains_through_the_registry_and_evaluates(tmp_path, capsys):
     data = tmp_path / "e.h5"
-    main(["collect", "--tier", "expert", "--episodes", "1", "--out", str(data), "--target", "scripted",
+    main(["collect", "--tier", "expert", "--episodes", "2", "--out", str(data), "--target", "scripted",
           "--quiet", *SHORT])
+    run = tmp_path / "madiff"
+    assert main(["train", "madiff", "--dataset", str(data), "--preset", "quick", "--out", str(run),
+                 "--target", "scripted", "--threads", "1", "--quiet", "--opt", "train_steps=2",
+                 "--opt", "eval_every=0"]) == 0
+    meta = json.loads((run / "config.json").read_text())
+    assert meta["algorithm"] == "madiff"
+    assert (meta["amadp"]["attention"], meta["amadp"]["attention_at"]) == ("self", "bottleneck+skips")
+    assert main(["evaluate", str(run), "--episodes", "2", "--target", "scripted", "--steps", "2"]) == 0
+    assert json.loads((run / "eval" / "metrics.json").read_text())["algorithm"] == "madiff"
     capsys.readouterr()
-    assert main(["train", "omar", "--dataset", str(data), "--out", str(tmp_path / "o")]) == 2
+    assert main(["evaluate", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "not implemented yet" in err[0]
+    assert len(err) == 1 and "not a run folder" in err[0]
 
 
 def test_train_missing_dataset_is_one_line(tmp_path, capsys):

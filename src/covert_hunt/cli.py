@@ -110,55 +110,38 @@ def _algo_overrides(items) -> dict:
 
 def cmd_train(args) -> int:
     """Train an offline learner on a dataset (resumable: rerun the same command to continue)."""
-    from covert_hunt.data.schema import read_dataset
-    from covert_hunt.learn import amadp
-
-    if args.algorithm != "amadp":
-        raise ConfigError(f"algorithm '{args.algorithm}' is not implemented yet; available: amadp")
     import torch
 
+    from covert_hunt.data.schema import read_dataset
+    from covert_hunt.learn.registry import learner
+
+    algo = learner(args.algorithm)
+    cfg = algo.make_config(args.preset, **_algo_overrides(args.opt))
     torch.set_num_threads(args.threads)
     ds = read_dataset(args.dataset)
-    cfg = amadp.make_config(args.preset, **_algo_overrides(args.opt))
-    ckpt = amadp.train(ds, cfg, args.out, target=args.target, progress=not args.quiet)
+    ckpt = algo.train(ds, cfg, args.out, target=args.target, progress=not args.quiet)
     print(f"wrote {ckpt}; evaluate with `covert-hunt evaluate {args.out}`")
     return 0
 
 
 def cmd_evaluate(args) -> int:
-    """Evaluate a trained planner: metrics, per-step D trace (Fig. 3b data), trajectory figure."""
-    import json
-
-    import numpy as np
+    """Evaluate a trained run: metrics, per-step D trace (Fig. 3b data), trajectory figure."""
     import torch
 
-    from covert_hunt.evaluation.rollout import rollout, summarise
-    from covert_hunt.learn import amadp
-    from covert_hunt.policies import make_target_policy
-    from covert_hunt.viz import plots
+    from covert_hunt.evaluation.evaluate import evaluate_run
+    from covert_hunt.learn.registry import run_algorithm
 
     torch.set_num_threads(args.threads)
     overrides = {k: v for k, v in (("sampler", args.sampler), ("steps", args.steps),
                                    ("replan_every", args.replan_every)) if v is not None}
-    policy = amadp.load_policy(args.run, **overrides)
-    cfg = policy.cfg
-    start = time.perf_counter()
-    ro = rollout(cfg, policy, make_target_policy(args.target, cfg), args.episodes, args.seed)
-    metrics = summarise(ro)
-    metrics.update(wall_time_s=time.perf_counter() - start, network_calls=policy.network_calls,
-                   sampler=policy.scheduler.__class__.__name__, sampling_steps=policy.steps)
+    if overrides and run_algorithm(args.run) not in ("amadp", "madiff"):
+        raise ConfigError(f"--sampler/--steps/--replan-every apply to diffusion planners only, not to "
+                          f"'{run_algorithm(args.run)}'; drop them")
+    out = Path(args.out) if args.out else None
+    metrics, _ = evaluate_run(args.run, args.episodes, args.seed, args.target, out, **overrides)
     _print_table(metrics, f"evaluate {args.run} vs {args.target}, {args.episodes} episodes")
-    out = Path(args.out or Path(args.run) / "eval")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    np.savez_compressed(out / "kl_trace.npz", kl=ro.kl, active=ro.active, bound=ro.kl_bound)
-    shown = int(ro.captured.argmax()) if ro.captured.any() else 0
-    T = int(ro.lengths[shown])
-    w = cfg.world
-    plots.trajectory_figure(ro.positions[:T + 1, shown], ro.obstacles[shown], ro.kl[:T, shown], ro.kl_bound,
-                            w.arena_size, w.attack_radius, bool(ro.captured[shown]), out / "trajectory.png")
-    plots.kl_figure(ro.kl, ro.active, ro.kl_bound, w.decision_period, out / "kl_per_step.png")
-    print(f"wrote {out}/metrics.json, kl_trace.npz, trajectory.png, kl_per_step.png")
+    out = out or (Path(args.run) if Path(args.run).is_dir() else Path(args.run).parent) / "eval"
+    print(f"wrote {out}/metrics.json, rollout.npz, trajectory.png, kl_per_step.png")
     return 0
 
 
@@ -248,6 +231,7 @@ def _print_table(metrics: dict, title: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from covert_hunt.learn.registry import ALGORITHMS
     from covert_hunt.policies import HUNTER_POLICIES, TARGET_POLICIES
 
     parser = argparse.ArgumentParser(prog="covert-hunt", description=__doc__.splitlines()[0])
@@ -276,10 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.set_defaults(func=cmd_train_evader)
 
-    p = sub.add_parser("train", help="train an offline learner (amadp) on a dataset",
+    p = sub.add_parser("train", help="train an offline learner (amadp, madiff, omar, macql, bc)",
                        description=cmd_train.__doc__)
-    p.add_argument("algorithm", choices=["amadp", "madiff", "macql", "omar", "bc"],
-                   help="learner (only amadp exists so far)")
+    p.add_argument("algorithm", choices=list(ALGORITHMS), help="offline learner")
     p.add_argument("--dataset", required=True, help="dataset FILE.h5 from `covert-hunt collect`")
     p.add_argument("--preset", default="paper", help="hyper-parameter preset: paper (Table I) or quick")
     p.add_argument("--opt", action="append", metavar="KEY=VALUE",
@@ -291,7 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("evaluate", help="evaluate a trained planner run", description=cmd_evaluate.__doc__)
+    p = sub.add_parser("evaluate", help="evaluate a trained run (any learner)", description=cmd_evaluate.__doc__)
     p.add_argument("run", help="run folder (or its checkpoint.pt)")
     p.add_argument("--episodes", type=int, default=50, help="episodes, simulated and planned as one batch")
     p.add_argument("--seed", type=int, default=0, help="seed of the episodes")

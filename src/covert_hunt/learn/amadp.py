@@ -208,17 +208,19 @@ def refit_inverse_dynamics(run: str | Path, ds: Dataset, steps: int = 3000, seed
     torch.save(state, run / "checkpoint.pt")
 
 
-def make_policy(env_cfg, net, inv, cfg: AMADPConfig, target_return: float, **overrides) -> DiffusionPlanner:
+def make_policy(env_cfg, net, inv, cfg: AMADPConfig, target_return: float, name: str = "amadp",
+                **overrides) -> DiffusionPlanner:
     opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
                 replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed)
     opts.update(overrides)
-    return DiffusionPlanner(env_cfg, net, inv, scheduler_config(cfg), target_return, name="amadp", **opts)
+    return DiffusionPlanner(env_cfg, net, inv, scheduler_config(cfg), target_return, name=name, **opts)
 
 
 def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None) -> Path:
+          stop_after: int | None = None, algorithm: str = "amadp") -> Path:
     """Train (or resume) in ``out``; returns the final checkpoint. ``stop_after`` ends early
-    at that step, as an interruption would (used to test exact resume)."""
+    at that step, as an interruption would (used to test exact resume). ``algorithm`` names the
+    run (``madiff`` trains through here with its own config)."""
     from tqdm import tqdm
 
     from covert_hunt.evaluation.rollout import rollout, summarise
@@ -245,12 +247,12 @@ def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", 
         step = load_checkpoint(ckpt, modules, rng)["step"]
         logger.truncate_after(step)
     else:
-        write_json(out / "config.json", {"algorithm": "amadp", "amadp": asdict(cfg), "env": env_cfg.to_dict(),
+        write_json(out / "config.json", {"algorithm": algorithm, "amadp": asdict(cfg), "env": env_cfg.to_dict(),
                                          "dataset": str(ds.path), "target_return": target_return,
                                          "provenance": provenance()})
     start = time.perf_counter()
     end = cfg.train_steps if stop_after is None else min(stop_after, cfg.train_steps)
-    bar = tqdm(total=cfg.train_steps, initial=step, desc="train amadp", disable=not progress)
+    bar = tqdm(total=cfg.train_steps, initial=step, desc=f"train {algorithm}", disable=not progress)
     while step < end:
         loss, scalars = loss_fn(net, inv, scheduler, data.sample(cfg.batch_size, rng), cfg, rng)
         opt.zero_grad()
@@ -262,7 +264,7 @@ def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", 
         if step % 50 == 0 or step == cfg.train_steps:
             logger.log(step, {"train/loss": loss.item(), **scalars})
         if cfg.eval_every and step % cfg.eval_every == 0:
-            policy = make_policy(env_cfg, ema.module, inv, cfg, target_return)
+            policy = make_policy(env_cfg, ema.module, inv, cfg, target_return, name=algorithm)
             m = summarise(rollout(env_cfg, policy, make_target_policy(target, env_cfg), cfg.eval_episodes,
                                   seed=10_000 + step))
             logger.log(step, {"eval/success_rate": m["success_rate"], "eval/violation_rate": m["violation_rate"]})
@@ -290,4 +292,5 @@ def load_policy(run: str | Path, env_cfg=None, **overrides) -> DiffusionPlanner:
     state = torch.load(ckpt, map_location="cpu", weights_only=False)
     ema.load_state_dict(state["modules"]["ema"])
     inv.load_state_dict(state["modules"]["inv"])
-    return make_policy(env_cfg, ema.module, inv, cfg, state["extra"]["target_return"], **overrides)
+    return make_policy(env_cfg, ema.module, inv, cfg, state["extra"]["target_return"],
+                       name=meta.get("algorithm", "amadp"), **overrides)

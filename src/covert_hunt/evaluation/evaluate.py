@@ -1,0 +1,55 @@
+"""Evaluate a trained run: the one evaluator every learner is scored by (CLI and reproduce)."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from covert_hunt.evaluation.rollout import Rollout, rollout, summarise
+
+
+def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
+                 out: str | Path | None = None, figures: bool = True, **overrides) -> tuple[dict, Rollout]:
+    """Play ``episodes`` episodes (one batch) with the run's policy; write ``metrics.json``,
+    ``rollout.npz`` (tracks, per-step D: Fig. 3a/3b data) and, with ``figures``, the trajectory
+    and per-step D figures into ``out`` (default ``RUN/eval``).
+
+    ``decision_latency_ms`` is the wall time of one decision for the whole batch (all episodes
+    and hunters planned together), ``latency_per_episode_ms`` that divided by the episodes."""
+    from covert_hunt.learn.registry import load_policy
+    from covert_hunt.policies import make_target_policy
+
+    policy = load_policy(run, **overrides)
+    cfg = policy.cfg
+    start = time.perf_counter()
+    ro = rollout(cfg, policy, make_target_policy(target, cfg), episodes, seed)
+    wall = time.perf_counter() - start
+    metrics = summarise(ro)
+    decisions = int(ro.active.shape[0])
+    metrics.update(algorithm=policy.name, target=target, seed=seed, wall_time_s=wall,
+                   decision_latency_ms=1e3 * wall / max(decisions, 1),
+                   latency_per_episode_ms=1e3 * wall / max(decisions, 1) / episodes)
+    if hasattr(policy, "network_calls"):
+        metrics.update(network_calls=policy.network_calls, sampler=policy.scheduler.__class__.__name__,
+                       sampling_steps=policy.steps)
+    out = Path(out) if out is not None else (Path(run) if Path(run).is_dir() else Path(run).parent) / "eval"
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out / "rollout.npz", positions=ro.positions.astype(np.float32), kl=ro.kl,
+                        active=ro.active, captured=ro.captured, lengths=ro.lengths, obstacles=ro.obstacles,
+                        bound=ro.kl_bound)
+    if figures:
+        from covert_hunt.viz import plots
+
+        shown = int(ro.captured.argmax()) if ro.captured.any() else 0
+        T = int(ro.lengths[shown])
+        w = cfg.world
+        plots.trajectory_figure(ro.positions[:T + 1, shown], ro.obstacles[shown], ro.kl[:T, shown], ro.kl_bound,
+                                w.arena_size, w.attack_radius, bool(ro.captured[shown]), out / "trajectory.png")
+        plots.kl_figure(ro.kl, ro.active, ro.kl_bound, w.decision_period, out / "kl_per_step.png")
+    tmp = out / "metrics.json.partial"
+    tmp.write_text(json.dumps(metrics, indent=2))
+    tmp.replace(out / "metrics.json")
+    return metrics, ro

@@ -1,0 +1,38 @@
+"""Every offline learner by name. Each module exposes the same four things:
+``PRESETS``, ``make_config(preset, **overrides)``, ``train(ds, cfg, out, target, progress,
+stop_after) -> checkpoint`` and ``load_policy(run, env_cfg=None, **overrides) -> Policy``."""
+
+from __future__ import annotations
+
+import importlib
+import json
+from pathlib import Path
+from types import ModuleType
+
+from covert_hunt.config import ConfigError
+
+ALGORITHMS = ("amadp", "madiff", "omar", "macql", "bc")
+
+
+def learner(name: str) -> ModuleType:
+    """The module of algorithm ``name`` (imported on demand: torch is only needed here)."""
+    if name not in ALGORITHMS:
+        raise ConfigError(f"unknown algorithm '{name}'; choose one of {', '.join(ALGORITHMS)}")
+    return importlib.import_module(f"covert_hunt.learn.{name}")
+
+
+def run_algorithm(run: str | Path) -> str:
+    """The algorithm that trained a run folder (or a checkpoint inside one)."""
+    run = Path(run)
+    meta = (run if run.is_dir() else run.parent) / "config.json"
+    if not meta.exists():
+        raise ConfigError(f"'{run}' is not a run folder (no config.json); train one with `covert-hunt train`")
+    try:
+        return json.loads(meta.read_text())["algorithm"]
+    except (json.JSONDecodeError, KeyError):
+        raise ConfigError(f"'{meta}' is corrupt (no 'algorithm' key); retrain the run") from None
+
+
+def load_policy(run: str | Path, env_cfg=None, **overrides):
+    """Load any trained run as a hunter policy."""
+    return learner(run_algorithm(run)).load_policy(run, env_cfg=env_cfg, **overrides)
