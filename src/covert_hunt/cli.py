@@ -145,6 +145,26 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_reproduce(args) -> int:
+    """Reproduce section IV: dataset, every learner x seeds, final evaluation, Fig. 3a/3b/3c and the
+    results table. Resumable: rerun the same command and finished stages are skipped."""
+    from covert_hunt.experiments.reproduce import make_plan, reproduce
+
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    plan = make_plan(args.preset, args.seeds, args.algorithms, args.target, _algo_overrides(args.opt),
+                     args.set, args.episodes, args.dataset_episodes)
+    results = reproduce(plan, args.out, workers=args.workers, address=args.ray_address,
+                        retrain_evader=args.retrain_evader, progress=not args.quiet, publish=args.publish)
+    from covert_hunt.experiments.report import markdown_table
+
+    print(markdown_table(results["rows"]), end="")
+    out = Path(args.out)
+    print(f"results: {out / 'results.md'} (also .csv, .json); figures: {out / 'figures'}/"
+          + (f"; published to {args.publish}/" if args.publish else ""))
+    return 0
+
+
 def cmd_evaluate_evader(args) -> int:
     """Escape rate of target policies against each hunter behaviour (one batch per pair)."""
     from covert_hunt.evaluation.rollout import rollout, summarise
@@ -285,6 +305,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default RUN/eval)")
     p.add_argument("--threads", type=int, default=2, help="torch threads")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("reproduce", help="reproduce the paper's experiments (resumable, parallel on Ray)",
+                       description=cmd_reproduce.__doc__)
+    p.add_argument("--preset", default="quick", choices=["paper", "quick"],
+                   help="paper: Table I, 400-episode dataset, 50 final episodes; quick: minutes, smoke test")
+    p.add_argument("--seeds", type=int, default=3, help="training seeds per algorithm")
+    p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
+    p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=list(ALGORITHMS),
+                   help="learners to train")
+    p.add_argument("--workers", type=int, default=1,
+                   help="parallel jobs; >1 starts a local Ray on 127.0.0.1 (1 torch thread per job)")
+    p.add_argument("--ray-address", help="connect to an existing Ray cluster (e.g. 10.0.0.1:6379)")
+    p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES), help="target policy")
+    p.add_argument("--retrain-evader", action="store_true", help="retrain the DDPG evader instead of the shipped one")
+    p.add_argument("--opt", action="append", metavar="KEY=VALUE",
+                   help="override a learner hyper-parameter for every learner that has it (repeatable)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override an environment config key")
+    p.add_argument("--episodes", type=int, help="final evaluation episodes (default: the preset's)")
+    p.add_argument("--dataset-episodes", type=int, help="dataset episodes (default: the preset's)")
+    p.add_argument("--publish", metavar="DIR", help="also copy results.md and figures into DIR (e.g. docs)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("evaluate-evader", help="escape rates of target policies vs hunter behaviours",
                        description=cmd_evaluate_evader.__doc__)

@@ -13,16 +13,25 @@ from covert_hunt.evaluation.rollout import Rollout, rollout, summarise
 
 def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
                  out: str | Path | None = None, figures: bool = True, **overrides) -> tuple[dict, Rollout]:
-    """Play ``episodes`` episodes (one batch) with the run's policy; write ``metrics.json``,
+    """Load a trained run's policy (``overrides`` go to its loader) and :func:`evaluate_policy` it;
+    ``out`` defaults to ``RUN/eval``."""
+    from covert_hunt.learn.registry import load_policy
+
+    run = Path(run)
+    out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / "eval"
+    return evaluate_policy(load_policy(run, **overrides), episodes, seed, target, out, figures)
+
+
+def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Path,
+                    figures: bool = True) -> tuple[dict, Rollout]:
+    """Play ``episodes`` episodes (one batch) with a hunter policy; write ``metrics.json``,
     ``rollout.npz`` (tracks, per-step D: Fig. 3a/3b data) and, with ``figures``, the trajectory
-    and per-step D figures into ``out`` (default ``RUN/eval``).
+    and per-step D figures into ``out``.
 
     ``decision_latency_ms`` is the wall time of one decision for the whole batch (all episodes
     and hunters planned together), ``latency_per_episode_ms`` that divided by the episodes."""
-    from covert_hunt.learn.registry import load_policy
     from covert_hunt.policies import make_target_policy
 
-    policy = load_policy(run, **overrides)
     cfg = policy.cfg
     start = time.perf_counter()
     ro = rollout(cfg, policy, make_target_policy(target, cfg), episodes, seed)
@@ -35,7 +44,7 @@ def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str
     if hasattr(policy, "network_calls"):
         metrics.update(network_calls=policy.network_calls, sampler=policy.scheduler.__class__.__name__,
                        sampling_steps=policy.steps)
-    out = Path(out) if out is not None else (Path(run) if Path(run).is_dir() else Path(run).parent) / "eval"
+    out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out / "rollout.npz", positions=ro.positions.astype(np.float32), kl=ro.kl,
                         active=ro.active, captured=ro.captured, lengths=ro.lengths, obstacles=ro.obstacles,

@@ -28,6 +28,9 @@ def make_hunter_policy(name: str, cfg: EnvConfig, **kwargs):
 
 
 def make_target_policy(name: str, cfg: EnvConfig, **kwargs):
+    """A target policy by name; ``ddpg:PATH`` is the DDPG evader with the weights at PATH."""
+    if name.startswith("ddpg:"):
+        name, kwargs = "ddpg", {**kwargs, "weights": name.split(":", 1)[1]}
     if name not in TARGET_POLICIES:
         raise ConfigError(f"unknown target policy '{name}'; choose one of {', '.join(TARGET_POLICIES)}")
     return TARGET_POLICIES[name](cfg, **kwargs)

@@ -1,0 +1,1 @@
+"""Experiments: the resumable, parallel reproduction of the paper's section IV."""

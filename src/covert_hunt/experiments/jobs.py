@@ -1,0 +1,84 @@
+"""The units of work of a reproduction. Each is a plain function of a JSON-able spec, so it runs
+the same in-process or as a Ray task on any node, and each is idempotent: it returns the cached
+result of a finished stage and resumes an unfinished one from its checkpoint."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from covert_hunt.experiments.stages import mark_done, read_done
+
+
+def collect_dataset(spec: dict) -> dict:
+    """Collect the offline dataset (written atomically, so an interrupted one is simply redone)."""
+    from covert_hunt.config import EnvConfig
+    from covert_hunt.data.card import dataset_card
+    from covert_hunt.data.collect import collect, fit_normalisers
+    from covert_hunt.data.schema import read_dataset, write_dataset
+
+    folder = Path(spec["dir"])
+    if (done := read_done(folder)) is not None:
+        return done
+    cfg = EnvConfig.from_dict(spec["env"])
+    start = time.perf_counter()
+    arrays, episodes, attrs = collect(cfg, spec["tier"], spec["episodes"], seed=spec["seed"], target=spec["target"])
+    attrs["collection_wall_time_s"] = time.perf_counter() - start
+    path = folder / "dataset.h5"
+    folder.mkdir(parents=True, exist_ok=True)
+    # a file without done.json is from a session killed after the rename: rewrite it
+    write_dataset(path, arrays, episodes, attrs, normalisers=fit_normalisers(arrays), overwrite=True)
+    card = dataset_card(read_dataset(path))
+    return mark_done(folder, {"path": str(path), "card": card, "wall_time_s": time.perf_counter() - start})
+
+
+def train_and_evaluate(spec: dict) -> dict:
+    """Train one algorithm with one seed (resuming any checkpoint), then evaluate it.
+
+    ``train_time_s`` adds up the wall time of every session that trained this stage (time spent
+    in a session that was killed before its next checkpoint is lost with the work)."""
+    import torch
+
+    from covert_hunt.data.schema import read_dataset
+    from covert_hunt.evaluation.evaluate import evaluate_run
+    from covert_hunt.learn.common import RunLogger
+    from covert_hunt.learn.registry import learner
+
+    folder = Path(spec["dir"])
+    if (done := read_done(folder)) is not None:
+        return done
+    torch.set_num_threads(spec.get("threads", 1))
+    algo = learner(spec["algorithm"])
+    cfg = algo.make_config(spec["preset"], **{**spec["overrides"], "seed": spec["seed"]})
+    ds = read_dataset(spec["dataset"])
+    run = folder / "run"
+    timing_path = folder / "timing.json"
+    timing = json.loads(timing_path.read_text()) if timing_path.exists() else {"train_time_s": 0.0}
+    start = time.perf_counter()
+    algo.train(ds, cfg, run, target=spec["target"], progress=spec.get("progress", False),
+               stop_after=spec.get("stop_after"))
+    timing["train_time_s"] += time.perf_counter() - start
+    timing_path.write_text(json.dumps(timing))
+    if spec.get("stop_after") is not None:  # an interruption, for tests: leave the stage unfinished
+        return {"interrupted": True}
+    metrics, _ = evaluate_run(run, spec["episodes"], spec["eval_seed"], spec["target"], out=folder / "eval",
+                              figures=False)
+    curve = RunLogger(run).read("eval/success_rate")
+    return mark_done(folder, {"algorithm": spec["algorithm"], "seed": spec["seed"], "metrics": metrics,
+                              "curve": curve, **timing})
+
+
+def evaluate_reference(spec: dict) -> dict:
+    """Score a scripted hunter controller (the dataset's behaviour policies) with the same evaluator."""
+    from covert_hunt.config import EnvConfig
+    from covert_hunt.evaluation.evaluate import evaluate_policy
+    from covert_hunt.policies import make_hunter_policy
+
+    folder = Path(spec["dir"])
+    if (done := read_done(folder)) is not None:
+        return done
+    cfg = EnvConfig.from_dict(spec["env"])
+    metrics, _ = evaluate_policy(make_hunter_policy(spec["hunters"], cfg), spec["episodes"], spec["eval_seed"],
+                                 spec["target"], folder / "eval", figures=False)
+    return mark_done(folder, {"algorithm": spec["hunters"], "metrics": metrics, "eval_dir": str(folder / "eval")})

@@ -1,0 +1,156 @@
+"""The results of a reproduction: table (Markdown, CSV, JSON), Fig. 3a/3b/3c, a GIF, results.md."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from covert_hunt.config import EnvConfig
+from covert_hunt.provenance import provenance
+from covert_hunt.viz import figures, plots
+
+# (column, metrics key or timing key, format); rates are shown in percent
+COLUMNS = [
+    ("success rate", "success_rate", "pct"),
+    ("steps to capture", "steps_to_capture_mean", "f1"),
+    ("covert violations (all steps)", "violation_rate", "pct"),
+    ("violations after first covert step", "violation_rate_after_first_covert", "pct"),
+    ("first covert step (median)", "first_covert_step_median", "f0"),
+    ("never covert", "never_covert_fraction", "pct"),
+    ("detections per step", "detection_rate", "pct"),
+    ("collisions per episode", "collisions_per_episode", "f2"),
+    ("training time [min]", "train_time_min", "f1"),
+    ("decision latency [ms]", "decision_latency_ms", "f0"),
+]
+TIMING = ("train_time_min", "decision_latency_ms")
+
+
+def aggregate(trained: list[dict], references: list[dict]) -> list[dict]:
+    """One row per algorithm: mean and 95 % CI over seeds of every column."""
+    rows = []
+    by_algo: dict[str, list[dict]] = {}
+    for job in trained:
+        values = {**job["metrics"], "train_time_min": job["train_time_s"] / 60}
+        by_algo.setdefault(job["algorithm"], []).append(values)
+    for ref in references:
+        by_algo.setdefault(f"{ref['algorithm']} (scripted)", []).append(ref["metrics"])
+    for algo, seeds in by_algo.items():
+        row = {"algorithm": algo, "seeds": len(seeds)}
+        for _, key, _ in COLUMNS:
+            mean, half = figures.mean_ci95([s.get(key, np.nan) for s in seeds])
+            row[key], row[key + "_ci95"] = mean, half
+        rows.append(row)
+    return rows
+
+
+def _fmt(value: float, half: float, kind: str) -> str:
+    if not np.isfinite(value):
+        return "—"
+    scale, digits = (100.0, 1) if kind == "pct" else (1.0, int(kind[1]))
+    text = f"{value * scale:.{digits}f}"
+    if np.isfinite(half):
+        text += f" ± {half * scale:.{digits}f}"
+    return text + (" %" if kind == "pct" else "")
+
+
+def markdown_table(rows: list[dict]) -> str:
+    head = "| algorithm | seeds | " + " | ".join(c for c, _, _ in COLUMNS) + " |"
+    lines = [head, "|" + "---|" * (len(COLUMNS) + 2)]
+    for r in rows:
+        cells = [_fmt(r[k], r[k + "_ci95"], kind) for _, k, kind in COLUMNS]
+        lines.append(f"| {r['algorithm']} | {r['seeds']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(plan: dict, dataset: dict, trained: list[dict], references: list[dict], specs: list[dict],
+                 out: Path, session: dict) -> dict:
+    out = Path(out)
+    fig_dir = out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    rows = aggregate(trained, references)
+    (out / "results.md").write_text(results_markdown(plan, dataset, rows, session))
+    with (out / "results.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    results = {"plan": plan, "rows": rows, "per_seed": trained, "references": references,
+               "dataset_card": dataset["card"], "session": session, "provenance": provenance()}
+    (out / "results.json").write_text(json.dumps(results, indent=2, default=str))
+    _figures(plan, trained, references, specs, fig_dir)
+    return results
+
+
+def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
+    env_cfg = EnvConfig().override(plan["env"])
+    w = env_cfg.world
+    curves: dict[str, list] = {}
+    for job in trained:
+        curves.setdefault(job["algorithm"], []).append(job["curve"])
+    figures.success_curves_figure(curves, fig_dir / "fig3c_success_rate.png")
+
+    dirs = {s["name"]: Path(s["dir"]) for s in specs}
+    traces, bound = {}, None
+    for algo in plan["algorithms"]:
+        data = np.load(dirs[f"{algo}/seed0"] / "eval" / "rollout.npz")
+        traces[algo], bound = (data["kl"], data["active"]), float(data["bound"])
+    for ref in references:
+        data = np.load(Path(ref["eval_dir"]) / "rollout.npz")
+        traces[f"{ref['algorithm']} (scripted)"] = (data["kl"], data["active"])
+    figures.kl_comparison_figure(traces, bound, w.decision_period, fig_dir / "fig3b_kl_per_step.png")
+
+    shown_algo = "amadp" if "amadp" in plan["algorithms"] else plan["algorithms"][0]
+    data = np.load(dirs[f"{shown_algo}/seed0"] / "eval" / "rollout.npz")
+    captured = data["captured"]
+    ep = int(captured.argmax()) if captured.any() else 0
+    T = int(data["lengths"][ep])
+    outcome = "captured" if captured[ep] else "not captured (no episode was)"
+    args = (data["positions"][:T + 1, ep], data["obstacles"][ep], data["kl"][:T, ep], float(data["bound"]),
+            w.arena_size, w.attack_radius)
+    plots.trajectory_figure(*args, bool(captured[ep]), fig_dir / "fig3a_hunt.png",
+                            title=f"{shown_algo.upper()} episode {ep}: {outcome} after {T} decisions")
+    plots.animate(*args, fig_dir / "hunt.gif")
+
+
+def results_markdown(plan: dict, dataset: dict, rows: list[dict], session: dict) -> str:
+    prov = provenance()
+    card = dataset["card"]
+    seeds = plan["seeds"]
+    cmd = f"covert-hunt reproduce --preset {plan['preset']} --seeds {seeds} --workers {session['workers']}"
+    return f"""# Results ({plan['preset']} preset)
+
+Generated by `{cmd}` (this file is rewritten by every run).
+
+- Machine: {prov['platform']}, {os.cpu_count()} CPU cores, Python {prov['python']}, torch
+  {prov['packages']['torch']}; wall time of the session that finished the
+  run: {session['wall_time_s_this_session'] / 60:.1f} min (stages cached from earlier sessions are not
+  counted; each job's own training time is in the table).
+- Dataset: tier `{plan['dataset']['tier']}`, {card.get('episodes')} episodes, {card.get('transitions')}
+  transitions, behaviour success {card.get('success_rate', float('nan')):.1%}, against target `{plan['target']}`.
+- Learners: preset `{plan['algo_preset']}` of each (`covert-hunt train ALGO --preset {plan['algo_preset']}`),
+  {seeds} seeds each; overrides {plan['algo_overrides'] or 'none'}.
+- Final evaluation: {plan['episodes']} episodes (seed 0, the same episodes for every algorithm) against the
+  target `{plan['target']}`; mean ± 95 % Student-t interval over seeds. Scripted rows are the
+  dataset's behaviour controllers scored by the same evaluator.
+- Covertness is reported over all steps and over the steps after each formation first met the bound
+  (the co-located start cannot be covert; see docs/model.md).
+
+{markdown_table(rows)}
+Figures: `figures/fig3a_hunt.png` (a hunt), `figures/fig3b_kl_per_step.png` (per-step D, seed 0 of each
+learner, with the 2ε² line), `figures/fig3c_success_rate.png` (success rate vs training step, mean and 95 %
+CI over seeds), `figures/hunt.gif`.
+"""
+
+
+def publish(out: Path, docs: str | Path) -> None:
+    """Copy results.md and the figures into a docs folder (``docs/results.md``, ``docs/figures/``)."""
+    docs = Path(docs)
+    (docs / "figures").mkdir(parents=True, exist_ok=True)
+    text = (Path(out) / "results.md").read_text().replace("`figures/", "`docs/figures/")
+    (docs / "results.md").write_text(text)
+    for fig in (Path(out) / "figures").iterdir():
+        shutil.copy2(fig, docs / "figures" / fig.name)

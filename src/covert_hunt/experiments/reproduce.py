@@ -1,0 +1,138 @@
+"""``covert-hunt reproduce``: section IV of the paper as one resumable pipeline.
+
+Stages, each cached by the hash of its config (``OUT/stages/NAME-HASH``): the target's evader
+(shipped, or retrained), the offline dataset, one job per (algorithm, seed) that trains with
+periodic success-rate evaluation and then evaluates the final policy, the scripted reference
+controllers, and the report (table, figures, ``results.md``). Kill it anywhere and rerun the same
+command: finished stages are skipped, an interrupted training resumes from its checkpoint.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+from pathlib import Path
+
+from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.experiments import jobs
+from covert_hunt.experiments.runner import run_jobs
+from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
+from covert_hunt.learn.registry import ALGORITHMS
+
+PRESETS = {
+    # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
+    "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
+              "algo_overrides": {}, "episodes": 50, "references": ["covert", "greedy"],
+              "evader": {"steps": 100_000, "seed": 0}},
+    # The same pipeline in a few minutes: short episodes, a tiny dataset, a few hundred steps.
+    "quick": {"env": ["world.max_steps=60"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
+              "algo_preset": "quick", "algo_overrides": {}, "episodes": 8, "references": ["covert", "greedy"],
+              "evader": {"steps": 2_000, "seed": 0}},
+}
+
+
+def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = "ddpg",
+              algo_overrides: dict | None = None, env_overrides: list[str] | None = None,
+              episodes: int | None = None, dataset_episodes: int | None = None) -> dict:
+    """The resolved experiment: everything that decides its results (and so its stage hashes)."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown reproduce preset '{preset}'; choose one of {', '.join(PRESETS)}")
+    if seeds < 1:
+        raise ConfigError(f"--seeds must be >= 1, got {seeds}")
+    unknown = [a for a in algorithms if a not in ALGORITHMS]
+    if unknown:
+        raise ConfigError(f"unknown algorithm(s) {unknown}; choose from {', '.join(ALGORITHMS)}")
+    plan = copy.deepcopy(PRESETS[preset])
+    plan.update(preset=preset, seeds=seeds, algorithms=list(algorithms), target=target)
+    plan["env"] = plan["env"] + list(env_overrides or [])
+    plan["algo_overrides"].update(algo_overrides or {})
+    if episodes is not None:
+        plan["episodes"] = episodes
+    if dataset_episodes is not None:
+        plan["dataset"]["episodes"] = dataset_episodes
+    return plan
+
+
+def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None = None,
+              retrain_evader: bool = False, progress: bool = True, publish: str | Path | None = None,
+              stop_after: int | None = None) -> dict:
+    """Run (or resume) the plan in ``out``; returns the results. ``stop_after`` trains every job
+    only that far and stops, as a kill would (for tests of resumption)."""
+    from covert_hunt.experiments import report
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    env_cfg = EnvConfig().override(plan["env"])
+    _check_algorithms(plan, env_cfg)
+    (out / "plan.json").write_text(json.dumps(plan, indent=2))
+    target = plan["target"]
+    if retrain_evader:
+        env_cfg, target = _retrained_evader(plan, env_cfg, out, progress)
+    env = env_cfg.to_dict()
+
+    ds_cfg = {**plan["dataset"], "env": env, "target": target}
+    dataset = jobs.collect_dataset({**ds_cfg, "dir": str(stage_dir(out, "dataset", ds_cfg))})
+
+    threads = 1 if workers > 1 or address else 2
+    train_specs = []
+    # the slow diffusion learners first, so parallel workers finish together
+    for algorithm in sorted(plan["algorithms"], key=lambda a: a not in ("amadp", "madiff")):
+        for seed in range(plan["seeds"]):
+            cfg = {"algorithm": algorithm, "preset": plan["algo_preset"], "overrides": _overrides(plan, algorithm),
+                   "seed": seed, "dataset_hash": config_hash(ds_cfg), "target": target,
+                   "episodes": plan["episodes"], "eval_seed": 0}
+            train_specs.append({**cfg, "name": f"{algorithm}/seed{seed}", "dataset": dataset["path"],
+                                "dir": str(stage_dir(out, f"train-{algorithm}-s{seed}", cfg)), "threads": threads,
+                                "stop_after": stop_after})
+    ref_specs = []
+    for hunters in plan["references"]:
+        cfg = {"hunters": hunters, "env": env, "target": target, "episodes": plan["episodes"], "eval_seed": 0}
+        ref_specs.append({**cfg, "name": hunters, "dir": str(stage_dir(out, f"reference-{hunters}", cfg))})
+
+    trained = run_jobs(jobs.train_and_evaluate, train_specs, workers, address, progress=progress,
+                       desc="train + evaluate")
+    if stop_after is not None:
+        return {"interrupted": True}
+    references = run_jobs(jobs.evaluate_reference, ref_specs, workers=1, progress=progress, desc="references")
+    session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers}
+    results = report.write_report(plan, dataset, trained, references, train_specs, out, session)
+    if publish is not None:
+        report.publish(out, publish)
+    mark_done(out / "stages", {"results": str(out / "results.json")})
+    return results
+
+
+def _overrides(plan: dict, algorithm: str) -> dict:
+    """Overrides that apply to this learner (diffusion-only options are not given to MLP learners)."""
+    from covert_hunt.learn.registry import learner
+
+    module = learner(algorithm)
+    known = set(module.make_config(plan["algo_preset"]).__dataclass_fields__)
+    return {k: v for k, v in plan["algo_overrides"].items() if k in known}
+
+
+def _check_algorithms(plan: dict, env_cfg: EnvConfig) -> None:
+    """Fail in one line before any work if an override is unknown to every learner."""
+    from covert_hunt.learn.registry import learner
+
+    known = set()
+    for algorithm in plan["algorithms"]:
+        known |= set(learner(algorithm).make_config(plan["algo_preset"]).__dataclass_fields__)
+    bad = sorted(set(plan["algo_overrides"]) - known)
+    if bad:
+        raise ConfigError(f"option(s) {bad} belong to none of {plan['algorithms']}; check the spelling")
+
+
+def _retrained_evader(plan: dict, env_cfg: EnvConfig, out: Path, progress: bool):
+    """Retrain the DDPG evader as a cached stage and point the environment's target at it."""
+    from covert_hunt.learn.evader_ddpg import EvaderTrainConfig, train_evader
+
+    cfg = {**plan["evader"], "env": env_cfg.to_dict()}
+    folder = stage_dir(out, "evader", cfg)
+    if (done := read_done(folder)) is None:
+        weights = train_evader(env_cfg, EvaderTrainConfig(steps=cfg["steps"], seed=cfg["seed"]), folder,
+                               progress=progress)
+        done = mark_done(folder, {"weights": str(weights)})
+    return env_cfg, f"ddpg:{done['weights']}"

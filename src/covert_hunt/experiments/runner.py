@@ -1,0 +1,85 @@
+"""Run independent jobs in-process, on a local Ray instance, or on an existing Ray cluster.
+
+* ``workers == 1`` and no address: in this process, one after another; no Ray is started.
+* ``workers > 1``: a private local Ray instance with ``workers`` CPUs whose servers all listen on
+  127.0.0.1 only (Ray otherwise binds every interface on Linux; see :func:`_local_ray`).
+* ``address``: connect to a running cluster (``ray start --head`` elsewhere); the package must be
+  installed on its nodes and the output folder reachable from them (a shared filesystem).
+
+A job that raises, or whose worker process dies, is retried up to ``retries`` times; jobs are
+idempotent and resume from their checkpoints, so a retry loses at most the work since the last one.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+
+
+def run_jobs(fn: Callable[[dict], dict], specs: list[dict], workers: int = 1, address: str | None = None,
+             retries: int = 2, progress: bool = True, desc: str = "jobs") -> list[dict]:
+    """``[fn(spec) for spec in specs]``, in parallel where asked; results in the order of ``specs``."""
+    from tqdm import tqdm
+
+    if not specs:
+        return []
+    bar = tqdm(total=len(specs), desc=desc, unit="job", disable=not progress)
+    try:
+        if workers <= 1 and address is None:
+            return [_with_retries(fn, spec, retries, bar) for spec in specs]
+        return _run_on_ray(fn, specs, workers, address, retries, bar)
+    finally:
+        bar.close()
+
+
+def _with_retries(fn, spec, retries, bar):
+    for attempt in range(retries + 1):
+        try:
+            result = fn(spec)
+            bar.update(1)
+            return result
+        except Exception as exc:  # noqa: BLE001 - any failure of a job is retried, then re-raised
+            if attempt == retries:
+                raise
+            bar.write(f"job {spec.get('name', '?')} failed ({exc!r}); retry {attempt + 1} of {retries}")
+
+
+def _run_on_ray(fn, specs, workers, address, retries, bar):
+    ray, started = _connect(workers, address)
+    try:
+        task = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=True)(fn)
+        refs = {task.remote(spec): i for i, spec in enumerate(specs)}
+        results, pending = [None] * len(specs), list(refs)
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            results[refs[ready[0]]] = ray.get(ready[0])
+            bar.update(1)
+        return results
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _connect(workers: int, address: str | None):
+    if address is None:
+        _local_ray()
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # nothing leaves the machine
+    import ray
+
+    if ray.is_initialized():
+        return ray, False
+    if address is not None:
+        ray.init(address=address, log_to_driver=False)
+    else:
+        ray.init(num_cpus=workers, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
+    return ray, True
+
+
+def _local_ray() -> None:
+    """Keep a local Ray on the loopback interface.
+
+    ``ray.init(_node_ip_address="127.0.0.1")`` alone is not enough: Ray resolves a loopback
+    address to the machine's network address unless its local-only mode (the default on macOS
+    and Windows) is selected, and only that mode binds its gRPC servers to 127.0.0.1.
+    """
+    os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"

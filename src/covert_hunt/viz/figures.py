@@ -1,0 +1,80 @@
+"""The paper's comparison figures across algorithms: Fig. 3b (per-step D) and Fig. 3c (success
+rate vs training step). Single-episode figures live in :mod:`covert_hunt.viz.plots`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from covert_hunt.viz.plots import plt
+
+ALGO_COLOURS = {"amadp": "tab:red", "madiff": "tab:blue", "omar": "tab:green", "macql": "tab:orange",
+                "bc": "tab:gray", "covert": "k", "greedy": "tab:purple"}
+
+
+def mean_ci95(values) -> tuple[float, float]:
+    """Mean and half-width of the 95 % Student-t interval over seeds (nan for one seed)."""
+    from scipy import stats
+
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return float("nan"), float("nan")
+    if x.size == 1:
+        return float(x[0]), float("nan")
+    return float(x.mean()), float(stats.t.ppf(0.975, x.size - 1) * x.std(ddof=1) / np.sqrt(x.size))
+
+
+def success_curves_figure(curves: dict, path: str | Path, title: str = "Success rate during training"):
+    """Fig. 3c: ``curves[algorithm]`` is a list over seeds of [(step, success_rate), ...]."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=150)
+    for algo, per_seed in curves.items():
+        per_seed = [c for c in per_seed if c]
+        if not per_seed:
+            continue
+        steps = sorted({s for c in per_seed for s, _ in c})
+        table = np.array([[dict(c).get(s, np.nan) for s in steps] for c in per_seed])
+        stats = [mean_ci95(table[:, j]) for j in range(len(steps))]
+        mean = np.array([m for m, _ in stats])
+        half = np.nan_to_num(np.array([h for _, h in stats]))
+        colour = ALGO_COLOURS.get(algo)
+        ax.plot(steps, mean, "o-", color=colour, label=f"{algo.upper()} ({len(per_seed)} seeds)", ms=3)
+        ax.fill_between(steps, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1), color=colour, alpha=0.2)
+    ax.set_xlabel("training step")
+    ax.set_ylabel("success rate")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, path: str | Path,
+                         title: str = "Per-step D averaged over evaluation episodes"):
+    """Fig. 3b: ``traces[algorithm] = (kl (T, B), active (T, B))``; mean over running episodes,
+    25-75 % band, and the 2 eps^2 bound."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=150)
+    for algo, (kl, active) in traces.items():
+        kl = np.where(active, kl, np.nan)
+        keep = np.isfinite(kl).sum(1) > 0
+        steps = np.arange(1, kl.shape[0] + 1)[keep]
+        with np.errstate(all="ignore"):
+            mean = np.nanmean(kl[keep], 1)
+            lo, hi = np.nanpercentile(kl[keep], 25, 1), np.nanpercentile(kl[keep], 75, 1)
+        colour = ALGO_COLOURS.get(algo.split()[0])
+        ax.plot(steps, mean, color=colour, lw=1.3, ls="-" if algo in ALGO_COLOURS else ":",
+                label=algo.upper() if algo in ALGO_COLOURS else algo)
+        ax.fill_between(steps, lo, hi, color=colour, alpha=0.15)
+    ax.axhline(kl_bound, color="r", ls="--", lw=1.5, label=r"bound $2\epsilon^2$")
+    ax.set_yscale("log")
+    ax.set_xlabel(f"decision step (x {decision_period:g} s)")
+    ax.set_ylabel(r"$D(Q_0\|Q_1)$ [nats]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
