@@ -13,6 +13,7 @@ idempotent and resume from their checkpoints, so a retry loses at most the work 
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable
 
 
@@ -83,3 +84,6 @@ def _local_ray() -> None:
     and Windows) is selected, and only that mode binds its gRPC servers to 127.0.0.1.
     """
     os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+    constants = sys.modules.get("ray._private.ray_constants")
+    if constants is not None:  # ray was imported before the variable was set: its constant is stale
+        constants.ENABLE_RAY_CLUSTER = False
