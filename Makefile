@@ -4,8 +4,10 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= runs/demo
+WORKERS ?= 2
+SEEDS ?= 3
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench reproduce lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -17,8 +19,13 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
+# The quick reproduction: dataset, every learner, evaluation, figures and table in a few minutes.
 demo: $(STAMP)
-	$(BIN)/covert-hunt simulate --hunters covert --episodes 20 --seed 0 --out $(OUT)
+	$(BIN)/covert-hunt reproduce --preset quick --seeds 2 --out $(OUT)
+
+# The paper preset (Table I), 3 seeds, on a local Ray with WORKERS workers; rerun to resume.
+reproduce: $(STAMP)
+	$(BIN)/covert-hunt reproduce --preset paper --seeds $(SEEDS) --workers $(WORKERS) --out runs/paper --publish docs
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -26,7 +26,7 @@ PRESETS = {
               "algo_overrides": {}, "episodes": 50, "references": ["covert", "greedy"],
               "evader": {"steps": 100_000, "seed": 0}},
     # The same pipeline in a few minutes: short episodes, a tiny dataset, a few hundred steps.
-    "quick": {"env": ["world.max_steps=60"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
+    "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
               "algo_preset": "quick", "algo_overrides": {}, "episodes": 8, "references": ["covert", "greedy"],
               "evader": {"steps": 2_000, "seed": 0}},
 }
