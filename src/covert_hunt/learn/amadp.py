@@ -64,8 +64,8 @@ class AMADPConfig:
     """test-time return condition: this quantile of the dataset's normalised returns-to-go"""
     sampler: str = "ddim"
     """evaluation sampler: ddpm (all K steps) or ddim"""
-    sampling_steps: int = 10
-    """DDIM steps at evaluation"""
+    sampling_steps: int = 20
+    """DDIM steps at evaluation (10 loses 20-30 points of success against 20; docs/amadp.md)"""
     replan_every: int = 8
     """decisions between replans (8 x 20 s = 160 s of a 800 s plan)"""
     decentralised: bool = True
