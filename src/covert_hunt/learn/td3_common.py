@@ -1,0 +1,350 @@
+"""Plumbing of the MLP baselines (BC, MACQL, OMAR): per-hunter networks, the policy, the loop.
+
+* :class:`AgentMLP` holds ``n`` independent MLPs as stacked weights ``(n, in, out)`` and runs
+  them in one ``baddbmm`` per layer: decentralised (no parameter is shared between hunters)
+  but one call for all of them.
+* :class:`ObsNorm` standardises observations with the dataset's per-feature mean and std; it
+  lives in the checkpoint, so a loaded policy normalises exactly as in training.
+* :class:`MLPHunterPolicy` is a deterministic actor as a :class:`~covert_hunt.policies.base.Policy`.
+* :func:`run_training` / :func:`load_run_policy` are the run-folder loop and loader that each
+  algorithm module wraps (same files and resume semantics as :func:`covert_hunt.learn.amadp.train`).
+
+A *learner* is any object with ``modules`` (name -> module or optimizer, all checkpointed),
+``actor`` and ``norm``, and ``update(batch: Batch, step: int) -> dict`` of logged scalars. Its
+update takes plain tensors (:class:`Batch`), so the same classes train on other offline data
+(``benchmarks/sanity_offline_rl.py`` trains them on Pendulum with one agent).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+from torch import nn
+
+from covert_hunt.config import ConfigError
+from covert_hunt.policies.base import Policy
+
+# ----------------------------------------------------------------------------- configuration
+
+
+@dataclass
+class BaseConfig:
+    """Fields every MLP baseline has (the loop's and the networks')."""
+
+    learning_rate: float = 0.01
+    """Adam learning rate of every network (OMAR MPE: 0.01)"""
+    hidden_dim: int = 64
+    """units per hidden layer (OMAR MPE: 64)"""
+    hidden_layers: int = 2
+    """hidden layers of actor and critics (OMAR's MLPNetwork: 2)"""
+    grad_clip: float = 0.5
+    """per-hunter gradient-norm clip of each network (OMAR code: 0.5; 0 disables)"""
+    train_steps: int = 2000
+    """gradient steps (one batch per step, all hunters updated)"""
+    batch_size: int = 1024
+    """transitions per batch (OMAR MPE: 1024)"""
+    eval_every: int = 500
+    """steps between success-rate evaluations (0: never)"""
+    eval_episodes: int = 10
+    """episodes per periodic evaluation (OMAR: 10)"""
+    checkpoint_every: int = 500
+    """steps between checkpoints"""
+    seed: int = 0
+    """seed of initialisation, batch sampling, noise and evaluation"""
+
+    def __post_init__(self):
+        check_ranges(self, {"learning_rate": (0.0, None), "hidden_dim": (1, None), "hidden_layers": (1, None),
+                            "grad_clip": (0.0, None), "train_steps": (1, None), "batch_size": (1, None),
+                            "eval_every": (0, None), "eval_episodes": (1, None), "checkpoint_every": (1, None)})
+
+
+def check_ranges(cfg, ranges: dict) -> None:
+    """ConfigError naming the first field outside its inclusive [lo, hi] (None: unbounded)."""
+    for key, (lo, hi) in ranges.items():
+        v = getattr(cfg, key)
+        bad = isinstance(v, float) and not math.isfinite(v)
+        if bad or (lo is not None and v < lo) or (hi is not None and v > hi):
+            span = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise ConfigError(f"{type(cfg).__name__} option '{key}' must be {span}, got {v}")
+
+
+def _coerce(name: str, key: str, value, default):
+    """Command-line strings to the option's type; other values must already have it."""
+    kind = type(default)
+    try:
+        if isinstance(value, str) and kind is not str:
+            if kind is bool:
+                if value.lower() not in ("true", "false"):
+                    raise ValueError
+                return value.lower() == "true"
+            number = float(value)
+            if kind is int and not number.is_integer():
+                raise ValueError
+            return kind(number)
+    except ValueError:
+        raise ConfigError(f"{name} option '{key}' must be a {kind.__name__}, got '{value}'") from None
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if kind is int and isinstance(value, float) and value.is_integer():
+        return int(value)
+    if type(value) is not kind:
+        raise ConfigError(f"{name} option '{key}' must be a {kind.__name__}, got {value!r}")
+    return value
+
+
+def make_dataclass_config(cls, presets: dict, preset: str, overrides: dict, name: str):
+    """``cls(**presets[preset], **overrides)`` with typed overrides; ConfigError (one line) on
+    an unknown preset, an unknown option or a value of the wrong type."""
+    if preset not in presets:
+        raise ConfigError(f"unknown preset '{preset}'; choose one of {', '.join(presets)}")
+    known = {f.name: f.default for f in fields(cls)}
+    bad = sorted(set(overrides) - set(known))
+    if bad:
+        raise ConfigError(f"unknown {name} option(s) {bad}; allowed: {', '.join(sorted(known))}")
+    typed = {k: _coerce(name, k, v, known[k]) for k, v in overrides.items()}
+    return cls(**{**presets[preset], **typed})
+
+
+# ----------------------------------------------------------------------------- networks
+
+
+class AgentMLP(nn.Module):
+    """``n`` independent ReLU MLPs ``in -> hidden^layers -> out``, evaluated together.
+
+    Input ``(..., n, in)``, output ``(..., n, out)``; network ``j`` sees only slice ``j``.
+    Initialised like ``nn.Linear`` (uniform in +-1/sqrt(fan_in)); ``final_init`` sets the last
+    layer's weights to uniform in +-final_init (OMAR's actor: 3e-3, so tanh starts unsaturated).
+    """
+
+    def __init__(self, n: int, inp: int, out: int, hidden: int = 64, layers: int = 2, tanh: bool = False,
+                 final_init: float | None = None):
+        super().__init__()
+        dims = [inp] + [hidden] * layers + [out]
+        self.n, self.tanh = n, tanh
+        self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
+        for a, b in zip(dims[:-1], dims[1:], strict=True):
+            bound = 1.0 / math.sqrt(a)
+            self.weights.append(nn.Parameter(torch.empty(n, a, b).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(n, 1, b).uniform_(-bound, bound)))
+        if final_init is not None:
+            with torch.no_grad():
+                self.weights[-1].uniform_(-final_init, final_init)
+
+    def forward(self, x: torch.Tensor, nets: slice = slice(None)) -> torch.Tensor:
+        """Run the networks ``nets`` (a slice of the n; x's agent axis must match it)."""
+        lead, (k, d) = x.shape[:-2], x.shape[-2:]
+        h = x.reshape(-1, k, d).transpose(0, 1)                         # (k, N, in)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = torch.baddbmm(b[nets], h, w[nets])
+            if i < last:
+                h = torch.relu_(h)
+        h = h.transpose(0, 1).reshape(*lead, k, -1)
+        return torch.tanh(h) if self.tanh else h
+
+
+class TwinCritic(nn.Module):
+    """Decentralised twin critics Q1_i(o_i, a_i), Q2_i(o_i, a_i): 2M networks in one AgentMLP
+    (0..M-1 are the Q1s, M..2M-1 the Q2s)."""
+
+    def __init__(self, num_agents: int, obs_dim: int, act_dim: int, hidden: int, layers: int):
+        super().__init__()
+        self.M = num_agents
+        self.net = AgentMLP(2 * num_agents, obs_dim + act_dim, 1, hidden, layers)
+
+    def forward(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(..., M, obs), (..., M, act) -> Q1, Q2 each (..., M)."""
+        x = torch.cat([obs, act], -1)
+        q = self.net(torch.cat([x, x], -2))[..., 0]
+        return q[..., :self.M], q[..., self.M:]
+
+    def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, act], -1), slice(0, self.M))[..., 0]
+
+
+class ObsNorm(nn.Module):
+    """x -> (x - mean) / std per feature; std floored (near-constant features stay O(1))."""
+
+    def __init__(self, mean, std, floor: float = 1e-2):
+        super().__init__()
+        self.register_buffer("mean", torch.as_tensor(np.asarray(mean), dtype=torch.float32).clone())
+        self.register_buffer("std", torch.as_tensor(np.maximum(np.asarray(std), floor), dtype=torch.float32).clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.mean) / self.std
+
+
+def observation_stats(ds) -> tuple[np.ndarray, np.ndarray]:
+    """Per-feature mean and std of the hunters' observations (over transitions and hunters):
+    the dataset's stored normaliser (``collect.fit_normalisers``) when it has one."""
+    stats = ds.attrs.get("normalisers", {}).get("observations")
+    if stats is not None and "mean" in stats and "std" in stats:
+        return np.asarray(stats["mean"], np.float64), np.asarray(stats["std"], np.float64)
+    x = ds["observations"].reshape(-1, ds["observations"].shape[-1]).astype(np.float64)
+    return x.mean(0), x.std(0)
+
+
+def make_actor(cfg: BaseConfig, num_agents: int, obs_dim: int, act_dim: int) -> AgentMLP:
+    """tanh actor pi_i(o_i) in [-1, 1]^act_dim per hunter (OMAR's actor: small last layer)."""
+    return AgentMLP(num_agents, obs_dim, act_dim, cfg.hidden_dim, cfg.hidden_layers, tanh=True, final_init=3e-3)
+
+
+def per_agent_mean(x: torch.Tensor) -> torch.Tensor:
+    """Sum over hunters of each hunter's batch mean, x (..., M): each hunter's networks get the
+    gradient of its own mean loss (as if trained alone, which the per-hunter clip relies on)."""
+    return x.reshape(-1, x.shape[-1]).mean(0).sum()
+
+
+def clip_grad_per_agent(module: nn.Module, num_agents: int, max_norm: float) -> None:
+    """Clip each hunter's gradient norm (over all its networks in ``module``) to ``max_norm``.
+
+    Every parameter has a leading network axis n = k M; network j belongs to hunter j mod M.
+    """
+    if max_norm <= 0:
+        return
+    grads = [p.grad for p in module.parameters() if p.grad is not None]
+    if not grads:
+        return
+    sq = sum(g.reshape(g.shape[0], -1).pow(2).sum(1) for g in grads)          # (n,)
+    per_agent = sq.reshape(-1, num_agents).sum(0).sqrt()                       # (M,)
+    scale = (max_norm / (per_agent + 1e-6)).clamp(max=1.0).repeat(sq.shape[0] // num_agents)
+    for g in grads:
+        g.mul_(scale.reshape(-1, *([1] * (g.dim() - 1))))
+
+
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    with torch.no_grad():
+        for t, s in zip(target.parameters(), source.parameters(), strict=True):
+            t.lerp_(s, tau)
+
+
+def optimise(opt: torch.optim.Optimizer, loss: torch.Tensor, module: nn.Module, num_agents: int,
+             clip: float) -> None:
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    clip_grad_per_agent(module, num_agents, clip)
+    opt.step()
+
+
+# ----------------------------------------------------------------------------- data
+
+
+class Batch(NamedTuple):
+    """Plain tensors of one batch: obs (B, M, d), act (B, M, a), rew (B, M), next_obs, done (B,)
+    (1 where the episode terminated; a truncation bootstraps)."""
+
+    obs: torch.Tensor
+    act: torch.Tensor
+    rew: torch.Tensor
+    next_obs: torch.Tensor
+    done: torch.Tensor
+
+
+def batch_from_sample(s: dict) -> Batch:
+    """A :class:`~covert_hunt.data.samplers.Transitions` sample as tensors."""
+    return Batch(*(torch.as_tensor(np.asarray(s[k], np.float32)) for k in
+                   ("observations", "actions", "rewards", "next_observations", "dones")))
+
+
+# ----------------------------------------------------------------------------- policy
+
+
+class MLPHunterPolicy(Policy):
+    """A deterministic per-hunter actor: obs (B, M, obs_dim) -> actions (B, M, 2) in [-1, 1]."""
+
+    def __init__(self, cfg, actor: AgentMLP, norm: ObsNorm, name: str):
+        super().__init__(cfg)
+        self.actor, self.norm, self.name = actor.eval(), norm.eval(), name
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            a = self.actor(self.norm(torch.as_tensor(np.asarray(obs, dtype=np.float32))))
+        return np.clip(a.numpy(), -1.0, 1.0)
+
+
+# ----------------------------------------------------------------------------- loop
+
+
+def run_training(name: str, make_learner, ds, cfg, out: str | Path, target: str = "ddpg", progress: bool = True,
+                 stop_after: int | None = None) -> Path:
+    """Train (or resume) ``make_learner(cfg, M, obs_dim, act_dim, obs_mean, obs_std)`` on ``ds``
+    in ``out``; returns the checkpoint. ``stop_after`` ends early at that step, as an
+    interruption would; rerunning continues from the checkpoint exactly."""
+    from tqdm import tqdm
+
+    from covert_hunt.data.samplers import Transitions
+    from covert_hunt.evaluation.rollout import rollout, summarise
+    from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
+    from covert_hunt.policies import make_target_policy
+    from covert_hunt.provenance import provenance
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    env_cfg = ds.config
+    _, M, obs_dim = ds["observations"].shape
+    mean, std = observation_stats(ds)
+    learner = make_learner(cfg, M, obs_dim, ds["actions"].shape[-1], mean, std)
+    data = Transitions(ds)
+    rng = np.random.default_rng(cfg.seed)
+    ckpt, step = out / "checkpoint.pt", 0
+    logger = RunLogger(out)
+    if ckpt.exists():
+        step = load_checkpoint(ckpt, learner.modules, rng)["step"]
+        logger.truncate_after(step)
+    else:
+        write_json(out / "config.json", {"algorithm": name, "algo": asdict(cfg), "env": env_cfg.to_dict(),
+                                         "dataset": str(ds.path), "provenance": provenance()})
+    start = time.perf_counter()
+    end = cfg.train_steps if stop_after is None else min(stop_after, cfg.train_steps)
+    bar = tqdm(total=cfg.train_steps, initial=step, desc=f"train {name}", disable=not progress)
+    while step < end:
+        scalars = learner.update(batch_from_sample(data.sample(cfg.batch_size, rng)), step)
+        step += 1
+        bar.update(1)
+        if step % 50 == 0 or step == cfg.train_steps:
+            logger.log(step, scalars)
+        if cfg.eval_every and step % cfg.eval_every == 0:
+            policy = MLPHunterPolicy(env_cfg, learner.actor, learner.norm, name)
+            m = summarise(rollout(env_cfg, policy, make_target_policy(target, env_cfg), cfg.eval_episodes,
+                                  seed=10_000 + step))
+            learner.actor.train()
+            logger.log(step, {"eval/success_rate": m["success_rate"], "eval/violation_rate": m["violation_rate"]})
+            bar.set_postfix(success=f"{m['success_rate']:.2f}")
+        if step % cfg.checkpoint_every == 0 or step == end:
+            save_checkpoint(ckpt, step, learner.modules, rng, {"algorithm": name, name: asdict(cfg)})
+    bar.close()
+    write_json(out / "train_time.json", {"steps": step, "wall_time_s_this_session": time.perf_counter() - start})
+    return ckpt
+
+
+def load_run_policy(name: str, config_cls, make_learner, run: str | Path, env_cfg=None, **overrides) -> MLPHunterPolicy:
+    """The actor of a run folder (or its checkpoint file) as a policy."""
+    from covert_hunt.config import EnvConfig
+
+    if overrides:
+        raise ConfigError(f"the {name} policy takes no options, got {sorted(overrides)}")
+    run = Path(run)
+    folder = run if run.is_dir() else run.parent
+    ckpt = run / "checkpoint.pt" if run.is_dir() else run
+    if not ckpt.exists() or not (folder / "config.json").exists():
+        raise ConfigError(f"no checkpoint at '{ckpt}'; train with `covert-hunt train {name}` first")
+    meta = json.loads((folder / "config.json").read_text())
+    if meta.get("algorithm") != name:
+        raise ConfigError(f"'{folder}' is a {meta.get('algorithm')} run, not {name}")
+    cfg = config_cls(**meta["algo"])
+    env_cfg = env_cfg or EnvConfig.from_dict(meta["env"])
+    state = torch.load(ckpt, map_location="cpu", weights_only=False)["modules"]
+    M, obs_dim, act_dim = state["actor"]["weights.0"].shape[0], state["norm"]["mean"].shape[0], \
+        state["actor"][f"weights.{cfg.hidden_layers}"].shape[-1]
+    learner = make_learner(cfg, M, obs_dim, act_dim, np.zeros(obs_dim), np.ones(obs_dim))
+    learner.actor.load_state_dict(state["actor"])
+    learner.norm.load_state_dict(state["norm"])
+    return MLPHunterPolicy(env_cfg, learner.actor, learner.norm, name)

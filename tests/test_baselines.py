@@ -1,0 +1,190 @@
+"""BC, MACQL and OMAR: per-hunter networks, learning a fixed batch, checkpoints, exact resume, acting."""
+
+import numpy as np
+import pytest
+import torch
+
+from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.data.collect import collect
+from covert_hunt.data.samplers import Transitions
+from covert_hunt.data.schema import Dataset
+from covert_hunt.learn import bc, macql, omar
+from covert_hunt.learn.td3_common import (
+    AgentMLP,
+    ObsNorm,
+    batch_from_sample,
+    clip_grad_per_agent,
+    make_actor,
+    observation_stats,
+)
+from covert_hunt.policies import make_target_policy
+from covert_hunt.world import HuntWorld
+
+ALGOS = [bc, macql, omar]
+LEARNERS = {bc: bc.BCLearner, macql: macql.MACQLLearner, omar: omar.OMARLearner}
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset():
+    cfg = EnvConfig().override(["world.max_steps=30"])
+    arrays, episodes, attrs = collect(cfg, "mixed", 6, seed=0, target="scripted")
+    return Dataset(arrays, episodes, attrs)
+
+
+def test_agent_mlp_keeps_hunters_independent():
+    torch.manual_seed(0)
+    net = AgentMLP(3, 5, 2, hidden=8)
+    x = torch.randn(4, 7, 3, 5)
+    y = net(x)
+    assert y.shape == (4, 7, 3, 2)
+    x2 = x.clone()
+    x2[..., 2, :] += 1.0
+    y2 = net(x2)
+    assert torch.equal(y2[..., :2, :], y[..., :2, :]) and not torch.allclose(y2[..., 2, :], y[..., 2, :])
+    # the same as running hunter 1's network alone
+    h = x[..., 1, :]
+    for i, (w, b) in enumerate(zip(net.weights, net.biases, strict=True)):
+        h = h @ w[1] + b[1, 0]
+        h = torch.relu(h) if i < len(net.weights) - 1 else h
+    torch.testing.assert_close(y[..., 1, :], h)
+
+
+def test_gradient_clip_is_per_hunter():
+    net = AgentMLP(2, 3, 1, hidden=4)
+    for p in net.parameters():
+        p.grad = torch.ones_like(p)
+        p.grad[1] *= 1e-3        # hunter 1's gradient is tiny: left alone
+    clip_grad_per_agent(net, 2, 0.5)
+    norm = [sum(p.grad[i].pow(2).sum() for p in net.parameters()).sqrt().item() for i in range(2)]
+    assert norm[0] == pytest.approx(0.5, rel=1e-4) and norm[1] < 0.05
+    assert net.weights[0].grad[1].max().item() == pytest.approx(1e-3)
+
+
+@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.NAME)
+def test_updates_reduce_loss_on_a_fixed_batch(algo, tiny_dataset):
+    torch.manual_seed(0)
+    ds = tiny_dataset
+    mean, std = observation_stats(ds)
+    cfg = algo.make_config("quick")
+    learner = LEARNERS[algo](cfg, 3, ds["observations"].shape[-1], 2, mean, std)
+    b = batch_from_sample(Transitions(ds).sample(128, np.random.default_rng(0)))
+
+    def loss():
+        torch.manual_seed(1)  # the same sampled actions and noise every time
+        with torch.no_grad():
+            if algo is bc:
+                return learner.loss(b).item()
+            return learner.critic_loss(learner.norm(b.obs), b.act, b.rew, learner.norm(b.next_obs), b.done)[0].item()
+
+    before = loss()
+    for step in range(50):
+        scalars = learner.update(b, step)
+    assert all(np.isfinite(v) for v in scalars.values())
+    assert loss() < 0.5 * before
+
+
+def test_omar_differs_from_macql_only_in_the_actor_loss(tiny_dataset):
+    assert omar.OMARLearner.critic_loss is macql.MACQLLearner.critic_loss
+    assert omar.OMARLearner.actor_loss is not macql.MACQLLearner.actor_loss
+    torch.manual_seed(0)
+    ds = tiny_dataset
+    learner = omar.OMARLearner(omar.make_config("quick"), 3, ds["observations"].shape[-1], 2, *observation_stats(ds))
+    b = batch_from_sample(Transitions(ds).sample(64, np.random.default_rng(0)))
+    o = learner.norm(b.obs)
+    with torch.no_grad():
+        pi = learner.actor(o)
+        q_pi = learner.critic.q1(o, pi)
+        target, better = learner.rectified_actions(o, pi, q_pi)
+        q_star = learner.critic.q1(o, target)
+    assert target.shape == pi.shape and target.abs().max() <= 1
+    assert torch.all(q_star >= q_pi - 1e-6)                         # a* is never worse than pi(o)
+    assert torch.equal(target[~better], pi[~better]) and better.any()
+
+
+@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.NAME)
+def test_resume_equals_uninterrupted_and_policy_round_trips(algo, tiny_dataset, tmp_path):
+    cfg = algo.make_config("quick", train_steps=100, batch_size=64, eval_every=50, eval_episodes=2,
+                           checkpoint_every=30)
+    run = tmp_path / "a"
+    algo.train(tiny_dataset, cfg, run, target="scripted", progress=False)
+    algo.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False, stop_after=70)
+    assert torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["step"] == 70
+    algo.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False)
+    sa = torch.load(run / "checkpoint.pt", weights_only=False)
+    sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    assert sa["step"] == sb["step"] == 100
+    for name, state in sa["modules"].items():
+        if "opt" in name:
+            continue
+        for key, value in state.items():
+            assert torch.equal(value, sb["modules"][name][key]), (name, key)
+    la = (run / "metrics.csv").read_text()
+    assert la == (tmp_path / "b" / "metrics.csv").read_text()
+    assert "eval/success_rate" in la and ("train/bc_loss" in la or "train/critic_loss" in la)
+    assert (run / "config.json").exists() and (run / "train_time.json").exists()
+
+    # round trip: the loaded policy is the checkpoint's actor
+    policy = algo.load_policy(run)
+    assert policy.name == algo.NAME
+    obs = tiny_dataset["observations"][:16].reshape(8, 2, 3, -1)
+    actor = make_actor(cfg, 3, obs.shape[-1], 2)
+    actor.load_state_dict(sa["modules"]["actor"])
+    norm = ObsNorm(np.zeros(obs.shape[-1]), np.ones(obs.shape[-1]))
+    norm.load_state_dict(sa["modules"]["norm"])
+    with torch.no_grad():
+        expected = actor(norm(torch.as_tensor(obs))).numpy()
+    np.testing.assert_allclose(policy.act(obs), expected, rtol=0, atol=1e-6)
+    np.testing.assert_array_equal(algo.load_policy(run / "checkpoint.pt").act(obs), policy.act(obs))
+
+    # it acts on a batch of environments
+    world = HuntWorld(policy.cfg, 5)
+    world.reset(seed=1)
+    tgt = make_target_policy("scripted", policy.cfg)
+    policy.reset(5)
+    tgt.reset(5)
+    for _ in range(3):
+        act = policy.act(world.hunter_observations())
+        assert act.shape == (5, 3, 2) and np.all(np.isfinite(act)) and np.all(np.abs(act) <= 1)
+        world.step(act, tgt.act(world.target_observation()))
+
+
+def test_load_policy_errors(tmp_path, tiny_dataset):
+    with pytest.raises(ConfigError, match="no checkpoint"):
+        omar.load_policy(tmp_path / "missing")
+    bc.train(tiny_dataset, bc.make_config("quick", train_steps=2, eval_every=0), tmp_path / "bc",
+             progress=False)
+    with pytest.raises(ConfigError, match="bc run, not omar"):
+        omar.load_policy(tmp_path / "bc")
+    with pytest.raises(ConfigError, match="takes no options"):
+        bc.load_policy(tmp_path / "bc", steps=3)
+
+
+@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.NAME)
+def test_config_errors_and_typing(algo):
+    with pytest.raises(ConfigError, match="unknown preset"):
+        algo.make_config("huge")
+    with pytest.raises(ConfigError, match="unknown .* option"):
+        algo.make_config("quick", learning_rat=1.0)
+    with pytest.raises(ConfigError, match="train_steps"):
+        algo.make_config("paper", train_steps="many")
+    with pytest.raises(ConfigError, match="batch_size"):
+        algo.make_config("paper", batch_size=0)
+    with pytest.raises(ConfigError, match="learning_rate"):
+        algo.make_config("paper", learning_rate=[1])
+    cfg = algo.make_config("paper", train_steps="5000", learning_rate="1e-4")
+    assert (cfg.train_steps, cfg.learning_rate) == (5000, 1e-4)
+    assert algo.make_config("paper").train_steps == (20_000 if algo is bc else 2000)
+    assert algo.make_config("quick").train_steps == 200
+
+
+def test_algorithm_specific_options():
+    assert omar.make_config("paper", normalise_q="true").normalise_q is True
+    with pytest.raises(ConfigError, match="normalise_q"):
+        omar.make_config("paper", normalise_q="yes")
+    with pytest.raises(ConfigError, match="omar_coe"):
+        omar.make_config("paper", omar_coe=1.5)
+    with pytest.raises(ConfigError, match="gamma"):
+        macql.make_config("paper", gamma="2")
+    cfg = omar.make_config("paper")
+    assert (cfg.omar_coe, cfg.cql_alpha, cfg.hidden_dim, cfg.learning_rate, cfg.batch_size, cfg.gamma, cfg.tau) \
+        == (0.9, 0.5, 64, 0.01, 1024, 0.95, 0.01)
