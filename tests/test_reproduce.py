@@ -1,0 +1,100 @@
+"""The reproduction pipeline at toy scale: stages cached by config, resumption after a kill gives
+the same table, Ray workers on the loopback interface retry a killed job."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from covert_hunt.cli import main
+from covert_hunt.config import ConfigError
+from covert_hunt.experiments.reproduce import make_plan, reproduce
+from covert_hunt.experiments.runner import run_jobs
+from covert_hunt.experiments.stages import config_hash
+
+TINY = {"train_steps": 6, "eval_every": 3, "eval_episodes": 2, "checkpoint_every": 2, "sampling_steps": 2}
+TIMING = ("train_time_min", "decision_latency_ms")
+
+
+def tiny_plan(algorithms=("amadp", "bc")):
+    return make_plan("quick", seeds=1, algorithms=algorithms, algo_overrides=TINY,
+                     env_overrides=["world.max_steps=20"], episodes=2, dataset_episodes=4)
+
+
+def table(results) -> str:
+    """The results without wall-clock columns, as text (so NaN equals NaN)."""
+    return json.dumps([{k: v for k, v in row.items() if not k.startswith(TIMING)} for row in results["rows"]])
+
+
+def test_interrupted_reproduce_resumes_to_the_same_table(tmp_path):
+    plan = tiny_plan()
+    full = reproduce(plan, tmp_path / "a", progress=False)
+    assert reproduce(plan, tmp_path / "b", progress=False, stop_after=3) == {"interrupted": True}
+    assert not (tmp_path / "b" / "results.json").exists()
+    resumed = reproduce(plan, tmp_path / "b", progress=False)
+    assert table(resumed) == table(full)
+    for name in ("fig3a_hunt.png", "fig3b_kl_per_step.png", "fig3c_success_rate.png", "hunt.gif"):
+        assert (tmp_path / "a" / "figures" / name).stat().st_size > 0
+    curve = resumed["per_seed"][0]["curve"]
+    assert [s for s, _ in curve] == [3, 6]  # the periodic evaluations survived the interruption
+
+    # a rerun finds every stage done and changes nothing
+    markers = sorted((tmp_path / "a" / "stages").glob("*/done.json"))
+    before = [m.stat().st_mtime_ns for m in markers]
+    again = reproduce(plan, tmp_path / "a", progress=False)
+    assert [m.stat().st_mtime_ns for m in markers] == before
+    assert table(again) == table(full)
+
+
+def test_plan_errors_are_one_line():
+    with pytest.raises(ConfigError, match="unknown reproduce preset"):
+        make_plan("huge")
+    with pytest.raises(ConfigError, match="seeds"):
+        make_plan("quick", seeds=0)
+    with pytest.raises(ConfigError, match="belong to none"):
+        reproduce(make_plan("quick", algo_overrides={"trian_steps": 3}), "/nonexistent/never-written")
+
+
+def test_config_hash_ignores_key_order_and_sees_values():
+    assert config_hash({"a": 1, "b": [1, 2]}) == config_hash({"b": [1, 2], "a": 1})
+    assert config_hash({"a": 1}) != config_hash({"a": 2})
+
+
+def test_reproduce_cli_quick_preset_end_to_end(tmp_path, capsys):
+    """The real quick preset (what `make demo` runs), one seed, two learners."""
+    out = tmp_path / "quick"
+    assert main(["reproduce", "--preset", "quick", "--seeds", "1", "--algorithms", "omar", "amadp",
+                 "--out", str(out), "--quiet", "--publish", str(tmp_path / "docs")]) == 0
+    rows = json.loads((out / "results.json").read_text())["rows"]
+    assert [r["algorithm"] for r in rows] == ["amadp", "omar", "covert (scripted)", "greedy (scripted)"]
+    assert (tmp_path / "docs" / "results.md").read_text().count("| amadp |") == 1
+    assert (tmp_path / "docs" / "figures" / "fig3c_success_rate.png").exists()
+    assert "results:" in capsys.readouterr().out
+
+
+def flaky_job(spec):
+    """Dies (the whole worker process) on its first attempt, succeeds when retried."""
+    marker = spec["marker"]
+    if not os.path.exists(marker):
+        open(marker, "w").close()
+        os._exit(1)
+    listening = subprocess.run(["ss", "-ltnp"], capture_output=True, text=True).stdout
+    return {"value": spec["value"] * 2, "listening": listening}
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="checks Linux sockets with ss")
+def test_ray_workers_listen_on_loopback_and_retry_killed_jobs(tmp_path):
+    import ray.cloudpickle
+
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    specs = [{"value": v, "marker": str(tmp_path / f"m{v}")} for v in (1, 2)]
+    results = run_jobs(flaky_job, specs, workers=2, progress=False)
+    assert [r["value"] for r in results] == [2, 4]
+    ray_sockets = [line for line in results[0]["listening"].splitlines()
+                   if any(p in line for p in ("raylet", "gcs_server", "ray::"))]
+    assert ray_sockets, "expected Ray's servers in ss output"
+    for line in ray_sockets:
+        local = line.split()[3]
+        assert local.startswith(("127.0.0.1:", "[::ffff:127.0.0.1]:")), line
