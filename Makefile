@@ -7,7 +7,7 @@ OUT ?= runs/demo
 WORKERS ?= 2
 SEEDS ?= 3
 
-.PHONY: demo test bench reproduce lint clean
+.PHONY: demo test bench reproduce sanity lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -35,6 +35,10 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_data.py
 	$(BIN)/python benchmarks/bench_amadp.py
+
+# Offline-RL learners on Gymnasium Pendulum-v1 (independent of the hunt), ~6 min.
+sanity: $(STAMP)
+	$(BIN)/python benchmarks/sanity_offline_rl.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix src tests benchmarks
