@@ -13,6 +13,7 @@ from pathlib import Path
 import torch
 
 from covert_hunt.learn.td3_common import (
+    QUICK,
     BaseConfig,
     Batch,
     MLPHunterPolicy,
@@ -45,10 +46,7 @@ class BCConfig(BaseConfig):
     """steps between checkpoints"""
 
 
-PRESETS = {
-    "paper": {},
-    "quick": {"train_steps": 200, "batch_size": 256, "eval_every": 100, "eval_episodes": 4, "checkpoint_every": 100},
-}
+PRESETS = {"paper": {}, "quick": QUICK}
 
 
 def make_config(preset: str = "paper", **overrides) -> BCConfig:

@@ -27,6 +27,7 @@ from pathlib import Path
 import torch
 
 from covert_hunt.learn.td3_common import (
+    QUICK,
     BaseConfig,
     Batch,
     MLPHunterPolicy,
@@ -83,10 +84,7 @@ class MACQLConfig(BaseConfig):
                             "cql_alpha": (0.0, None), "cql_samples": (1, None), "cql_noise": (1e-6, None)})
 
 
-PRESETS = {
-    "paper": {},
-    "quick": {"train_steps": 200, "batch_size": 256, "eval_every": 100, "eval_episodes": 4, "checkpoint_every": 100},
-}
+PRESETS = {"paper": {}, "quick": QUICK}
 
 
 def make_config(preset: str = "paper", **overrides) -> MACQLConfig:

@@ -24,6 +24,7 @@ import torch
 
 from covert_hunt.learn.macql import MACQLConfig, MACQLLearner
 from covert_hunt.learn.td3_common import (
+    QUICK,
     MLPHunterPolicy,
     check_ranges,
     load_run_policy,
@@ -62,10 +63,7 @@ class OMARConfig(MACQLConfig):
                             "omar_mu": (-1.0, 1.0), "omar_sigma": (1e-6, None)})
 
 
-PRESETS = {
-    "paper": {},
-    "quick": {"train_steps": 200, "batch_size": 256, "eval_every": 100, "eval_episodes": 4, "checkpoint_every": 100},
-}
+PRESETS = {"paper": {}, "quick": QUICK}
 
 
 def make_config(preset: str = "paper", **overrides) -> OMARConfig:

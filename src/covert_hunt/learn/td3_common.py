@@ -34,6 +34,9 @@ from covert_hunt.policies.base import Policy
 # ----------------------------------------------------------------------------- configuration
 
 
+QUICK = {"train_steps": 200, "batch_size": 256, "eval_every": 100, "eval_episodes": 4, "checkpoint_every": 100}
+"""The seconds-long smoke preset every MLP learner shares."""
+
 @dataclass
 class BaseConfig:
     """Fields every MLP baseline has (the loop's and the networks')."""
