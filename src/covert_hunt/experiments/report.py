@@ -98,7 +98,7 @@ def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
     for algo in plan["algorithms"]:
         data = np.load(dirs[f"{algo}/seed0"] / "eval" / "rollout.npz")
         traces[algo], bound = (data["kl"], data["active"]), float(data["bound"])
-    for ref in references:
+    for ref in (r for r in references if r["algorithm"] in ("covert", "greedy")):  # the two extremes
         data = np.load(Path(ref["eval_dir"]) / "rollout.npz")
         traces[f"{ref['algorithm']} (scripted)"] = (data["kl"], data["active"])
     figures.kl_comparison_figure(traces, bound, w.decision_period, fig_dir / "fig3b_kl_per_step.png")

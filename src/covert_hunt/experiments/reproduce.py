@@ -23,7 +23,8 @@ from covert_hunt.learn.registry import ALGORITHMS
 PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
-              "algo_overrides": {}, "episodes": 50, "references": ["covert", "greedy"],
+              "algo_overrides": {}, "episodes": 50,
+              "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}},
     # The same pipeline in a few minutes: short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
