@@ -76,7 +76,8 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     ds_cfg = {**plan["dataset"], "env": env, "target": target}
     dataset = jobs.collect_dataset({**ds_cfg, "dir": str(stage_dir(out, "dataset", ds_cfg))})
 
-    threads = 1 if workers > 1 or address else 2
+    in_process = workers <= 1 and address is None
+    threads = 2 if in_process else 1  # parallel workers get one core each
     train_specs = []
     # the slow diffusion learners first, so parallel workers finish together
     for algorithm in sorted(plan["algorithms"], key=lambda a: a not in ("amadp", "madiff")):
@@ -86,7 +87,7 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
                    "episodes": plan["episodes"], "eval_seed": 0}
             train_specs.append({**cfg, "name": f"{algorithm}/seed{seed}", "dataset": dataset["path"],
                                 "dir": str(stage_dir(out, f"train-{algorithm}-s{seed}", cfg)), "threads": threads,
-                                "stop_after": stop_after})
+                                "stop_after": stop_after, "progress": progress and in_process})
     ref_specs = []
     for hunters in plan["references"]:
         cfg = {"hunters": hunters, "env": env, "target": target, "episodes": plan["episodes"], "eval_seed": 0}

@@ -37,12 +37,18 @@ def _with_retries(fn, spec, retries, bar):
     for attempt in range(retries + 1):
         try:
             result = fn(spec)
-            bar.update(1)
+            _finished(bar, spec)
             return result
         except Exception as exc:  # noqa: BLE001 - any failure of a job is retried, then re-raised
             if attempt == retries:
                 raise
             bar.write(f"job {spec.get('name', '?')} failed ({exc!r}); retry {attempt + 1} of {retries}")
+
+
+def _finished(bar, spec) -> None:
+    bar.update(1)
+    if "name" in spec:
+        bar.write(f"done: {spec['name']}")
 
 
 def _run_on_ray(fn, specs, workers, address, retries, bar):
@@ -54,7 +60,7 @@ def _run_on_ray(fn, specs, workers, address, retries, bar):
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             results[refs[ready[0]]] = ray.get(ready[0])
-            bar.update(1)
+            _finished(bar, specs[refs[ready[0]]])
         return results
     finally:
         if started:
