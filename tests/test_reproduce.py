@@ -15,11 +15,13 @@ from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash
 
 TINY = {"train_steps": 6, "eval_every": 3, "eval_episodes": 2, "checkpoint_every": 2, "sampling_steps": 2}
+TINY_MLP = {k: v for k, v in TINY.items() if k != "sampling_steps"}
 TIMING = ("train_time_min", "decision_latency_ms")
 
 
 def tiny_plan(algorithms=("amadp", "bc")):
-    return make_plan("quick", seeds=1, algorithms=algorithms, algo_overrides=TINY,
+    overrides = TINY if "amadp" in algorithms else TINY_MLP
+    return make_plan("quick", seeds=1, algorithms=algorithms, algo_overrides=overrides,
                      env_overrides=["world.max_steps=20"], episodes=2, dataset_episodes=4)
 
 
@@ -98,3 +100,16 @@ def test_ray_workers_listen_on_loopback_and_retry_killed_jobs(tmp_path):
     for line in ray_sockets:
         local = line.split()[3]
         assert local.startswith(("127.0.0.1:", "[::ffff:127.0.0.1]:")), line
+
+
+def test_report_only_reports_finished_jobs_and_lists_the_rest(tmp_path):
+    plan = tiny_plan(algorithms=("bc",))
+    reproduce(plan, tmp_path, progress=False)
+    wider = make_plan("quick", seeds=2, algorithms=("bc",), algo_overrides=TINY_MLP,
+                      env_overrides=["world.max_steps=20"], episodes=2, dataset_episodes=4)
+    results = reproduce(wider, tmp_path, progress=False, report_only=True)
+    assert results["rows"][0]["seeds"] == 1
+    assert results["session"]["missing"] == ["bc/seed1"]
+    assert "Partial report" in (tmp_path / "results.md").read_text()
+    with pytest.raises(ConfigError, match="no finished training job"):
+        reproduce(tiny_plan(algorithms=("omar",)), tmp_path, progress=False, report_only=True)

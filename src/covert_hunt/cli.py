@@ -155,7 +155,8 @@ def cmd_reproduce(args) -> int:
     plan = make_plan(args.preset, args.seeds, args.algorithms, args.target, _algo_overrides(args.opt),
                      args.set, args.episodes, args.dataset_episodes)
     results = reproduce(plan, args.out, workers=args.workers, address=args.ray_address,
-                        retrain_evader=args.retrain_evader, progress=not args.quiet, publish=args.publish)
+                        retrain_evader=args.retrain_evader, progress=not args.quiet, publish=args.publish,
+                        report_only=args.report_only)
     from covert_hunt.experiments.report import markdown_table
 
     print(markdown_table(results["rows"]), end="")
@@ -325,6 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, help="final evaluation episodes (default: the preset's)")
     p.add_argument("--dataset-episodes", type=int, help="dataset episodes (default: the preset's)")
     p.add_argument("--publish", metavar="DIR", help="also copy results.md and figures into DIR (e.g. docs)")
+    p.add_argument("--report-only", action="store_true",
+                   help="train nothing: report the finished jobs (others may still be running) and list the rest")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_reproduce)
 

@@ -57,9 +57,11 @@ def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = 
 
 def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None = None,
               retrain_evader: bool = False, progress: bool = True, publish: str | Path | None = None,
-              stop_after: int | None = None) -> dict:
+              stop_after: int | None = None, report_only: bool = False) -> dict:
     """Run (or resume) the plan in ``out``; returns the results. ``stop_after`` trains every job
-    only that far and stops, as a kill would (for tests of resumption)."""
+    only that far and stops, as a kill would (for tests of resumption). ``report_only`` trains
+    nothing: it reports the jobs that have finished (while others may still be running) and lists
+    the missing ones."""
     from covert_hunt.experiments import report
 
     out = Path(out)
@@ -93,16 +95,25 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
         cfg = {"hunters": hunters, "env": env, "target": target, "episodes": plan["episodes"], "eval_seed": 0}
         ref_specs.append({**cfg, "name": hunters, "dir": str(stage_dir(out, f"reference-{hunters}", cfg))})
 
-    trained = run_jobs(jobs.train_and_evaluate, train_specs, workers, address, progress=progress,
-                       desc="train + evaluate")
+    if report_only:
+        finished = [(spec, read_done(Path(spec["dir"]))) for spec in train_specs]
+        trained = [done for _, done in finished if done is not None]
+        missing = [spec["name"] for spec, done in finished if done is None]
+        if not trained:
+            raise ConfigError(f"no finished training job in '{out}' to report; run without --report-only first")
+    else:
+        trained = run_jobs(jobs.train_and_evaluate, train_specs, workers, address, progress=progress,
+                           desc="train + evaluate")
+        missing = []
     if stop_after is not None:
         return {"interrupted": True}
     references = run_jobs(jobs.evaluate_reference, ref_specs, workers=1, progress=progress, desc="references")
-    session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers}
+    session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers, "missing": missing}
     results = report.write_report(plan, dataset, trained, references, train_specs, out, session)
     if publish is not None:
         report.publish(out, publish)
-    mark_done(out / "stages", {"results": str(out / "results.json")})
+    if not missing:
+        mark_done(out / "stages", {"results": str(out / "results.json")})
     return results
 
 
