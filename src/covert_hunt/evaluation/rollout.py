@@ -81,7 +81,8 @@ def summarise(ro: Rollout) -> dict:
         "steps_to_capture_mean": float(ro.lengths[ro.captured].mean()) if ro.captured.any() else float("nan"),
         "steps_to_capture_median": median_or_nan(ro.lengths[ro.captured]),
         "violation_rate": float(viol.sum() / max(steps, 1)),
-        "violation_rate_after_first_covert": float((viol & after).sum() / max(after.sum(), 1)),
+        # undefined (nan), not 0, when no formation ever met the bound
+        "violation_rate_after_first_covert": float((viol & after).sum() / after.sum()) if after.any() else float("nan"),
         "first_covert_step_median": median_or_nan(first[first >= 0]),
         "never_covert_fraction": float((first < 0).mean()),
         "detection_rate": float((ro.detected & act).sum() / max(steps, 1)),
