@@ -11,6 +11,7 @@ from covert_hunt.viz.plots import plt
 
 ALGO_COLOURS = {"amadp": "tab:red", "madiff": "tab:blue", "omar": "tab:green", "macql": "tab:orange",
                 "bc": "tab:gray", "covert": "k", "greedy": "tab:purple"}
+ALGO_MARKERS = {"amadp": "o", "madiff": "s", "omar": "^", "macql": "v", "bc": "D"}  # overlapping curves stay visible
 
 
 def mean_ci95(values) -> tuple[float, float]:
@@ -29,6 +30,7 @@ def mean_ci95(values) -> tuple[float, float]:
 def success_curves_figure(curves: dict, path: str | Path, title: str = "Success rate during training"):
     """Fig. 3c: ``curves[algorithm]`` is a list over seeds of [(step, success_rate), ...]."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=150)
+    all_steps = [s for per_seed in curves.values() for c in per_seed for s, _ in c]
     for algo, per_seed in curves.items():
         per_seed = [c for c in per_seed if c]
         if not per_seed:
@@ -39,9 +41,12 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
         mean = np.array([m for m, _ in stats])
         half = np.nan_to_num(np.array([h for _, h in stats]))
         colour = ALGO_COLOURS.get(algo)
-        ax.plot(steps, mean, "o-", color=colour, label=f"{algo.upper()} ({len(per_seed)} seeds)", ms=3)
+        ax.plot(steps, mean, "-", marker=ALGO_MARKERS.get(algo, "o"), mfc="none", color=colour, ms=5,
+                label=f"{algo.upper()} ({len(per_seed)} seeds)")
         ax.fill_between(steps, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1), color=colour, alpha=0.2)
-    ax.set_xlabel("training step")
+    if all_steps and max(all_steps) > 20 * min(all_steps):  # learners train for different step counts
+        ax.set_xscale("log")
+    ax.set_xlabel("training step (gradient updates)")
     ax.set_ylabel("success rate")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(title)
