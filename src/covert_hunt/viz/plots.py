@@ -52,7 +52,7 @@ def trajectory_figure(positions, obstacles, kl, kl_bound, arena_size, attack_rad
     cb.set_label("per-step D (KL) [nats]")
     cb.ax.axhline(kl_bound, color="k", lw=1.5)
     ax.set_title(title or ("captured" if captured else "not captured") + f" after {len(kl)} decisions")
-    ax.legend(loc="upper right", fontsize=7)
+    ax.legend(loc="best", fontsize=7, framealpha=0.6)
     fig.tight_layout()
     if path is not None:
         fig.savefig(path)
