@@ -23,7 +23,7 @@ from diffusers import DDPMScheduler
 from covert_hunt.config import ConfigError
 from covert_hunt.data.samplers import TrajectoryWindows
 from covert_hunt.data.schema import Dataset
-from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
+from covert_hunt.learn.common import RunLogger, coerce_option, load_checkpoint, save_checkpoint, write_json
 from covert_hunt.learn.features import FEATURES, mask_to_view, plan_features, to_plan_frame
 from covert_hunt.learn.networks import InverseDynamics, TemporalUNet
 from covert_hunt.learn.planner import DiffusionPlanner
@@ -94,27 +94,13 @@ def make_config(preset: str = "paper", **overrides) -> AMADPConfig:
     bad = sorted(set(overrides) - set(known))
     if bad:
         raise ConfigError(f"unknown AMADP option(s) {bad}; allowed: {', '.join(sorted(known))}")
-    typed = {k: _coerce(k, v, known[k]) for k, v in overrides.items()}
+    typed = {k: coerce_option("AMADP", k, v, known[k]) for k, v in overrides.items()}
     cfg = AMADPConfig(**{**PRESETS[preset], **typed})
     if cfg.horizon % 8:
         raise ConfigError(f"horizon {cfg.horizon} must be divisible by 8 (three down-sampling stages)")
     if cfg.attention not in ("off", "self", "adaptive"):
         raise ConfigError(f"attention '{cfg.attention}' must be off, self or adaptive")
     return cfg
-
-
-def _coerce(key, value, default):
-    """Command-line strings to the option's type (so 'off' stays a string, '1e-4' a float)."""
-    if not isinstance(value, str) or isinstance(default, str):
-        return value
-    try:
-        if isinstance(default, bool):
-            if value.lower() not in ("true", "false"):
-                raise ValueError
-            return value.lower() == "true"
-        return type(default)(float(value)) if isinstance(default, int) else type(default)(value)
-    except ValueError:
-        raise ConfigError(f"AMADP option '{key}' must be a {type(default).__name__}, got '{value}'") from None
 
 
 def scheduler_config(cfg: AMADPConfig) -> dict:

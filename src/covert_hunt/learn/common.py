@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from covert_hunt.config import ConfigError
+
 
 class RunLogger:
     """Scalars to ``metrics.csv`` (one row per call) and TensorBoard, tags namespaced
@@ -78,3 +80,27 @@ def load_checkpoint(path: Path, modules: dict, rng: np.random.Generator) -> dict
 
 def write_json(path: Path, data: dict) -> None:
     Path(path).write_text(json.dumps(data, indent=2, default=str))
+
+
+def coerce_option(name: str, key: str, value, default):
+    """Command-line strings to the option's type; other values must already have it."""
+    kind = type(default)
+    try:
+        if isinstance(value, str) and kind is not str:
+            if kind is bool:
+                if value.lower() not in ("true", "false"):
+                    raise ValueError
+                return value.lower() == "true"
+            number = float(value)
+            if kind is int and not number.is_integer():
+                raise ValueError
+            return kind(number)
+    except ValueError:
+        raise ConfigError(f"{name} option '{key}' must be a {kind.__name__}, got '{value}'") from None
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if kind is int and isinstance(value, float) and value.is_integer():
+        return int(value)
+    if type(value) is not kind:
+        raise ConfigError(f"{name} option '{key}' must be a {kind.__name__}, got {value!r}")
+    return value

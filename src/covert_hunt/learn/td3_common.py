@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from covert_hunt.config import ConfigError
+from covert_hunt.learn.common import coerce_option
 from covert_hunt.policies.base import Policy
 
 # ----------------------------------------------------------------------------- configuration
@@ -78,30 +79,6 @@ def check_ranges(cfg, ranges: dict) -> None:
             raise ConfigError(f"{type(cfg).__name__} option '{key}' must be {span}, got {v}")
 
 
-def _coerce(name: str, key: str, value, default):
-    """Command-line strings to the option's type; other values must already have it."""
-    kind = type(default)
-    try:
-        if isinstance(value, str) and kind is not str:
-            if kind is bool:
-                if value.lower() not in ("true", "false"):
-                    raise ValueError
-                return value.lower() == "true"
-            number = float(value)
-            if kind is int and not number.is_integer():
-                raise ValueError
-            return kind(number)
-    except ValueError:
-        raise ConfigError(f"{name} option '{key}' must be a {kind.__name__}, got '{value}'") from None
-    if kind is float and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if kind is int and isinstance(value, float) and value.is_integer():
-        return int(value)
-    if type(value) is not kind:
-        raise ConfigError(f"{name} option '{key}' must be a {kind.__name__}, got {value!r}")
-    return value
-
-
 def make_dataclass_config(cls, presets: dict, preset: str, overrides: dict, name: str):
     """``cls(**presets[preset], **overrides)`` with typed overrides; ConfigError (one line) on
     an unknown preset, an unknown option or a value of the wrong type."""
@@ -111,7 +88,7 @@ def make_dataclass_config(cls, presets: dict, preset: str, overrides: dict, name
     bad = sorted(set(overrides) - set(known))
     if bad:
         raise ConfigError(f"unknown {name} option(s) {bad}; allowed: {', '.join(sorted(known))}")
-    typed = {k: _coerce(name, k, v, known[k]) for k, v in overrides.items()}
+    typed = {k: coerce_option(name, k, v, known[k]) for k, v in overrides.items()}
     return cls(**{**presets[preset], **typed})
 
 
