@@ -113,3 +113,18 @@ def test_report_only_reports_finished_jobs_and_lists_the_rest(tmp_path):
     assert "Partial report" in (tmp_path / "results.md").read_text()
     with pytest.raises(ConfigError, match="no finished training job"):
         reproduce(tiny_plan(algorithms=("omar",)), tmp_path, progress=False, report_only=True)
+
+
+def test_algorithm_variants_are_rows_of_their_own(tmp_path):
+    plan = tiny_plan(algorithms=("amadp", "amadp:attention=off"))
+    results = reproduce(plan, tmp_path, progress=False)
+    assert [r["algorithm"] for r in results["rows"][:2]] == ["amadp", "amadp:attention=off"]
+    ablated = json.loads(next((tmp_path / "stages").glob("train-amadp-attention-off-s0-*/run/config.json"))
+                         .read_text())
+    assert ablated["amadp"]["attention"] == "off"
+    with pytest.raises(ConfigError, match="amadp has no option"):
+        reproduce(tiny_plan(algorithms=("amadp:atention=off",)), tmp_path / "x", progress=False)
+    with pytest.raises(ConfigError, match="unknown algorithm"):
+        make_plan("quick", algorithms=("amadpp:attention=off",))
+    with pytest.raises(ConfigError, match="must look like key=value"):
+        make_plan("quick", algorithms=("amadp:off",))

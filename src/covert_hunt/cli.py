@@ -313,8 +313,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="paper: Table I, 400-episode dataset, 50 final episodes; quick: minutes, smoke test")
     p.add_argument("--seeds", type=int, default=3, help="training seeds per algorithm")
     p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
-    p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=list(ALGORITHMS),
-                   help="learners to train")
+    p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), metavar="ALGO[:KEY=VALUE,...]",
+                   help=f"learners to train ({', '.join(ALGORITHMS)}); a variant such as amadp:attention=off "
+                        "is an ablation row of its own")
     p.add_argument("--workers", type=int, default=1,
                    help="parallel jobs; >1 starts a local Ray on 127.0.0.1 (1 torch thread per job)")
     p.add_argument("--ray-address", help="connect to an existing Ray cluster (e.g. 10.0.0.1:6379)")

@@ -43,13 +43,13 @@ def train_and_evaluate(spec: dict) -> dict:
     from covert_hunt.data.schema import read_dataset
     from covert_hunt.evaluation.evaluate import evaluate_run
     from covert_hunt.learn.common import RunLogger
-    from covert_hunt.learn.registry import learner
+    from covert_hunt.learn.registry import learner, parse_variant
 
     folder = Path(spec["dir"])
     if (done := read_done(folder)) is not None:
         return done
     torch.set_num_threads(spec.get("threads", 1))
-    algo = learner(spec["algorithm"])
+    algo = learner(parse_variant(spec["algorithm"])[0])  # the variant's options are in spec["overrides"]
     cfg = algo.make_config(spec["preset"], **{**spec["overrides"], "seed": spec["seed"]})
     ds = read_dataset(spec["dataset"])
     run = folder / "run"

@@ -18,7 +18,7 @@ from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.experiments import jobs
 from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
-from covert_hunt.learn.registry import ALGORITHMS
+from covert_hunt.learn.registry import ALGORITHMS, parse_variant
 
 PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
@@ -41,9 +41,8 @@ def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = 
         raise ConfigError(f"unknown reproduce preset '{preset}'; choose one of {', '.join(PRESETS)}")
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
-    unknown = [a for a in algorithms if a not in ALGORITHMS]
-    if unknown:
-        raise ConfigError(f"unknown algorithm(s) {unknown}; choose from {', '.join(ALGORITHMS)}")
+    for name in algorithms:
+        parse_variant(name)  # one-line error for an unknown learner or a malformed variant
     plan = copy.deepcopy(PRESETS[preset])
     plan.update(preset=preset, seeds=seeds, algorithms=list(algorithms), target=target)
     plan["env"] = plan["env"] + list(env_overrides or [])
@@ -82,13 +81,14 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     threads = 2 if in_process else 1  # parallel workers get one core each
     train_specs = []
     # the slow diffusion learners first, so parallel workers finish together
-    for algorithm in sorted(plan["algorithms"], key=lambda a: a not in ("amadp", "madiff")):
+    for algorithm in sorted(plan["algorithms"], key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
+        slug = algorithm.replace(":", "-").replace("=", "-").replace(",", "-")
         for seed in range(plan["seeds"]):
             cfg = {"algorithm": algorithm, "preset": plan["algo_preset"], "overrides": _overrides(plan, algorithm),
                    "seed": seed, "dataset_hash": config_hash(ds_cfg), "target": target,
                    "episodes": plan["episodes"], "eval_seed": 0}
             train_specs.append({**cfg, "name": f"{algorithm}/seed{seed}", "dataset": dataset["path"],
-                                "dir": str(stage_dir(out, f"train-{algorithm}-s{seed}", cfg)), "threads": threads,
+                                "dir": str(stage_dir(out, f"train-{slug}-s{seed}", cfg)), "threads": threads,
                                 "stop_after": stop_after, "progress": progress and in_process})
     ref_specs = []
     for hunters in plan["references"]:
@@ -118,12 +118,16 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
 
 
 def _overrides(plan: dict, algorithm: str) -> dict:
-    """Overrides that apply to this learner (diffusion-only options are not given to MLP learners)."""
+    """Overrides that apply to this learner (diffusion-only options are not given to MLP learners),
+    then the variant's own (``amadp:attention=off``), which win."""
     from covert_hunt.learn.registry import learner
 
-    module = learner(algorithm)
-    known = set(module.make_config(plan["algo_preset"]).__dataclass_fields__)
-    return {k: v for k, v in plan["algo_overrides"].items() if k in known}
+    base, variant = parse_variant(algorithm)
+    known = set(learner(base).make_config(plan["algo_preset"]).__dataclass_fields__)
+    bad = sorted(set(variant) - known)
+    if bad:
+        raise ConfigError(f"variant '{algorithm}': {base} has no option(s) {bad}; check the spelling")
+    return {**{k: v for k, v in plan["algo_overrides"].items() if k in known}, **variant}
 
 
 def _check_algorithms(plan: dict, env_cfg: EnvConfig) -> None:
@@ -132,7 +136,7 @@ def _check_algorithms(plan: dict, env_cfg: EnvConfig) -> None:
 
     known = set()
     for algorithm in plan["algorithms"]:
-        known |= set(learner(algorithm).make_config(plan["algo_preset"]).__dataclass_fields__)
+        known |= set(learner(parse_variant(algorithm)[0]).make_config(plan["algo_preset"]).__dataclass_fields__)
     bad = sorted(set(plan["algo_overrides"]) - known)
     if bad:
         raise ConfigError(f"option(s) {bad} belong to none of {plan['algorithms']}; check the spelling")

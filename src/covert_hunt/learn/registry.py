@@ -21,6 +21,20 @@ def learner(name: str) -> ModuleType:
     return importlib.import_module(f"covert_hunt.learn.{name}")
 
 
+def parse_variant(name: str) -> tuple[str, dict]:
+    """Split an algorithm variant ``base:key=value,key=value`` (e.g. ``amadp:attention=off``, an
+    ablation) into its learner and its hyper-parameter overrides (typed later by the learner)."""
+    base, _, opts = name.partition(":")
+    learner(base)
+    options = {}
+    for item in filter(None, opts.split(",")):
+        if "=" not in item:
+            raise ConfigError(f"variant '{name}': '{item}' must look like key=value, e.g. amadp:attention=off")
+        key, value = item.split("=", 1)
+        options[key.strip()] = value.strip()
+    return base, options
+
+
 def run_algorithm(run: str | Path) -> str:
     """The algorithm that trained a run folder (or a checkpoint inside one)."""
     run = Path(run)
