@@ -128,3 +128,20 @@ def test_algorithm_variants_are_rows_of_their_own(tmp_path):
         make_plan("quick", algorithms=("amadpp:attention=off",))
     with pytest.raises(ConfigError, match="must look like key=value"):
         make_plan("quick", algorithms=("amadp:off",))
+
+
+def test_stages_depend_on_the_evader_weights_and_resolved_defaults(tmp_path):
+    from covert_hunt.experiments.reproduce import _resolved_config, target_identity
+    from covert_hunt.policies.ddpg_evader import shipped_weights
+
+    copy = tmp_path / "evader.npz"
+    copy.write_bytes(shipped_weights().read_bytes())
+    assert target_identity("ddpg")["target_sha256"] == target_identity(f"ddpg:{copy}")["target_sha256"]
+    copy.write_bytes(shipped_weights().read_bytes() + b"\0")
+    assert target_identity("ddpg")["target_sha256"] != target_identity(f"ddpg:{copy}")["target_sha256"]
+    assert target_identity("scripted") == {"target": "scripted"}
+    with pytest.raises(ConfigError, match="not found"):
+        target_identity(f"ddpg:{tmp_path / 'missing.npz'}")
+    plan = make_plan("paper")
+    resolved = _resolved_config(plan, "macql", {}, seed=1)
+    assert resolved["seed"] == 1 and "cql_alpha" in resolved  # defaults, not just overrides, are hashed

@@ -20,7 +20,7 @@ def collect_dataset(spec: dict) -> dict:
 
     folder = Path(spec["dir"])
     if (done := read_done(folder)) is not None:
-        return done
+        return {**done, "path": str(folder / "dataset.h5")}  # the folder may have moved since
     cfg = EnvConfig.from_dict(spec["env"])
     start = time.perf_counter()
     arrays, episodes, attrs = collect(cfg, spec["tier"], spec["episodes"], seed=spec["seed"], target=spec["target"])
@@ -77,7 +77,7 @@ def evaluate_reference(spec: dict) -> dict:
 
     folder = Path(spec["dir"])
     if (done := read_done(folder)) is not None:
-        return done
+        return {**done, "eval_dir": str(folder / "eval")}
     cfg = EnvConfig.from_dict(spec["env"])
     metrics, _ = evaluate_policy(make_hunter_policy(spec["hunters"], cfg), spec["episodes"], spec["eval_seed"],
                                  spec["target"], folder / "eval", figures=False)

@@ -74,7 +74,8 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
         env_cfg, target = _retrained_evader(plan, env_cfg, out, progress)
     env = env_cfg.to_dict()
 
-    ds_cfg = {**plan["dataset"], "env": env, "target": target}
+    evader = target_identity(target)
+    ds_cfg = {**plan["dataset"], "env": env, **evader}
     dataset = jobs.collect_dataset({**ds_cfg, "dir": str(stage_dir(out, "dataset", ds_cfg))})
 
     in_process = workers <= 1 and address is None
@@ -84,15 +85,16 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     for algorithm in sorted(plan["algorithms"], key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
         slug = algorithm.replace(":", "-").replace("=", "-").replace(",", "-")
         for seed in range(plan["seeds"]):
-            cfg = {"algorithm": algorithm, "preset": plan["algo_preset"], "overrides": _overrides(plan, algorithm),
-                   "seed": seed, "dataset_hash": config_hash(ds_cfg), "target": target,
-                   "episodes": plan["episodes"], "eval_seed": 0}
+            overrides = _overrides(plan, algorithm)
+            cfg = {"algorithm": algorithm, "preset": plan["algo_preset"], "overrides": overrides,
+                   "config": _resolved_config(plan, algorithm, overrides, seed), "seed": seed,
+                   "dataset_hash": config_hash(ds_cfg), **evader, "episodes": plan["episodes"], "eval_seed": 0}
             train_specs.append({**cfg, "name": f"{algorithm}/seed{seed}", "dataset": dataset["path"],
                                 "dir": str(stage_dir(out, f"train-{slug}-s{seed}", cfg)), "threads": threads,
                                 "stop_after": stop_after, "progress": progress and in_process})
     ref_specs = []
     for hunters in plan["references"]:
-        cfg = {"hunters": hunters, "env": env, "target": target, "episodes": plan["episodes"], "eval_seed": 0}
+        cfg = {"hunters": hunters, "env": env, **evader, "episodes": plan["episodes"], "eval_seed": 0}
         ref_specs.append({**cfg, "name": hunters, "dir": str(stage_dir(out, f"reference-{hunters}", cfg))})
 
     if report_only:
@@ -115,6 +117,30 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     if not missing:
         mark_done(out / "stages", {"results": str(out / "results.json")})
     return results
+
+
+def target_identity(target: str) -> dict:
+    """What a stage depends on of the target: its name and, for a DDPG evader, the SHA-256 of its
+    weights, so that shipping or retraining an evader invalidates every stage played against it."""
+    import hashlib
+
+    from covert_hunt.policies.ddpg_evader import shipped_weights
+
+    if target != "ddpg" and not target.startswith("ddpg:"):
+        return {"target": target}
+    path = Path(target.split(":", 1)[1]) if ":" in target else shipped_weights()
+    if not path.is_file():
+        raise ConfigError(f"evader weights '{path}' not found; train them with `covert-hunt train-evader`")
+    return {"target": target, "target_sha256": hashlib.sha256(path.read_bytes()).hexdigest()[:16]}
+
+
+def _resolved_config(plan: dict, algorithm: str, overrides: dict, seed: int) -> dict:
+    """The learner's full hyper-parameters, defaults included: a changed default is a new stage."""
+    from dataclasses import asdict
+
+    from covert_hunt.learn.registry import learner
+
+    return asdict(learner(parse_variant(algorithm)[0]).make_config(plan["algo_preset"], **overrides, seed=seed))
 
 
 def _overrides(plan: dict, algorithm: str) -> dict:
