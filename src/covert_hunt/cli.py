@@ -156,7 +156,7 @@ def cmd_reproduce(args) -> int:
                      args.set, args.episodes, args.dataset_episodes)
     results = reproduce(plan, args.out, workers=args.workers, address=args.ray_address,
                         retrain_evader=args.retrain_evader, progress=not args.quiet, publish=args.publish,
-                        report_only=args.report_only)
+                        report_only=args.report_only, threads=args.threads)
     from covert_hunt.experiments.report import markdown_table
 
     print(markdown_table(results["rows"]), end="")
@@ -319,6 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1,
                    help="parallel jobs; >1 starts a local Ray on 127.0.0.1 (1 torch thread per job)")
     p.add_argument("--ray-address", help="connect to an existing Ray cluster (e.g. 10.0.0.1:6379)")
+    p.add_argument("--threads", type=int, help="torch threads per job (default: 2 in-process, 1 per Ray worker)")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES), help="target policy")
     p.add_argument("--retrain-evader", action="store_true", help="retrain the DDPG evader instead of the shipped one")
     p.add_argument("--opt", action="append", metavar="KEY=VALUE",

@@ -56,11 +56,11 @@ def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = 
 
 def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None = None,
               retrain_evader: bool = False, progress: bool = True, publish: str | Path | None = None,
-              stop_after: int | None = None, report_only: bool = False) -> dict:
+              stop_after: int | None = None, report_only: bool = False, threads: int | None = None) -> dict:
     """Run (or resume) the plan in ``out``; returns the results. ``stop_after`` trains every job
     only that far and stops, as a kill would (for tests of resumption). ``report_only`` trains
     nothing: it reports the jobs that have finished (while others may still be running) and lists
-    the missing ones."""
+    the missing ones. ``threads``: torch threads per job (default 2 in-process, 1 per Ray worker)."""
     from covert_hunt.experiments import report
 
     out = Path(out)
@@ -79,7 +79,10 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     dataset = jobs.collect_dataset({**ds_cfg, "dir": str(stage_dir(out, "dataset", ds_cfg))})
 
     in_process = workers <= 1 and address is None
-    threads = 2 if in_process else 1  # parallel workers get one core each
+    if threads is None:
+        threads = 2 if in_process else 1  # parallel workers get one core each
+    if threads < 1:
+        raise ConfigError(f"--threads must be >= 1, got {threads}")
     train_specs = []
     # the slow diffusion learners first, so parallel workers finish together
     for algorithm in sorted(plan["algorithms"], key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):

@@ -6,11 +6,14 @@ actor rectification. "MACQL" names different variants across papers; ours is:
 
 * critic: twin Q_i, target networks (Polyak tau), clipped double-Q target with target-policy
   smoothing, done = termination only (a truncation at the horizon bootstraps);
-* CQL(H) term, per hunter and per twin: ``logsumexp_j (Q(o, a_j) - log p(a_j)) - Q(o, a_data)``
-  over 10 uniform actions (log p = log 0.5^2), weighted by ``cql_alpha`` (OMAR's MPE code).
-  ``cql_policy_actions=True`` adds 10 noisy policy actions at o and 10 at o' (Gaussian noise
-  0.2, log p its density), all evaluated at o (its MA-MuJoCo code); that costs 4x the critic
-  step (250 vs 60 ms at batch 1024 on one core), so the paper preset leaves it off;
+* CQL(H) term, per hunter and per twin: ``logsumexp_j (Q(o, a_j) - log p(a_j)) - Q(o, a_data)``,
+  weighted by ``cql_alpha``, with the importance-sampled estimator of the CQL paper (Kumar et al.
+  2020, app. F) and OMAR's MA-MuJoCo code: 10 uniform actions (log p = log 0.5^2) plus 10 noisy
+  policy actions at o and 10 at o' (Gaussian noise 0.2, log p its density), all evaluated at o.
+  ``cql_policy_actions=False`` keeps the uniform ones only (OMAR's MPE code, 4x cheaper) — but
+  then nothing pushes Q down where the actor is: on Pendulum the conservative Q turns U-shaped
+  in the action and the deterministic actor saturates at one bound (-1285, worse than random;
+  with policy actions -126, see ``benchmarks/sanity_offline_rl.py``);
 * actor: delayed, ``-Q1(o, pi(o)) + 1e-3 ||pi(o)||^2`` (:meth:`MACQLLearner.actor_loss`, the one
   method OMAR replaces).
 
@@ -71,9 +74,9 @@ class MACQLConfig(BaseConfig):
     """weight of the CQL term (OMAR MPE tag medium-replay: 0.5; medium 5.0, expert 5.0)"""
     cql_samples: int = 10
     """sampled actions per kind in the logsumexp (OMAR: 10)"""
-    cql_policy_actions: bool = False
-    """add noisy policy actions at o and o' to the uniform ones (OMAR's MA-MuJoCo variant, 4x the
-    cost); False: uniform only, its MPE variant"""
+    cql_policy_actions: bool = True
+    """add noisy policy actions at o and o' to the uniform ones (the CQL paper's estimator, OMAR's
+    MA-MuJoCo code); False: uniform only (OMAR's MPE code, 4x cheaper, fails the sanity check)"""
     cql_noise: float = 0.2
     """std of the noise on the CQL policy actions (OMAR: 0.2)"""
 
