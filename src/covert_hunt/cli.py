@@ -236,18 +236,13 @@ def cmd_dataset_info(args) -> int:
 
 
 def _print_table(metrics: dict, title: str) -> None:
-    rows = [("episodes", "episodes", "{:.0f}"), ("success rate", "success_rate", "{:.1%}"),
-            ("steps to capture (mean)", "steps_to_capture_mean", "{:.1f}"),
-            ("covert-violation rate (all steps)", "violation_rate", "{:.1%}"),
-            ("violation rate after first covert step", "violation_rate_after_first_covert", "{:.1%}"),
-            ("first covert step (median)", "first_covert_step_median", "{:.0f}"),
-            ("detection rate (per step)", "detection_rate", "{:.1%}"),
-            ("hunter collisions per episode", "collisions_per_episode", "{:.2f}"),
-            ("wall time [s]", "wall_time_s", "{:.1f}")]
+    from covert_hunt.evaluation.rollout import METRIC_COLUMNS, format_metric
+
+    rows = [("episodes", "episodes", "f0"), *METRIC_COLUMNS, ("wall time [s]", "wall_time_s", "f1")]
     print(title)
     print("-" * 56)
-    for label, key, fmt in rows:
-        print(f"{label:42s} {fmt.format(metrics[key]):>12}")
+    for label, key, kind in rows:
+        print(f"{label:42s} {format_metric(metrics[key], kind):>12}")
     print("-" * 56)
 
 

@@ -58,6 +58,30 @@ def first_covert_step(ro: Rollout) -> np.ndarray:
     return np.where(ok.any(axis=0), first, -1)
 
 
+# (label, key of summarise(), format): what every table of results shows, CLI and report alike
+METRIC_COLUMNS = [
+    ("success rate", "success_rate", "pct"),
+    ("steps to capture", "steps_to_capture_mean", "f1"),
+    ("covert violations (all steps)", "violation_rate", "pct"),
+    ("violations after first covert step", "violation_rate_after_first_covert", "pct"),
+    ("first covert step (median)", "first_covert_step_median", "f0"),
+    ("never covert", "never_covert_fraction", "pct"),
+    ("detections per step", "detection_rate", "pct"),
+    ("collisions per episode", "collisions_per_episode", "f2"),
+]
+
+
+def format_metric(value: float, kind: str, half: float = float("nan")) -> str:
+    """``kind`` "pct" (a rate shown in percent) or "fN" (N decimals); ``half`` a CI half-width."""
+    if not np.isfinite(value):
+        return "—"
+    scale, digits = (100.0, 1) if kind == "pct" else (1.0, int(kind[1:]))
+    text = f"{value * scale:.{digits}f}"
+    if np.isfinite(half):
+        text += f" ± {half * scale:.{digits}f}"
+    return text + (" %" if kind == "pct" else "")
+
+
 def summarise(ro: Rollout) -> dict:
     """The evaluation metrics (section IV plus what the covertness analysis needs).
 

@@ -11,22 +11,13 @@ from pathlib import Path
 import numpy as np
 
 from covert_hunt.config import EnvConfig
+from covert_hunt.evaluation.rollout import METRIC_COLUMNS, format_metric
 from covert_hunt.provenance import provenance
 from covert_hunt.viz import figures, plots
 
-# (column, metrics key or timing key, format); rates are shown in percent
-COLUMNS = [
-    ("success rate", "success_rate", "pct"),
-    ("steps to capture", "steps_to_capture_mean", "f1"),
-    ("covert violations (all steps)", "violation_rate", "pct"),
-    ("violations after first covert step", "violation_rate_after_first_covert", "pct"),
-    ("first covert step (median)", "first_covert_step_median", "f0"),
-    ("never covert", "never_covert_fraction", "pct"),
-    ("detections per step", "detection_rate", "pct"),
-    ("collisions per episode", "collisions_per_episode", "f2"),
-    ("training time [min]", "train_time_min", "f1"),
-    ("decision latency [ms]", "decision_latency_ms", "f0"),
-]
+# the evaluation's metrics, then the training job's timings
+COLUMNS = METRIC_COLUMNS + [("training time [min]", "train_time_min", "f1"),
+                            ("decision latency [ms]", "decision_latency_ms", "f0")]
 TIMING = ("train_time_min", "decision_latency_ms")
 
 
@@ -53,21 +44,11 @@ def aggregate(trained: list[dict], references: list[dict]) -> list[dict]:
     return rows
 
 
-def _fmt(value: float, half: float, kind: str) -> str:
-    if not np.isfinite(value):
-        return "—"
-    scale, digits = (100.0, 1) if kind == "pct" else (1.0, int(kind[1]))
-    text = f"{value * scale:.{digits}f}"
-    if np.isfinite(half):
-        text += f" ± {half * scale:.{digits}f}"
-    return text + (" %" if kind == "pct" else "")
-
-
 def markdown_table(rows: list[dict]) -> str:
     head = "| algorithm | seeds | " + " | ".join(c for c, _, _ in COLUMNS) + " |"
     lines = [head, "|" + "---|" * (len(COLUMNS) + 2)]
     for r in rows:
-        cells = [_fmt(r[k], r[k + "_ci95"], kind) for _, k, kind in COLUMNS]
+        cells = [format_metric(r[k], kind, r[k + "_ci95"]) for _, k, kind in COLUMNS]
         lines.append(f"| {r['algorithm']} | {r['seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -167,7 +148,7 @@ def publish(out: Path, docs: str | Path) -> None:
     """Copy results.md and the figures into a docs folder (``docs/results.md``, ``docs/figures/``)."""
     docs = Path(docs)
     (docs / "figures").mkdir(parents=True, exist_ok=True)
-    text = (Path(out) / "results.md").read_text().replace("`figures/", "`docs/figures/")
+    text = (Path(out) / "results.md").read_text().replace("`figures/", f"`{docs.as_posix()}/figures/")
     (docs / "results.md").write_text(text)
     for fig in (Path(out) / "figures").iterdir():
         shutil.copy2(fig, docs / "figures" / fig.name)
