@@ -8,18 +8,19 @@ swing-up controller (energy pumping, then PD at the top) with heavy action noise
 episodes next to the dataset's and the random policy's.
 
     .venv/bin/python benchmarks/sanity_offline_rl.py [--steps 10000] [--out results.json]
+    .venv/bin/python benchmarks/sanity_offline_rl.py --steps 5000 --only macql --opt cql_alpha=0
 
 Settings: hidden 128, lr 3e-4, batch 256, gamma 0.99, tau 0.005 (OMAR's MA-MuJoCo values, the
 width halved to fit one core), cql_alpha 1, omar_coe 0.9, the MPE rectification (10 samples,
 3 iterations); rewards (in [-16.3, 0]) scaled by 0.1; Pendulum never terminates, so done = 0.
 
-Measured (seed 0, 10 000 steps, one core, ~6 min in all): dataset -686 (random -1208, noisy
-controller -320, half-random controller -523), random policy -1150, the controller itself
--111; BC -397 (17 s), MACQL -1285 (139 s), OMAR -123 (171 s). MACQL's actor saturates at
-torque -2 within 300 steps and stays there: the conservative Q is U-shaped in the action (CQL
-pushes the interior down, the bang-bang data sit at +-1), so the gradient at -1 points to -1
-even where Q(+1) is higher. That is the local optimum OMAR's rectification was designed to
-escape (Pan et al. 2022), and OMAR's sampling does escape it.
+Measured (seed 0, 10 000 steps, one core shared with two other jobs, ~17 min in all):
+dataset -686 (random -1208, noisy controller -320, half-random controller -523), random policy
+-1091, the controller itself -111; BC -397 (27 s), MACQL -125 (417 s), OMAR -136 (599 s).
+Both CQL learners use the default importance-sampled CQL term (uniform and policy actions). With
+uniform actions only (``cql_policy_actions=False``, OMAR's MPE code) MACQL scored -1285: its
+actor saturated at torque -2 within 300 steps, on a conservative Q that is U-shaped in the
+action (nothing pushes Q down where the actor is), while OMAR's sampling escaped it (-123).
 """
 
 from __future__ import annotations
@@ -117,7 +118,11 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=10_000, help="gradient steps per algorithm")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default=None, help="write the results here as JSON")
+    parser.add_argument("--only", nargs="+", choices=["bc", "macql", "omar"], help="train only these")
+    parser.add_argument("--opt", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a learner option, e.g. --opt cql_policy_actions=false (repeatable)")
     args = parser.parse_args()
+    opts = dict(item.split("=", 1) for item in args.opt)
     torch.set_num_threads(1)
     arrays, returns = collect(250, args.seed)
     rng = np.random.default_rng(args.seed)
@@ -133,7 +138,10 @@ def main() -> None:
             ("bc", bc, bc.BCLearner, {}),
             ("macql", macql, macql.MACQLLearner, {**td, "cql_alpha": 1.0}),
             ("omar", omar, omar.OMARLearner, {**td, "cql_alpha": 1.0, "omar_coe": 0.9})):
-        ret, wall = train(module, cls, arrays, args.steps, args.seed, **common, **extra)
+        if args.only and name not in args.only:
+            continue
+        extra = {**extra, **opts}
+        ret, wall = train(module, cls, arrays, args.steps, args.seed, **{**common, **extra})
         results[name] = {"return": ret, "train_wall_s": round(wall, 1), "options": extra}
         print(f"{name}: return {ret:.1f} ({args.steps} steps, {wall:.0f} s)", flush=True)
     if args.out:
