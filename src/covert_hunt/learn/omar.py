@@ -1,7 +1,9 @@
 """OMAR: MACQL's critic plus actor rectification by zeroth-order optimisation (Pan et al. 2022).
 
 The critic is :class:`~covert_hunt.learn.macql.MACQLLearner`'s unchanged (independent TD3 +
-CQL, decentralised twin Q_i(o_i, a_i)). The one difference is :meth:`OMARLearner.actor_loss`:
+CQL, decentralised twin Q_i(o_i, a_i)); only its default CQL estimator differs (uniform actions,
+as OMAR's MPE code; see ``OMARConfig.cql_policy_actions``). The one algorithmic difference is
+:meth:`OMARLearner.actor_loss`:
 
 1. per hunter and observation, sample ``omar_samples`` actions from N(mu, sigma) clipped to
    [-1, 1], starting at mu = ``omar_mu`` (0), sigma = ``omar_sigma`` (2.0); for
@@ -56,6 +58,10 @@ class OMARConfig(MACQLConfig):
     """initial std of the sampling Gaussian (OMAR: 2.0)"""
     normalise_q: bool = False
     """divide the Q term by mean |Q1| (TD3+BC style); False is the published loss"""
+    cql_policy_actions: bool = False
+    """OMAR keeps the uniform-only CQL estimator of its MPE code: its rectification escapes the
+    U-shaped conservative Q that defeats MACQL's actor there (Pendulum: -123; -136 with policy
+    actions) at a quarter of the critic's cost; true gives MACQL's critic exactly"""
 
     def __post_init__(self):
         super().__post_init__()
