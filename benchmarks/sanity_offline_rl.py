@@ -16,11 +16,11 @@ width halved to fit one core), cql_alpha 1, omar_coe 0.9, the MPE rectification 
 
 Measured (seed 0, 10 000 steps, one core shared with two other jobs, ~17 min in all):
 dataset -686 (random -1208, noisy controller -320, half-random controller -523), random policy
--1091, the controller itself -111; BC -397 (27 s), MACQL -125 (417 s), OMAR -136 (599 s).
-Both CQL learners use the default importance-sampled CQL term (uniform and policy actions). With
-uniform actions only (``cql_policy_actions=False``, OMAR's MPE code) MACQL scored -1285: its
-actor saturated at torque -2 within 300 steps, on a conservative Q that is U-shaped in the
-action (nothing pushes Q down where the actor is), while OMAR's sampling escaped it (-123).
+-1091, the controller itself -111; BC -397 (27 s), MACQL -125 (417 s, its default CQL term over
+uniform and policy actions), OMAR -136 (599 s, with ``--opt cql_policy_actions=true``; with its
+default uniform-only term, OMAR's MPE code, -123 in 171 s). With uniform actions only MACQL
+scored -1285: its actor saturated at torque -2 within 300 steps, on a conservative Q that is
+U-shaped in the action (nothing pushes Q down where the actor is), which OMAR's sampling escapes.
 """
 
 from __future__ import annotations
