@@ -63,6 +63,8 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     the missing ones. ``threads``: torch threads per job (default 2 in-process, 1 per Ray worker)."""
     from covert_hunt.experiments import report
 
+    if threads is not None and threads < 1:
+        raise ConfigError(f"--threads must be >= 1, got {threads}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -81,8 +83,6 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     in_process = workers <= 1 and address is None
     if threads is None:
         threads = 2 if in_process else 1  # parallel workers get one core each
-    if threads < 1:
-        raise ConfigError(f"--threads must be >= 1, got {threads}")
     train_specs = []
     # the slow diffusion learners first, so parallel workers finish together
     for algorithm in sorted(plan["algorithms"], key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
