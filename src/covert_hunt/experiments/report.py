@@ -12,6 +12,7 @@ import numpy as np
 
 from covert_hunt.config import EnvConfig
 from covert_hunt.evaluation.rollout import METRIC_COLUMNS, format_metric
+from covert_hunt.learn.registry import ALGORITHMS
 from covert_hunt.provenance import provenance
 from covert_hunt.viz import figures, plots
 
@@ -110,6 +111,9 @@ def results_markdown(plan: dict, dataset: dict, rows: list[dict], session: dict)
     card = dataset["card"]
     seeds = plan["seeds"]
     cmd = f"covert-hunt reproduce --preset {plan['preset']} --seeds {seeds} --workers {session['workers']}"
+    if list(plan["algorithms"]) != list(ALGORITHMS):
+        cmd += " --algorithms " + " ".join(plan["algorithms"])
+    cmd += "".join(f" --opt {k}={v}" for k, v in plan["algo_overrides"].items())
     if session.get("missing"):
         cmd += " --report-only"
     return f"""# Results ({plan['preset']} preset)
