@@ -54,8 +54,9 @@ class MACQLConfig(BaseConfig):
     """MACQL hyper-parameters: OMAR's MPE setting (hidden 64, lr 0.01, batch 1024, gamma 0.95,
     tau 0.01, 10 CQL samples) with the medium-replay tier's cql_alpha (0.5, MPE tag), the tier
     closest to our mixed one. OMAR's MPE runs make 2000 (medium-replay: 1000) gradient updates
-    (one per 100 loop steps of 2e5); the paper preset makes 2000: 155 s on data/mixed.h5 on one
-    core (~60 ms a step), four evaluations of 10 episodes included."""
+    (one per 100 loop steps of 2e5); the paper preset makes 2000: ~250 ms a step on one core with
+    the policy-action CQL term (60 ms with uniform actions only), about 9 min with its four
+    evaluations of 10 episodes."""
 
     gamma: float = 0.95
     """discount (OMAR MPE)"""
