@@ -55,8 +55,8 @@ class MACQLConfig(BaseConfig):
     tau 0.01, 10 CQL samples) with the medium-replay tier's cql_alpha (0.5, MPE tag), the tier
     closest to our mixed one. OMAR's MPE runs make 2000 (medium-replay: 1000) gradient updates
     (one per 100 loop steps of 2e5); the paper preset makes 2000: ~250 ms a step on one core with
-    the policy-action CQL term (60 ms with uniform actions only), about 9 min with its four
-    evaluations of 10 episodes."""
+    the policy-action CQL term (60 ms with uniform actions only), 462 s for seed 2 with its four
+    evaluations of 10 episodes (sharing the machine with two training jobs)."""
 
     gamma: float = 0.95
     """discount (OMAR MPE)"""
