@@ -188,3 +188,20 @@ def test_algorithm_specific_options():
     cfg = omar.make_config("paper")
     assert (cfg.omar_coe, cfg.cql_alpha, cfg.hidden_dim, cfg.learning_rate, cfg.batch_size, cfg.gamma, cfg.tau) \
         == (0.9, 0.5, 64, 0.01, 1024, 0.95, 0.01)
+
+
+def test_heading_features_make_due_west_one_action(tiny_dataset, tmp_path):
+    from covert_hunt.learn.td3_common import HeadingActor, TwinCritic
+
+    torch.manual_seed(0)
+    critic = TwinCritic(3, 5, 2, 16, 2, heading=True)
+    obs = torch.randn(4, 3, 5)
+    west_a, west_b = torch.tensor([1.0, 0.3]).expand(4, 3, 2), torch.tensor([-1.0, 0.3]).expand(4, 3, 2)
+    assert torch.allclose(critic.q1(obs, west_a), critic.q1(obs, west_b), atol=1e-5)
+    actor = HeadingActor(3, 5, 16, 2)
+    a = actor(obs)
+    assert a.shape == (4, 3, 2) and a.abs().max() <= 1.0
+    cfg = macql.make_config("quick", heading_features=True, train_steps=4, eval_every=0, checkpoint_every=2)
+    macql.train(tiny_dataset, cfg, tmp_path / "run", target="scripted", progress=False)
+    policy = macql.load_policy(tmp_path / "run")
+    assert policy.act(np.asarray(tiny_dataset["observations"][:5])).shape == (5, 3, 2)

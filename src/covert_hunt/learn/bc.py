@@ -18,6 +18,7 @@ from covert_hunt.learn.td3_common import (
     Batch,
     MLPHunterPolicy,
     ObsNorm,
+    action_features,
     load_run_policy,
     make_actor,
     make_dataclass_config,
@@ -64,7 +65,9 @@ class BCLearner:
         self.modules = {"norm": self.norm, "actor": self.actor, "actor_opt": self.opt}
 
     def loss(self, b: Batch) -> torch.Tensor:
-        return per_agent_mean(((self.actor(self.norm(b.obs)) - b.act) ** 2).mean(-1)) / self.M
+        h = self.cfg.heading_features  # then the error is on the circle of headings, not across +-1
+        pred, act = action_features(self.actor(self.norm(b.obs)), h), action_features(b.act, h)
+        return per_agent_mean(((pred - act) ** 2).mean(-1)) / self.M
 
     def update(self, b: Batch, step: int) -> dict:
         loss = self.loss(b)

@@ -102,7 +102,8 @@ class MACQLLearner:
         self.cfg, self.M, self.act_dim = cfg, num_agents, act_dim
         self.norm = ObsNorm(obs_mean, obs_std)
         self.actor = make_actor(cfg, num_agents, obs_dim, act_dim)
-        self.critic = TwinCritic(num_agents, obs_dim, act_dim, cfg.hidden_dim, cfg.hidden_layers)
+        self.critic = TwinCritic(num_agents, obs_dim, act_dim, cfg.hidden_dim, cfg.hidden_layers,
+                                 heading=cfg.heading_features)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.learning_rate)

@@ -62,6 +62,10 @@ class BaseConfig:
     """steps between checkpoints"""
     seed: int = 0
     """seed of initialisation, batch sampling, noise and evaluation"""
+    heading_features: bool = False
+    """networks see the heading theta = pi a_0 (eq. 15) as (cos, sin), so that a_0 = -1 and +1,
+    both due west, are one action: the actor outputs (cos, sin, speed) and the critics read
+    (cos pi a_0, sin pi a_0, a_1); for the hunt's 2-d actions only"""
 
     def __post_init__(self):
         check_ranges(self, {"learning_rate": (0.0, None), "hidden_dim": (1, None), "hidden_layers": (1, None),
@@ -130,23 +134,45 @@ class AgentMLP(nn.Module):
         return torch.tanh(h) if self.tanh else h
 
 
+def action_features(act: torch.Tensor, heading: bool) -> torch.Tensor:
+    """What the networks see of a normalised action (..., 2): itself, or with ``heading`` the
+    heading theta = pi a_0 as (cos, sin) and the speed a_1 (..., 3), continuous across +-1."""
+    if not heading:
+        return act
+    theta = math.pi * act[..., :1]
+    return torch.cat([torch.cos(theta), torch.sin(theta), act[..., 1:]], -1)
+
+
+class HeadingActor(AgentMLP):
+    """``n`` actors whose raw output (u, v, s) is the action (atan2(v, u) / pi, tanh(s)): the
+    heading lives on the circle, so no bound of a tanh sits at due west."""
+
+    def __init__(self, n: int, inp: int, hidden: int = 64, layers: int = 2):
+        super().__init__(n, inp, 3, hidden, layers)
+
+    def forward(self, x: torch.Tensor, nets: slice = slice(None)) -> torch.Tensor:
+        h = super().forward(x, nets)
+        return torch.stack([torch.atan2(h[..., 1], h[..., 0]) / math.pi, torch.tanh(h[..., 2])], -1)
+
+
 class TwinCritic(nn.Module):
     """Decentralised twin critics Q1_i(o_i, a_i), Q2_i(o_i, a_i): 2M networks in one AgentMLP
-    (0..M-1 are the Q1s, M..2M-1 the Q2s)."""
+    (0..M-1 are the Q1s, M..2M-1 the Q2s); ``heading``: they read :func:`action_features`."""
 
-    def __init__(self, num_agents: int, obs_dim: int, act_dim: int, hidden: int, layers: int):
+    def __init__(self, num_agents: int, obs_dim: int, act_dim: int, hidden: int, layers: int,
+                 heading: bool = False):
         super().__init__()
-        self.M = num_agents
-        self.net = AgentMLP(2 * num_agents, obs_dim + act_dim, 1, hidden, layers)
+        self.M, self.heading = num_agents, heading
+        self.net = AgentMLP(2 * num_agents, obs_dim + act_dim + int(heading), 1, hidden, layers)
 
     def forward(self, obs: torch.Tensor, act: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(..., M, obs), (..., M, act) -> Q1, Q2 each (..., M)."""
-        x = torch.cat([obs, act], -1)
+        x = torch.cat([obs, action_features(act, self.heading)], -1)
         q = self.net(torch.cat([x, x], -2))[..., 0]
         return q[..., :self.M], q[..., self.M:]
 
     def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([obs, act], -1), slice(0, self.M))[..., 0]
+        return self.net(torch.cat([obs, action_features(act, self.heading)], -1), slice(0, self.M))[..., 0]
 
 
 class ObsNorm(nn.Module):
@@ -172,7 +198,12 @@ def observation_stats(ds) -> tuple[np.ndarray, np.ndarray]:
 
 
 def make_actor(cfg: BaseConfig, num_agents: int, obs_dim: int, act_dim: int) -> AgentMLP:
-    """tanh actor pi_i(o_i) in [-1, 1]^act_dim per hunter (OMAR's actor: small last layer)."""
+    """tanh actor pi_i(o_i) in [-1, 1]^act_dim per hunter (OMAR's actor: small last layer), or
+    with ``heading_features`` a :class:`HeadingActor`."""
+    if cfg.heading_features:
+        if act_dim != 2:
+            raise ConfigError(f"heading_features needs (heading, speed) actions, got {act_dim}-d actions")
+        return HeadingActor(num_agents, obs_dim, cfg.hidden_dim, cfg.hidden_layers)
     return AgentMLP(num_agents, obs_dim, act_dim, cfg.hidden_dim, cfg.hidden_layers, tanh=True, final_init=3e-3)
 
 
@@ -324,6 +355,7 @@ def load_run_policy(name: str, config_cls, make_learner, run: str | Path, env_cf
     state = torch.load(ckpt, map_location="cpu", weights_only=False)["modules"]
     M, obs_dim, act_dim = state["actor"]["weights.0"].shape[0], state["norm"]["mean"].shape[0], \
         state["actor"][f"weights.{cfg.hidden_layers}"].shape[-1]
+    act_dim = 2 if cfg.heading_features else act_dim  # a HeadingActor has 3 raw outputs
     learner = make_learner(cfg, M, obs_dim, act_dim, np.zeros(obs_dim), np.ones(obs_dim))
     learner.actor.load_state_dict(state["actor"])
     learner.norm.load_state_dict(state["norm"])
