@@ -99,13 +99,9 @@ def cmd_train_evader(args) -> int:
 
 
 def _algo_overrides(items) -> dict:
-    out = {}
-    for item in items or []:
-        if "=" not in item:
-            raise ConfigError(f"--opt '{item}' must look like key=value, e.g. --opt train_steps=5000")
-        key, raw = item.split("=", 1)
-        out[key.strip()] = raw.strip()  # typed by the algorithm's config
-    return out
+    from covert_hunt.learn.registry import parse_options
+
+    return parse_options(items, "--opt", "--opt train_steps=5000")  # typed by the algorithm's config
 
 
 def cmd_train(args) -> int:

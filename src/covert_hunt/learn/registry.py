@@ -21,18 +21,24 @@ def learner(name: str) -> ModuleType:
     return importlib.import_module(f"covert_hunt.learn.{name}")
 
 
+def parse_options(items, where: str, example: str) -> dict:
+    """``["key=value", ...]`` to ``{key: value}`` (strings: the learner's config types them);
+    a malformed item is a one-line error naming ``where`` it came from and an ``example``."""
+    options = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ConfigError(f"{where} '{item}' must look like key=value, e.g. {example}")
+        key, value = item.split("=", 1)
+        options[key.strip()] = value.strip()
+    return options
+
+
 def parse_variant(name: str) -> tuple[str, dict]:
     """Split an algorithm variant ``base:key=value,key=value`` (e.g. ``amadp:attention=off``, an
     ablation) into its learner and its hyper-parameter overrides (typed later by the learner)."""
     base, _, opts = name.partition(":")
     learner(base)
-    options = {}
-    for item in filter(None, opts.split(",")):
-        if "=" not in item:
-            raise ConfigError(f"variant '{name}': '{item}' must look like key=value, e.g. amadp:attention=off")
-        key, value = item.split("=", 1)
-        options[key.strip()] = value.strip()
-    return base, options
+    return base, parse_options(filter(None, opts.split(",")), f"variant '{name}':", "amadp:attention=off")
 
 
 def run_algorithm(run: str | Path) -> str:
