@@ -15,11 +15,12 @@ import time
 
 import numpy as np
 import torch
-from diffusers import DDPMScheduler
 
 from covert_hunt.config import EnvConfig
+from covert_hunt.data.collect import collect
+from covert_hunt.data.schema import Dataset
 from covert_hunt.learn import amadp
-from covert_hunt.learn.features import FEATURES
+from covert_hunt.learn.features import PLAN_FEATURES as FEATURES
 from covert_hunt.learn.planner import make_scheduler, sample_plans
 
 
@@ -41,36 +42,35 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     cfg = amadp.make_config("paper")
-    M = 3
-    net, inv = amadp.build_networks(cfg, M)
+    env_cfg = EnvConfig()
+    M = env_cfg.world.num_hunters
+    ds = Dataset(*collect(env_cfg, "mixed", 20, seed=0, target="scripted"))  # a real batch, seconds to make
+    learner = amadp.make_learner(cfg, env_cfg)
+    learner.attach(ds)
+    net = learner.net
     print(f"AMADP paper preset: {sum(p.numel() for p in net.parameters()):,} denoiser parameters, "
+          f"{sum(p.numel() for p in learner.inv.parameters()):,} inverse-dynamics parameters, "
           f"{args.threads} torch threads")
-    opt = torch.optim.Adam(net.parameters(), cfg.learning_rate)
-    sched = DDPMScheduler.from_config(amadp.scheduler_config(cfg))
-    x0 = torch.randn(cfg.batch_size, M, cfg.horizon, FEATURES)
+    rng = np.random.default_rng(0)
 
     def train_step():
-        k = torch.randint(0, cfg.diffusion_steps, (cfg.batch_size,))
-        noise = torch.randn_like(x0)
-        loss = ((net(sched.add_noise(x0, noise, k), k, torch.zeros(cfg.batch_size, 1),
-                     torch.zeros(cfg.batch_size)) - noise) ** 2).mean()
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
+        learner.update(learner.sample(cfg.batch_size, rng), 0)
 
     step = _median_time(lambda: [train_step() for _ in range(5)]) / 5
-    print(f"train step (batch 32): {step * 1e3:.0f} ms -> {cfg.train_steps} steps in "
-          f"{step * cfg.train_steps / 60:.1f} min")
+    print(f"train step (batch {cfg.batch_size}, sampling included): {step * 1e3:.0f} ms -> {cfg.train_steps} steps "
+          f"in {step * cfg.train_steps / 60:.1f} min")
     net.eval()
     plans = args.episodes * M  # decentralised: one joint plan per hunter per episode
     first = torch.zeros(plans, M, FEATURES)
+    state = torch.zeros(plans, M, net.state_dim)
+    cond = torch.ones(plans, 2)
     rows = []
     for sampler, steps in (("ddim", 5), ("ddim", 10), ("ddim", 20), ("ddpm", 200)):
         s = make_scheduler(sampler, amadp.scheduler_config(cfg))
 
         def plan(sampler=sampler, steps=steps, s=s):
-            sample_plans(net, s, first, torch.ones(plans, 1), torch.zeros(plans), steps, cfg.guidance,
-                         0.5, torch.Generator().manual_seed(0))
+            sample_plans(net, s, first, cond, torch.zeros(plans), steps, cfg.guidance,
+                         0.5, torch.Generator().manual_seed(0), state=state)
 
         per_call = _median_time(plan, repeats=3 if steps <= 20 else 1)
         calls = 500 / cfg.replan_every  # worst case: every episode runs the full horizon

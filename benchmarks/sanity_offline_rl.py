@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from covert_hunt.learn import bc, macql, omar
-from covert_hunt.learn.td3_common import Batch
+from covert_hunt.learn.mlp import Batch
 
 MAX_TORQUE = 2.0
 

@@ -9,7 +9,7 @@ from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.data.collect import collect
 from covert_hunt.data.schema import Dataset
 from covert_hunt.learn import amadp
-from covert_hunt.learn.features import FEATURES, joint_view, mask_to_view, plan_features
+from covert_hunt.learn.features import PLAN_FEATURES as FEATURES
 from covert_hunt.learn.networks import AgentAttention, InverseDynamics, TemporalUNet
 from covert_hunt.learn.planner import sample_plans
 from covert_hunt.policies import make_target_policy
@@ -66,33 +66,18 @@ def test_condition_mask_drops_return():
     assert not torch.allclose(net(x, k, torch.zeros(2, 1), t), net(x, k, torch.ones(2, 1) * 5, t))
 
 
-def test_joint_view_hides_teammates_velocity():
-    cfg = EnvConfig()
-    world = HuntWorld(cfg, 2)
-    world.reset(seed=0)
-    obs = world.hunter_observations()
-    truth = plan_features(obs, world.hunter_layout)
-    for i in range(3):
-        view = joint_view(obs[:, i], world.hunter_layout, i, 3)
-        np.testing.assert_allclose(view[:, i], truth[:, i])
-        mates = [j for j in range(3) if j != i]
-        np.testing.assert_allclose(view[:, mates, 4:], truth[:, mates, 4:], atol=1e-6)
-        assert np.all(view[:, mates, :4] == 0)
-        np.testing.assert_allclose(mask_to_view(truth, np.full(2, i)), view, atol=1e-6)
-
-
 def test_loss_ignores_padding(tiny_dataset):
     cfg = amadp.make_config("quick", horizon=16, dim=8)
-    data = amadp.WindowBatches(tiny_dataset, cfg)
-    net, inv = amadp.build_networks(cfg, 3)
-    sched = DDPMScheduler.from_config(amadp.scheduler_config(cfg))
-    batch = data.sample(8, np.random.default_rng(0))
+    learner = amadp.make_learner(cfg, tiny_dataset.config)
+    learner.attach(tiny_dataset)
+    net, inv, norm, sched = learner.net, learner.inv, learner.norm, learner.scheduler
+    batch = learner.sample(8, np.random.default_rng(0))
     assert (batch["mask"] == 0).any()  # 30-step episodes and H = 16: windows run past the ends
-    _, full = amadp.loss_fn(net, inv, sched, batch, cfg, np.random.default_rng(3))
+    _, full = amadp.loss_fn(net, inv, norm, sched, batch, cfg)
     assert full["train/diffusion_loss"] > 0 and full["train/inverse_loss"] > 0
     # Only the (inpainted, never predicted) first step valid: nothing is left to learn from.
     batch["mask"][:, 1:] = 0.0
-    _, none = amadp.loss_fn(net, inv, sched, batch, cfg, np.random.default_rng(3))
+    _, none = amadp.loss_fn(net, inv, norm, sched, batch, cfg)
     assert none["train/diffusion_loss"] == 0.0 and none["train/inverse_loss"] == 0.0
 
 
@@ -156,6 +141,36 @@ def test_config_errors():
         amadp.make_config("quick", horizon=12)
 
 
+@pytest.mark.parametrize("key,value,match", [
+    ("attention_at", "bottleneck+skip", "attention_at' must be one of bottleneck, bottleneck"),
+    ("sampler", "ddmi", "sampler' must be one of ddpm, ddim"),
+    ("attention", "adaptiv", "attention' must be one of off"),
+    ("condition_dropout", 1.5, "condition_dropout' must be in"),
+    ("guidance", -1.0, "guidance' must be >="),
+    ("target_covert", 2.0, "target_covert' must be in"),
+    ("sampling_steps", 500, "must not exceed diffusion_steps"),
+    ("replan_every", 0, "replan_every' must be >="),
+])
+def test_every_bad_value_is_a_one_line_config_error(key, value, match):
+    with pytest.raises(ConfigError, match=match) as err:
+        amadp.make_config("paper", **{key: value})
+    assert "\n" not in str(err.value)
+
+
+def test_covert_condition_is_a_second_dropped_condition(tiny_dataset):
+    cfg = amadp.make_config("quick", horizon=16, dim=8)
+    data = amadp.WindowBatches(tiny_dataset, cfg)
+    frac = data.windows.covert_fraction
+    assert data.conditions.shape == (len(data.windows), 2) and 0 <= frac.min() and frac.max() <= 1
+    # the first window of every episode: the share of covert steps among its first H steps
+    ep = tiny_dataset.episodes
+    s, n = ep["starts"][0], ep["lengths"][0]
+    want = tiny_dataset["covert_ok"][s:s + min(n, 16)].mean()
+    assert frac[0] == pytest.approx(want)
+    plain = amadp.WindowBatches(tiny_dataset, amadp.make_config("quick", horizon=16, dim=8, covert_condition=False))
+    assert plain.conditions.shape == (len(data.windows), 1)
+
+
 def test_resume_equals_uninterrupted_and_policy_acts(tiny_dataset, tmp_path):
     cfg = amadp.make_config("quick", train_steps=12, horizon=16, dim=8, eval_every=0, checkpoint_every=4)
     amadp.train(tiny_dataset, cfg, tmp_path / "a", progress=False)
@@ -164,7 +179,7 @@ def test_resume_equals_uninterrupted_and_policy_acts(tiny_dataset, tmp_path):
     sa = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
     sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
     assert sa["step"] == sb["step"] == 12
-    for name in ("net", "inv", "ema"):
+    for name in ("net", "inv", "ema", "norm"):
         for key, value in sa["modules"][name].items():
             assert torch.equal(value, sb["modules"][name][key]), (name, key)
     la = (tmp_path / "a" / "metrics.csv").read_text()

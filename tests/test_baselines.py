@@ -9,12 +9,11 @@ from covert_hunt.data.collect import collect
 from covert_hunt.data.samplers import Transitions
 from covert_hunt.data.schema import Dataset
 from covert_hunt.learn import bc, macql, omar
-from covert_hunt.learn.td3_common import (
+from covert_hunt.learn.features import EgoFeatures
+from covert_hunt.learn.mlp import (
     AgentMLP,
-    ObsNorm,
     batch_from_sample,
     clip_grad_per_agent,
-    make_actor,
     observation_stats,
 )
 from covert_hunt.policies import make_target_policy
@@ -127,12 +126,13 @@ def test_resume_equals_uninterrupted_and_policy_round_trips(algo, tiny_dataset, 
     policy = algo.load_policy(run)
     assert policy.name == algo.NAME
     obs = tiny_dataset["observations"][:16].reshape(8, 2, 3, -1)
-    actor = make_actor(cfg, 3, obs.shape[-1], 2)
+    feats = EgoFeatures(tiny_dataset.config)(obs, obs)   # a first decision: no previous observation
+    core = algo.make_learner(cfg, tiny_dataset.config).core
+    actor, norm = core.actor, core.norm
     actor.load_state_dict(sa["modules"]["actor"])
-    norm = ObsNorm(np.zeros(obs.shape[-1]), np.ones(obs.shape[-1]))
     norm.load_state_dict(sa["modules"]["norm"])
     with torch.no_grad():
-        expected = actor(norm(torch.as_tensor(obs))).numpy()
+        expected = actor(norm(torch.as_tensor(feats))).numpy()
     np.testing.assert_allclose(policy.act(obs), expected, rtol=0, atol=1e-6)
     np.testing.assert_array_equal(algo.load_policy(run / "checkpoint.pt").act(obs), policy.act(obs))
 
@@ -191,7 +191,7 @@ def test_algorithm_specific_options():
 
 
 def test_heading_features_make_due_west_one_action(tiny_dataset, tmp_path):
-    from covert_hunt.learn.td3_common import HeadingActor, TwinCritic
+    from covert_hunt.learn.mlp import HeadingActor, TwinCritic
 
     torch.manual_seed(0)
     critic = TwinCritic(3, 5, 2, 16, 2, heading=True)

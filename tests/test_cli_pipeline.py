@@ -36,7 +36,8 @@ def test_madiff_trains_through_the_registry_and_evaluates(tmp_path, capsys):
                  "--opt", "eval_every=0"]) == 0
     meta = json.loads((run / "config.json").read_text())
     assert meta["algorithm"] == "madiff"
-    assert (meta["amadp"]["attention"], meta["amadp"]["attention_at"]) == ("self", "bottleneck+skips")
+    hp = meta["hyperparameters"]
+    assert (hp["attention"], hp["attention_at"]) == ("self", "bottleneck+skips")
     assert main(["evaluate", str(run), "--episodes", "2", "--target", "scripted", "--steps", "2"]) == 0
     assert json.loads((run / "eval" / "metrics.json").read_text())["algorithm"] == "madiff"
     capsys.readouterr()

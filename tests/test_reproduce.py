@@ -121,7 +121,7 @@ def test_algorithm_variants_are_rows_of_their_own(tmp_path):
     assert [r["algorithm"] for r in results["rows"][:2]] == ["amadp", "amadp:attention=off"]
     ablated = json.loads(next((tmp_path / "stages").glob("train-amadp-attention-off-s0-*/run/config.json"))
                          .read_text())
-    assert ablated["amadp"]["attention"] == "off"
+    assert ablated["hyperparameters"]["attention"] == "off"
     with pytest.raises(ConfigError, match="amadp has no option"):
         reproduce(tiny_plan(algorithms=("amadp:atention=off",)), tmp_path / "x", progress=False)
     with pytest.raises(ConfigError, match="unknown algorithm"):

@@ -115,7 +115,7 @@ def cmd_train(args) -> int:
     cfg = algo.make_config(args.preset, **_algo_overrides(args.opt))
     torch.set_num_threads(args.threads)
     ds = read_dataset(args.dataset)
-    ckpt = algo.train(ds, cfg, args.out, target=args.target, progress=not args.quiet)
+    ckpt = algo.train(ds, cfg, args.out, target=args.target, progress=not args.quiet, device=args.device)
     print(f"wrote {ckpt}; evaluate with `covert-hunt evaluate {args.out}`")
     return 0
 
@@ -283,6 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
                    help="target policy of the periodic evaluations")
     p.add_argument("--threads", type=int, default=2, help="torch threads")
+    p.add_argument("--device", default="auto", help="auto (a GPU when one is present), cpu or cuda")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 

@@ -29,26 +29,35 @@ class TrajectoryWindows:
     the episode's end it is padded with the episode's final observation (the state the episode
     ended in) and zero actions, and ``mask`` is 0 there; the return condition is the discounted
     return-to-go from t (episode rewards only) divided by ``return_scale`` (Table I: gamma 0.9,
-    scale 3000).
+    scale 3000). ``covert_fraction`` is the share of the window's existing steps whose D met the
+    bound (Decision Diffuser's constraint condition); ``episode_starts`` the padded index of
+    every episode's first transition.
     """
 
     def __init__(self, ds: Dataset, horizon: int = 40, gamma: float = 0.9, return_scale: float = 3000.0):
         self.horizon, self.gamma, self.return_scale = horizon, gamma, return_scale
         ep = ds.episodes
         obs, acts = ds["observations"], ds["actions"]
-        pieces_o, pieces_a, pieces_m, offsets = [], [], [], []
+        covert = ds["covert_ok"]
+        pieces_o, pieces_a, pieces_m, pieces_c, offsets = [], [], [], [], []
         pos = 0
         for s, n in zip(ep["starts"], ep["lengths"], strict=True):
             last = ds["next_observations"][s + n - 1]
             pieces_o += [obs[s:s + n], np.repeat(last[None], horizon, 0)]
             pieces_a += [acts[s:s + n], np.zeros((horizon,) + acts.shape[1:], acts.dtype)]
             pieces_m += [np.ones(n, np.float32), np.zeros(horizon, np.float32)]
+            pieces_c += [covert[s:s + n].astype(np.float32), np.zeros(horizon, np.float32)]
             offsets.append(pos + np.arange(n))
             pos += n + horizon
         self.obs = np.concatenate(pieces_o)
         self.actions = np.concatenate(pieces_a)
         self.mask = np.concatenate(pieces_m)
         self.window_starts = np.concatenate(offsets)  # padded index of every transition
+        self.episode_starts = np.array([o[0] for o in offsets], dtype=np.int64)
+        c = np.concatenate([[0.0], np.cumsum(np.concatenate(pieces_c))])
+        m = np.concatenate([[0.0], np.cumsum(self.mask)])
+        w = self.window_starts
+        self.covert_fraction = ((c[w + horizon] - c[w]) / (m[w + horizon] - m[w])).astype(np.float32)
         self.returns = (returns_to_go(ds["rewards"][:, 0], ep["starts"], ep["lengths"], gamma)
                         / return_scale).astype(np.float32)
         self.timesteps = ds["timesteps"]

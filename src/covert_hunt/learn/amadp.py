@@ -11,9 +11,7 @@ MADiff differs in one place: ``attention_at="bottleneck+skips"`` with ``attentio
 
 from __future__ import annotations
 
-import json
-import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -23,11 +21,21 @@ from diffusers import DDPMScheduler
 from covert_hunt.config import ConfigError
 from covert_hunt.data.samplers import TrajectoryWindows
 from covert_hunt.data.schema import Dataset
-from covert_hunt.learn.common import RunLogger, coerce_option, load_checkpoint, save_checkpoint, write_json
-from covert_hunt.learn.features import FEATURES, mask_to_view, plan_features, to_plan_frame
+from covert_hunt.learn.common import stored_config
+from covert_hunt.learn.features import (
+    PLAN_FEATURES,
+    EgoFeatures,
+    plan_origin,
+    plan_state,
+    target_estimates,
+    to_plan_frame,
+)
+from covert_hunt.learn.loop import load_run, train_learner
+from covert_hunt.learn.mlp import ObsNorm, check_choices, check_ranges, make_dataclass_config
 from covert_hunt.learn.networks import InverseDynamics, TemporalUNet
 from covert_hunt.learn.planner import DiffusionPlanner
-from covert_hunt.world.scenario import hunter_layout
+
+NAME = "amadp"
 
 
 @dataclass
@@ -62,6 +70,13 @@ class AMADPConfig:
     """EMA of the denoiser's weights"""
     target_return_quantile: float = 0.9
     """test-time return condition: this quantile of the dataset's normalised returns-to-go"""
+    covert_condition: bool = True
+    """condition plans on the fraction of covert steps in the window beside the return
+    (Decision Diffuser's constraint conditioning; beyond the paper), sampled with target_covert"""
+    target_covert: float = 1.0
+    """test-time covert condition: the fraction of covert steps asked of a plan (1: throughout)"""
+    inverse_hidden: int = 256
+    """units per hidden layer of each hunter's inverse dynamics"""
     sampler: str = "ddim"
     """evaluation sampler: ddpm (all K steps) or ddim"""
     sampling_steps: int = 20
@@ -79,6 +94,25 @@ class AMADPConfig:
     seed: int = 0
     """seed of sampling, initialisation and evaluation"""
 
+    def __post_init__(self):
+        check_choices(self, {"attention": ("off", "self", "adaptive"),
+                             "attention_at": ("bottleneck", "bottleneck+skips"), "sampler": ("ddpm", "ddim")})
+        check_ranges(self, {"diffusion_steps": (2, None), "learning_rate": (0.0, None), "train_steps": (1, None),
+                            "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
+                            "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
+                            "guidance": (0.0, None), "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
+                            "target_covert": (0.0, 1.0), "inverse_hidden": (1, None), "sampling_steps": (1, None),
+                            "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
+                            "checkpoint_every": (1, None)})
+        if self.horizon % 8:
+            raise ConfigError(f"AMADP option 'horizon' must be divisible by 8 (three down-sampling stages), "
+                              f"got {self.horizon}")
+        if self.sampler == "ddim" and self.sampling_steps > self.diffusion_steps:
+            raise ConfigError(f"AMADP option 'sampling_steps' ({self.sampling_steps}) must not exceed "
+                              f"diffusion_steps ({self.diffusion_steps})")
+        if self.dim % 8:
+            raise ConfigError(f"AMADP option 'dim' must be a multiple of 8 (GroupNorm), got {self.dim}")
+
 
 PRESETS = {
     "paper": {},
@@ -88,195 +122,167 @@ PRESETS = {
 
 
 def make_config(preset: str = "paper", **overrides) -> AMADPConfig:
-    if preset not in PRESETS:
-        raise ConfigError(f"unknown preset '{preset}'; choose one of {', '.join(PRESETS)}")
-    known = {f.name: f.default for f in fields(AMADPConfig)}
-    bad = sorted(set(overrides) - set(known))
-    if bad:
-        raise ConfigError(f"unknown AMADP option(s) {bad}; allowed: {', '.join(sorted(known))}")
-    typed = {k: coerce_option("AMADP", k, v, known[k]) for k, v in overrides.items()}
-    cfg = AMADPConfig(**{**PRESETS[preset], **typed})
-    if cfg.horizon % 8:
-        raise ConfigError(f"horizon {cfg.horizon} must be divisible by 8 (three down-sampling stages)")
-    if cfg.attention not in ("off", "self", "adaptive"):
-        raise ConfigError(f"attention '{cfg.attention}' must be off, self or adaptive")
-    return cfg
+    """A preset with typed overrides; ConfigError (one line) on any unknown key or bad value."""
+    return make_dataclass_config(AMADPConfig, PRESETS, preset, overrides, "AMADP")
 
 
 def scheduler_config(cfg: AMADPConfig) -> dict:
-    """The recorded arguments of the training scheduler (cosine betas, clipped samples)."""
+    """The recorded arguments of the training scheduler (cosine betas, clipped samples: the
+    plan frame's positions span the arena's diagonal, 5.7 PLAN_UNIT)."""
     return dict(DDPMScheduler(num_train_timesteps=cfg.diffusion_steps, beta_schedule="squaredcos_cap_v2",
-                              clip_sample=True, clip_sample_range=1.5, prediction_type="epsilon").config)
+                              clip_sample=True, clip_sample_range=6.0, prediction_type="epsilon").config)
 
 
-def build_networks(cfg: AMADPConfig, num_agents: int):
-    net = TemporalUNet(FEATURES, num_agents, cfg.horizon, dim=cfg.dim, attention=cfg.attention,
-                       attention_at=cfg.attention_at)
-    return net, InverseDynamics(FEATURES, num_agents)
+def conditions(cfg: AMADPConfig) -> int:
+    return 2 if cfg.covert_condition else 1
+
+
+def build_networks(cfg: AMADPConfig, env_cfg):
+    """The denoiser, the inverse dynamics and the egocentric-feature normaliser."""
+    enc = EgoFeatures(env_cfg)
+    M = env_cfg.world.num_hunters
+    net = TemporalUNet(PLAN_FEATURES, M, cfg.horizon, dim=cfg.dim, attention=cfg.attention,
+                       attention_at=cfg.attention_at, state_dim=enc.dim, conditions=conditions(cfg))
+    inv = InverseDynamics(PLAN_FEATURES, M, hidden=cfg.inverse_hidden, context=enc.dim)
+    return net, inv, ObsNorm(np.zeros(enc.dim), np.ones(enc.dim))
 
 
 class WindowBatches:
-    """Joint plan-feature windows (B, M, H, F) with actions, masks and conditions."""
+    """Joint windows as tensors: plan states (B, M, H, 9) in metres, egocentric features
+    (B, M, H, F), actions, masks and the conditions; one index per batch, no NumPy maths."""
 
     def __init__(self, ds: Dataset, cfg: AMADPConfig):
         env = ds.config
-        self.layout = hunter_layout(env.world.num_hunters, env.world.num_obstacles)
-        self.windows = TrajectoryWindows(ds, cfg.horizon, cfg.gamma, cfg.return_scale)
-        self.max_steps = env.world.max_steps
-        self.feats = plan_features(self.windows.obs, self.layout).astype(np.float32)
+        enc = EgoFeatures(env)
+        w = TrajectoryWindows(ds, cfg.horizon, cfg.gamma, cfg.return_scale)
+        self.windows, self.horizon, self.max_steps = w, cfg.horizon, env.world.max_steps
+        self.plan = torch.as_tensor(plan_state(w.obs, enc.layout, env.world.arena_size))
+        lengths = np.diff(np.r_[w.episode_starts, len(w.obs)])  # each episode and its padding
+        ego = enc(w.obs, target_estimates(w.obs, w.episode_starts, lengths, env))
+        self.ego = torch.as_tensor(ego)
+        flat = ego.reshape(-1, ego.shape[-1]).astype(np.float64)
+        self.ego_mean, self.ego_std = flat.mean(0), flat.std(0)
+        self.actions = torch.as_tensor(w.actions)
+        self.mask = torch.as_tensor(w.mask)
+        self.starts = torch.as_tensor(w.window_starts)
+        cond = [w.returns[:, None]] + ([w.covert_fraction[:, None]] if cfg.covert_condition else [])
+        self.conditions = torch.as_tensor(np.concatenate(cond, -1))
+        self.time = torch.as_tensor(w.timesteps / self.max_steps, dtype=torch.float32)
+        self.steps = torch.arange(cfg.horizon)
 
     def sample(self, batch: int, rng: np.random.Generator) -> dict:
-        w = self.windows
-        i = rng.integers(len(w.window_starts), size=batch)
-        idx = w.window_starts[i, None] + np.arange(w.horizon)
-        return {"x0": torch.as_tensor(self.feats[idx].transpose(0, 2, 1, 3)),      # (B, M, H, F)
-                "actions": torch.as_tensor(w.actions[idx].transpose(0, 2, 1, 3)),  # (B, M, H, 2)
-                "mask": torch.as_tensor(w.mask[idx]),                               # (B, H)
-                "returns": torch.as_tensor(w.returns[i, None]),
-                "time": torch.as_tensor(w.timesteps[i] / self.max_steps, dtype=torch.float32)}
+        i = torch.as_tensor(rng.integers(len(self.starts), size=batch))
+        idx = self.starts[i, None] + self.steps                                    # (B, H)
+        return {"plan": self.plan[idx].transpose(1, 2),                              # (B, M, H, 9)
+                "ego": self.ego[idx].transpose(1, 2),                                # (B, M, H, F)
+                "actions": self.actions[idx].transpose(1, 2),                        # (B, M, H, 2)
+                "mask": self.mask[idx],                                              # (B, H)
+                "conditions": self.conditions[i], "time": self.time[i],
+                "viewer": torch.as_tensor(rng.integers(self.plan.shape[1], size=batch))}
 
 
-def loss_fn(net, inv, scheduler, batch: dict, cfg: AMADPConfig, rng: np.random.Generator):
+def hide_teammates(x: torch.Tensor, viewer: torch.Tensor) -> torch.Tensor:
+    """Zero the first 4 entries (velocity, heading) of every hunter but ``viewer`` in (B, M, F):
+    what the viewer knows of its teammates (CTDE)."""
+    keep = torch.nn.functional.one_hot(viewer, x.shape[1]).to(x.dtype)[..., None]     # (B, M, 1)
+    return torch.cat([x[..., :4] * keep, x[..., 4:]], -1)
+
+
+def loss_fn(net, inv, norm, scheduler, batch: dict, cfg: AMADPConfig):
     """Eq. 24: ||eps - eps_theta(tau_k, (1-beta) y + beta 0, k)||^2 + sum_i ||a^i - f_phi^i||^2."""
-    absolute, mask, B = batch["x0"], batch["mask"], batch["x0"].shape[0]
-    M = absolute.shape[1]
-    origin = absolute[:, :, 0, 4:6].numpy()
-    x0 = torch.as_tensor(to_plan_frame(absolute.numpy(), origin))
-    viewer = rng.integers(M, size=B)
-    state = mask_to_view(absolute[:, :, 0].numpy(), viewer)          # what the viewer knows now
-    first = torch.as_tensor(to_plan_frame(state, origin))
-    k = torch.as_tensor(rng.integers(cfg.diffusion_steps, size=B))
+    plan, mask, viewer = batch["plan"], batch["mask"], batch["viewer"]
+    B, M = plan.shape[:2]
+    x0 = to_plan_frame(plan, plan_origin(plan[:, :, 0]))
+    ego = norm(batch["ego"])
+    first = hide_teammates(x0[:, :, 0], viewer)                   # what the viewer knows now
+    state = norm(hide_teammates(batch["ego"][:, :, 0], viewer))  # hidden before normalising, as executed
+    k, keep = batch["k"], batch["keep"]
     noise = torch.randn_like(x0)
     xk = scheduler.add_noise(x0, noise, k)
     xk[:, :, 0] = first
-    keep = torch.as_tensor(rng.random(B) >= cfg.condition_dropout, dtype=torch.float32)
-    eps = net(xk, k, batch["returns"], batch["time"], keep, torch.as_tensor(state))
+    eps = net(xk, k, batch["conditions"], batch["time"], keep, state)
     w = mask[:, None, 1:, None]                                    # planned steps that exist
     diffusion = ((eps[:, :, 1:] - noise[:, :, 1:]) ** 2 * w).sum() / (w.sum() * M * x0.shape[-1]).clamp(min=1)
     pair = (mask[:, :-1] * mask[:, 1:])[:, :, None, None]          # (B, H-1, 1, 1)
     s, s1 = x0[:, :, :-1].transpose(1, 2), x0[:, :, 1:].transpose(1, 2)   # (B, H-1, M, F)
-    inverse = inverse_loss(inv, s, s1, batch["actions"][:, :, :-1].transpose(1, 2), pair)
+    inverse = inverse_loss(inv, s, s1, ego[:, :, :-1].transpose(1, 2),
+                           batch["actions"][:, :, :-1].transpose(1, 2), pair)
     return diffusion + inverse, {"train/diffusion_loss": diffusion.item(), "train/inverse_loss": inverse.item()}
 
 
-def inverse_loss(inv, s, s1, actions, pair):
-    """Sum_i ||a^i - f_phi^i(s^i, s'^i)||^2 on (cos, sin, a_1), over valid pairs (B, H-1, M, .)."""
+def inverse_loss(inv, s, s1, ctx, actions, pair):
+    """Sum_i ||a^i - f_phi^i(s^i, s'^i, ego^i)||^2 on (cos, sin, a_1), over valid pairs (B, H-1, M, .)."""
     B, T, M, F = s.shape
-    pred = inv.circular(s.reshape(-1, M, F), s1.reshape(-1, M, F)).reshape(B, T, M, 3)
+    pred = inv.circular(s.reshape(-1, M, F), s1.reshape(-1, M, F), ctx.reshape(B * T, M, -1)).reshape(B, T, M, 3)
     err = ((pred - inv.circular_target(actions)) ** 2) * pair
     return err.sum() / (pair.sum() * M * 3).clamp(min=1)
 
 
-def refit_inverse_dynamics(run: str | Path, ds: Dataset, steps: int = 3000, seed: int = 0) -> None:
-    """Train a run's inverse dynamics afresh on its dataset, leaving the denoiser untouched
-    (eq. 24's two terms share no parameters); for runs made before the circular heading."""
-    run = Path(run)
-    state = torch.load(run / "checkpoint.pt", map_location="cpu", weights_only=False)
-    cfg = AMADPConfig(**json.loads((run / "config.json").read_text())["amadp"])
-    data = WindowBatches(ds, cfg)
-    M = ds.config.world.num_hunters
-    torch.manual_seed(seed)
-    inv = InverseDynamics(FEATURES, M)
-    opt = torch.optim.Adam(inv.parameters(), lr=1e-3)
-    rng = np.random.default_rng(seed)
-    for _ in range(steps):
-        b = data.sample(256, rng)
-        mask = b["mask"]
-        x0 = torch.as_tensor(to_plan_frame(b["x0"].numpy(), b["x0"][:, :, 0, 4:6].numpy()))
-        pair = (mask[:, :-1] * mask[:, 1:])[:, :, None, None]
-        loss = inverse_loss(inv, x0[:, :, :-1].transpose(1, 2), x0[:, :, 1:].transpose(1, 2),
-                            b["actions"][:, :, :-1].transpose(1, 2), pair)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    state["modules"]["inv"] = inv.state_dict()
-    state["extra"]["inverse_dynamics_refit"] = {"steps": steps, "final_loss": loss.item()}
-    torch.save(state, run / "checkpoint.pt")
-
-
-def make_policy(env_cfg, net, inv, cfg: AMADPConfig, target_return: float, name: str = "amadp",
+def make_policy(env_cfg, net, inv, norm, cfg: AMADPConfig, target_return: float, name: str = "amadp",
                 **overrides) -> DiffusionPlanner:
+    """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
     opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
                 replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed)
     opts.update(overrides)
-    return DiffusionPlanner(env_cfg, net, inv, scheduler_config(cfg), target_return, name=name, **opts)
+    target = [target_return] + ([cfg.target_covert] if cfg.covert_condition else [])
+    return DiffusionPlanner(env_cfg, net, inv, norm, scheduler_config(cfg), target, name=name, **opts)
+
+
+class AMADPLearner:
+    """AMADP (or MADiff, by its config) in the protocol of :mod:`covert_hunt.learn.loop`:
+    denoiser + EMA, per-hunter inverse dynamics, the egocentric normaliser, one Adam."""
+
+    def __init__(self, cfg: AMADPConfig, env_cfg, name: str = "amadp"):
+        self.cfg, self.name = cfg, name
+        self.net, self.inv, self.norm = build_networks(cfg, env_cfg)
+        swa = torch.optim.swa_utils
+        self.ema = swa.AveragedModel(self.net, multi_avg_fn=swa.get_ema_multi_avg_fn(cfg.ema_decay))
+        self.opt = torch.optim.Adam(list(self.net.parameters()) + list(self.inv.parameters()), lr=cfg.learning_rate)
+        self.scheduler = DDPMScheduler.from_config(scheduler_config(cfg))
+        self.modules = {"net": self.net, "inv": self.inv, "ema": self.ema, "opt": self.opt, "norm": self.norm}
+        self.extra = {}
+        self.data = None
+
+    def attach(self, ds: Dataset) -> None:
+        self.data = WindowBatches(ds, self.cfg)
+        self.norm.load_state_dict(ObsNorm(self.data.ego_mean, self.data.ego_std).state_dict())
+        self.extra["target_return"] = float(np.quantile(self.data.windows.returns, self.cfg.target_return_quantile))
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> dict:
+        batch = self.data.sample(batch_size, rng)
+        # the loss's own draws (diffusion step, dropout), made here so the step stays torch-only
+        batch["k"] = torch.as_tensor(rng.integers(self.cfg.diffusion_steps, size=batch_size))
+        batch["keep"] = torch.as_tensor(rng.random(batch_size) >= self.cfg.condition_dropout, dtype=torch.float32)
+        return batch
+
+    def update(self, batch: dict, step: int) -> dict:
+        loss, scalars = loss_fn(self.net, self.inv, self.norm, self.scheduler, batch, self.cfg)
+        self.opt.zero_grad()
+        loss.backward()
+        self.opt.step()
+        self.ema.update_parameters(self.net)
+        return {"train/loss": loss.item(), **scalars}
+
+    def policy(self, env_cfg, **overrides) -> DiffusionPlanner:
+        """The EMA denoiser's planner; ``overrides``: sampler, steps, guidance, replan_every, ..."""
+        return make_policy(env_cfg, self.ema.module, self.inv, self.norm, self.cfg, self.extra["target_return"],
+                           name=self.name, **overrides)
+
+
+def make_learner(cfg: AMADPConfig, env_cfg) -> AMADPLearner:
+    return AMADPLearner(cfg, env_cfg, NAME)
+
+
+def config_from_dict(values: dict) -> AMADPConfig:
+    return stored_config(AMADPConfig, values, "AMADP")
 
 
 def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None, algorithm: str = "amadp") -> Path:
-    """Train (or resume) in ``out``; returns the final checkpoint. ``stop_after`` ends early
-    at that step, as an interruption would (used to test exact resume). ``algorithm`` names the
-    run (``madiff`` trains through here with its own config)."""
-    from tqdm import tqdm
-
-    from covert_hunt.evaluation.rollout import rollout, summarise
-    from covert_hunt.policies import make_target_policy
-    from covert_hunt.provenance import provenance
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(cfg.seed)
-    env_cfg = ds.config
-    M = env_cfg.world.num_hunters
-    net, inv = build_networks(cfg, M)
-    swa = torch.optim.swa_utils
-    ema = swa.AveragedModel(net, multi_avg_fn=swa.get_ema_multi_avg_fn(cfg.ema_decay))
-    opt = torch.optim.Adam(list(net.parameters()) + list(inv.parameters()), lr=cfg.learning_rate)
-    scheduler = DDPMScheduler.from_config(scheduler_config(cfg))
-    data = WindowBatches(ds, cfg)
-    target_return = float(np.quantile(data.windows.returns, cfg.target_return_quantile))
-    rng = np.random.default_rng(cfg.seed)
-    modules = {"net": net, "inv": inv, "ema": ema, "opt": opt}
-    ckpt, step = out / "checkpoint.pt", 0
-    logger = RunLogger(out)
-    if ckpt.exists():
-        step = load_checkpoint(ckpt, modules, rng)["step"]
-        logger.truncate_after(step)
-    else:
-        write_json(out / "config.json", {"algorithm": algorithm, "amadp": asdict(cfg), "env": env_cfg.to_dict(),
-                                         "dataset": str(ds.path), "target_return": target_return,
-                                         "provenance": provenance()})
-    start = time.perf_counter()
-    end = cfg.train_steps if stop_after is None else min(stop_after, cfg.train_steps)
-    bar = tqdm(total=cfg.train_steps, initial=step, desc=f"train {algorithm}", disable=not progress)
-    while step < end:
-        loss, scalars = loss_fn(net, inv, scheduler, data.sample(cfg.batch_size, rng), cfg, rng)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        ema.update_parameters(net)
-        step += 1
-        bar.update(1)
-        if step % 50 == 0 or step == cfg.train_steps:
-            logger.log(step, {"train/loss": loss.item(), **scalars})
-        if cfg.eval_every and step % cfg.eval_every == 0:
-            policy = make_policy(env_cfg, ema.module, inv, cfg, target_return, name=algorithm)
-            m = summarise(rollout(env_cfg, policy, make_target_policy(target, env_cfg), cfg.eval_episodes,
-                                  seed=10_000 + step))
-            logger.log(step, {"eval/success_rate": m["success_rate"], "eval/violation_rate": m["violation_rate"]})
-        if step % cfg.checkpoint_every == 0 or step == end:
-            save_checkpoint(ckpt, step, modules, rng, {"target_return": target_return, "amadp": asdict(cfg)})
-    bar.close()
-    write_json(out / "train_time.json", {"steps": step, "wall_time_s_this_session": time.perf_counter() - start})
-    return ckpt
+          stop_after: int | None = None, device: str = "cpu") -> Path:
+    """Train (or resume) in ``out``; returns the checkpoint (:func:`covert_hunt.learn.loop.train_learner`)."""
+    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
 
 
 def load_policy(run: str | Path, env_cfg=None, **overrides) -> DiffusionPlanner:
     """The EMA planner of a run folder (or checkpoint file) as a policy."""
-    from covert_hunt.config import EnvConfig
-
-    run = Path(run)
-    folder = run if run.is_dir() else run.parent
-    ckpt = run / "checkpoint.pt" if run.is_dir() else run
-    if not ckpt.exists():
-        raise ConfigError(f"no checkpoint at '{ckpt}'; train with `covert-hunt train amadp` first")
-    meta = json.loads((folder / "config.json").read_text())
-    cfg = AMADPConfig(**meta["amadp"])
-    env_cfg = env_cfg or EnvConfig.from_dict(meta["env"])
-    net, inv = build_networks(cfg, env_cfg.world.num_hunters)
-    ema = torch.optim.swa_utils.AveragedModel(net)
-    state = torch.load(ckpt, map_location="cpu", weights_only=False)
-    ema.load_state_dict(state["modules"]["ema"])
-    inv.load_state_dict(state["modules"]["inv"])
-    return make_policy(env_cfg, ema.module, inv, cfg, state["extra"]["target_return"],
-                       name=meta.get("algorithm", "amadp"), **overrides)
+    return load_run(run, env_cfg, expect=NAME).policy(**overrides)

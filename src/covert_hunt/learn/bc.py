@@ -2,7 +2,7 @@
 
 The lower reference of the offline baselines: it imitates the whole mixture (including its
 random episodes), so it can do no better than the average behaviour. Same actor network as
-MACQL and OMAR (:func:`~covert_hunt.learn.td3_common.make_actor`), MSE on the tanh output.
+MACQL and OMAR (:func:`~covert_hunt.learn.mlp.make_actor`), MSE on the tanh output.
 """
 
 from __future__ import annotations
@@ -12,19 +12,20 @@ from pathlib import Path
 
 import torch
 
-from covert_hunt.learn.td3_common import (
+from covert_hunt.learn.common import stored_config
+from covert_hunt.learn.loop import load_run, train_learner
+from covert_hunt.learn.mlp import (
     QUICK,
     BaseConfig,
     Batch,
     MLPHunterPolicy,
+    MLPLearner,
     ObsNorm,
     action_features,
-    load_run_policy,
     make_actor,
     make_dataclass_config,
     optimise,
     per_agent_mean,
-    run_training,
 )
 
 NAME = "bc"
@@ -32,13 +33,16 @@ NAME = "bc"
 
 @dataclass
 class BCConfig(BaseConfig):
-    """BC hyper-parameters: the actor of OMAR's MPE setting (hidden 64, batch 1024) with a
-    standard Adam rate (no published BC setting for this task). A step costs ~4 ms on one core,
-    so the paper preset takes 20 000 of them (measured on data/mixed.h5: 113 s on one core,
-    ten evaluations of 10 episodes included)."""
+    """BC hyper-parameters: the plain MLP that measured the feature representation
+    (``../shared/diagnostics/bc_features.py``: 2 x 256 ReLU, batch 512, Adam 1e-3, 20 000 steps),
+    one network per hunter, on the egocentric features with the heading as (cos, sin)."""
 
     learning_rate: float = 1e-3
     """Adam learning rate (the usual 1e-3; not tuned)"""
+    hidden_dim: int = 256
+    """units per hidden layer"""
+    batch_size: int = 512
+    """transitions per batch"""
     train_steps: int = 20_000
     """gradient steps"""
     eval_every: int = 2000
@@ -60,13 +64,15 @@ class BCLearner:
     def __init__(self, cfg: BCConfig, num_agents: int, obs_dim: int, act_dim: int, obs_mean, obs_std):
         self.cfg, self.M = cfg, num_agents
         self.norm = ObsNorm(obs_mean, obs_std)
-        self.actor = make_actor(cfg, num_agents, obs_dim, act_dim)
+        self.actor = make_actor(cfg, num_agents, obs_dim, act_dim, linear_speed=True)  # regressed, not maximised
         self.opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.learning_rate)
         self.modules = {"norm": self.norm, "actor": self.actor, "actor_opt": self.opt}
 
     def loss(self, b: Batch) -> torch.Tensor:
-        h = self.cfg.heading_features  # then the error is on the circle of headings, not across +-1
-        pred, act = action_features(self.actor(self.norm(b.obs)), h), action_features(b.act, h)
+        x, h = self.norm(b.obs), self.cfg.heading_features
+        # with heading features the error is on (cos, sin) of the heading, not across +-1 (due west)
+        pred = self.actor.circular(x) if h else self.actor(x)
+        act = action_features(b.act, h)
         return per_agent_mean(((pred - act) ** 2).mean(-1)) / self.M
 
     def update(self, b: Batch, step: int) -> dict:
@@ -75,12 +81,20 @@ class BCLearner:
         return {"train/bc_loss": loss.item()}
 
 
+def make_learner(cfg: BCConfig, env_cfg) -> MLPLearner:
+    return MLPLearner(NAME, BCLearner, cfg, env_cfg)
+
+
+def config_from_dict(values: dict) -> BCConfig:
+    return stored_config(BCConfig, values, "BC")
+
+
 def train(ds, cfg: BCConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None) -> Path:
-    """Train (or resume) in ``out``; returns the checkpoint (see :func:`td3_common.run_training`)."""
-    return run_training(NAME, BCLearner, ds, cfg, out, target, progress, stop_after)
+          stop_after: int | None = None, device: str = "cpu") -> Path:
+    """Train (or resume) in ``out``; returns the checkpoint (see :func:`covert_hunt.learn.loop.train_learner`)."""
+    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
 
 
 def load_policy(run: str | Path, env_cfg=None, **overrides) -> MLPHunterPolicy:
     """The BC actor of a run folder (or checkpoint file) as a policy."""
-    return load_run_policy(NAME, BCConfig, BCLearner, run, env_cfg, **overrides)
+    return load_run(run, env_cfg, expect=NAME).policy(**overrides)

@@ -82,6 +82,17 @@ def write_json(path: Path, data: dict) -> None:
     Path(path).write_text(json.dumps(data, indent=2, default=str))
 
 
+def stored_config(cls, values: dict, name: str):
+    """A config dataclass from a run's config.json; ConfigError if another version wrote it."""
+    from dataclasses import fields
+
+    bad = sorted(set(values) - {f.name for f in fields(cls)})
+    if bad:
+        raise ConfigError(f"the run's config.json has unknown {name} option(s) {bad}: another version of "
+                          "covert-hunt wrote it; retrain the run")
+    return cls(**values)
+
+
 def coerce_option(name: str, key: str, value, default):
     """Command-line strings to the option's type; other values must already have it."""
     kind = type(default)

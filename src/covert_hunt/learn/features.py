@@ -1,69 +1,243 @@
-"""What the diffusion planners plan: per-hunter features taken from the observation (eq. 22).
+"""What the learners see: egocentric features of each hunter, and the diffusion planners' frame.
 
-Each hunter's plan state s_t^i is [velocity (2), heading cos/sin (2), position (2), target x, y,
-sensed (3)] from its own observation: the parts of eq. 14 that change along a trajectory.
-Obstacles and the agent id are static within an episode and are left out of the plan.
+The environment's observation (eq. 14) gives positions normalised over the whole arena. The
+covert capture geometry is a precise *relative* arrangement (jammer ~15-45 m from the target,
+transmitters on a radius set by the jammer's distance): in arena coordinates a network must
+first learn to subtract positions at 2 % precision. Measured with one plain MLP imitating the
+expert (``../shared/diagnostics/bc_features.py``, 50 episodes): 36 % success on the observation
+as it is, 94 % on the features below. So every learner reads these features; the observation
+itself stays as eq. 14 defines it.
 
-Decentralised execution (CTDE): hunter i knows its own features fully, but of a teammate only
-the position (eq. 14 gives positions of other agents, not their velocities). :func:`joint_view`
-builds the joint first step the planner is conditioned on from one hunter's observation, with
-teammates' unknown velocity and heading set to zero; training conditions on the same views.
+**Egocentric features** (:class:`EgoFeatures`), per hunter, in this order:
+
+=====================  =====  =================================================================
+name                   width  value and unit
+=====================  =====  =================================================================
+``velocity``           2      own (u, v) over V_1 (as in eq. 14)
+``heading``            2      own (cos psi, sin psi)
+``walls``              4      distances to the west, east, south and north walls / ``UNIT``
+``time``               1      t / h
+``target``             2      target minus own position / ``UNIT`` (0 when unsensed)
+``sensed``             1      1 while some hunter senses the target (eq. 14's flag)
+``target_velocity``    2      the hunters' estimate of the target's velocity / V_2 (top speed
+                              1): the filter the scripted hunters act on
+                              (:func:`~covert_hunt.policies.base.target_velocity_step`)
+``velocity_known``     1      1 once the estimate holds a measurement (two sensed decisions)
+``teammates``          2(M-1) each teammate minus own position / ``UNIT``, in index order
+``obstacles``          3K     each obstacle's centre minus own position and its radius / ``UNIT``
+``agent_id``           M      one-hot (hunter 0 jams)
+=====================  =====  =================================================================
+
+``UNIT`` = 150 m, the capture radius R_2: the capture geometry spans about +-1. Translating the
+whole scene changes every relative entry by nothing (``tests/test_features.py``). The velocity
+estimate is the one piece of memory: :class:`TargetTracker` keeps it for a policy,
+:func:`target_estimates` recomputes it along a dataset's episodes. (It matters: the expert's
+jammer leads the target by up to 300 s of this estimate, so without it its actions are not a
+function of the features; BC on the one-decision displacement alone captured 62-94 % over
+evaluation seeds, docs/baselines.md.)
+
+**The planners' frame** (:func:`plan_state`, :func:`to_plan_frame`): each hunter's plan state
+is [velocity (2), heading (2), own position (2), target position (2), sensed (1)]; in the plan
+frame a hunter's position is taken relative to the *target at the same step* while the target
+is sensed, so an encirclement is one fixed pattern around the origin wherever it happens, and
+the target's entry is its displacement since the plan began. Both are in ``PLAN_UNIT`` = 300 m
+(the arena's diagonal spans 5.7). While the target is unsensed, positions are relative to the
+planning hunter's own position at the plan's start.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import torch
 
-from covert_hunt.world.scenario import ObsLayout
+from covert_hunt.policies.base import cap_norm, target_velocity_step
+from covert_hunt.world.scenario import ObsLayout, hunter_layout
 
-FEATURES = 9
-_OWN = ("velocity", "heading", "position")
-
-
-def plan_features(obs: np.ndarray, layout: ObsLayout) -> np.ndarray:
-    """(..., M, obs_dim) observations -> (..., M, 9) plan features of every hunter."""
-    return np.concatenate([layout.take(obs, k) for k in _OWN] + [layout.take(obs, "target")], -1)
-
-
-def joint_view(obs_i: np.ndarray, layout: ObsLayout, viewer: int, num_agents: int) -> np.ndarray:
-    """The joint first step (..., M, 9) as hunter ``viewer`` sees it from its own observation."""
-    lead = obs_i.shape[:-1]
-    view = np.zeros(lead + (num_agents, FEATURES), dtype=np.float32)
-    own = plan_features(obs_i[..., None, :], layout)[..., 0, :]
-    others = layout.take(obs_i, "others").reshape(lead + (num_agents - 1, 2))
-    target = layout.take(obs_i, "target")
-    mates = [j for j in range(num_agents) if j != viewer]
-    view[..., viewer, :] = own
-    view[..., mates, 4:6] = others
-    view[..., :, 6:9] = target[..., None, :]
-    return view
+UNIT = 150.0
+"""metres per unit of every egocentric distance (R_2, the size of the capture geometry)"""
+PLAN_UNIT = 300.0
+"""metres per unit of positions in the planners' frame"""
 
 
-#: Positions in a plan are displacements from the planning hunter's own position when the plan
-#: starts, scaled so that 40 decisions at full speed (240 m) span about +-1: the denoiser learns
-#: motion, not where in the arena it happens (the absolute state is its condition).
-REL_SCALE = 2.5
+class EgoFeatures:
+    """Observations (..., M, obs_dim) of hunters -> egocentric features (..., M, dim).
+
+    The target-velocity estimate comes from :class:`TargetTracker` (acting) or
+    :func:`target_estimates` (datasets).
+    """
+
+    def __init__(self, env_cfg):
+        w = env_cfg.world
+        self.M, self.K = w.num_hunters, w.num_obstacles
+        self.layout: ObsLayout = hunter_layout(self.M, self.K)
+        self.half_arena = 0.5 * w.arena_size            # metres per normalised position unit
+        self.arena = w.arena_size
+        self.target_speed = w.target_max_speed
+        widths = [("velocity", 2), ("heading", 2), ("walls", 4), ("time", 1), ("target", 2), ("sensed", 1),
+                  ("target_velocity", 2), ("velocity_known", 1), ("teammates", 2 * (self.M - 1)),
+                  ("obstacles", 3 * self.K), ("agent_id", self.M)]
+        self.names = [n for n, _ in widths]
+        self.slices, start = {}, 0
+        for n, k in widths:
+            self.slices[n] = slice(start, start + k)
+            start += k
+        self.dim = start
+
+    def metres(self, normalised):
+        return (np.asarray(normalised, np.float64) + 1.0) * self.half_arena
+
+    def __call__(self, obs: np.ndarray, estimate: np.ndarray) -> np.ndarray:
+        """``obs`` (..., M, obs_dim), ``estimate`` (..., M, 3) from :class:`TargetTracker` or
+        :func:`target_estimates` -> features (..., M, dim) float32."""
+        lay, M, K = self.layout, self.M, self.K
+        lead = obs.shape[:-1]
+        own = self.metres(lay.take(obs, "position"))
+        tgt = lay.take(obs, "target")
+        sensed = tgt[..., 2:3] > 0.5
+        target = np.where(sensed, (self.metres(tgt[..., :2]) - own) / UNIT, 0.0)
+        walls = np.concatenate([own, self.arena - own], -1)[..., [0, 2, 1, 3]] / UNIT
+        mates = self.metres(lay.take(obs, "others").reshape(lead + (M - 1, 2))) - own[..., None, :]
+        obst = lay.take(obs, "obstacles").reshape(lead + (K, 3))
+        rel_obst = np.concatenate([self.metres(obst[..., :2]) - own[..., None, :],
+                                   obst[..., 2:3] * self.half_arena], -1) / UNIT
+        parts = [lay.take(obs, "velocity"), lay.take(obs, "heading"), walls, lay.take(obs, "time"), target,
+                 sensed, estimate[..., :2] / self.target_speed, estimate[..., 2:3],
+                 (mates / UNIT).reshape(lead + (2 * (M - 1),)), rel_obst.reshape(lead + (3 * K,)),
+                 lay.take(obs, "agent_id")]
+        return np.concatenate([np.asarray(p, np.float32) for p in parts], -1)
+
+    def take(self, feats: np.ndarray, name: str) -> np.ndarray:
+        return feats[..., self.slices[name]]
+
+
+def _sensed_target(obs: np.ndarray, layout: ObsLayout, half_arena: float):
+    tgt = layout.take(obs, "target")
+    return (tgt[..., :2].astype(np.float64) + 1.0) * half_arena, tgt[..., 2] > 0.5
+
+
+class TargetTracker:
+    """Each episode's estimate of the target's velocity, for policies that read :class:`EgoFeatures`."""
+
+    def __init__(self, env_cfg):
+        w = env_cfg.world
+        self.layout = hunter_layout(w.num_hunters, w.num_obstacles)
+        self.half_arena, self.dt, self.vmax = 0.5 * w.arena_size, w.decision_period, w.target_max_speed
+        self.vel = self.prev = self.known = None
+
+    def reset(self, batch_size: int, mask=None) -> None:
+        if self.vel is None or mask is None or len(self.vel) != batch_size:
+            self.vel = None
+        else:
+            mask = np.asarray(mask, bool)
+            self.vel[mask], self.prev[mask], self.known[mask] = 0.0, np.nan, False
+
+    def update(self, obs: np.ndarray) -> np.ndarray:
+        """Take this decision's observations (B, M, D); the estimate (B, M, 3): velocity [m/s], known."""
+        target, sensed = _sensed_target(obs, self.layout, self.half_arena)
+        if self.vel is None or self.vel.shape != target.shape:
+            self.vel, self.prev = np.zeros_like(target), np.full_like(target, np.nan)
+            self.known = np.zeros(target.shape[:-1], bool)
+        self.known |= sensed & np.isfinite(self.prev[..., 0])
+        self.vel, self.prev = target_velocity_step(self.vel, self.prev, target, sensed, self.dt)
+        return np.concatenate([cap_norm(self.vel, self.vmax), self.known[..., None]], -1)
+
+
+def target_estimates(obs: np.ndarray, starts: np.ndarray, lengths: np.ndarray, env_cfg,
+                     next_obs: np.ndarray | None = None):
+    """:class:`TargetTracker`'s estimate (N, M, 3) at every transition of a dataset, computed
+    along each episode, one vectorised step per decision index. With ``next_obs``, also the
+    estimate after o_{t+1} (what the features of o_{t+1} read): returns (estimate, next)."""
+    w = env_cfg.world
+    lay, half, dt, vmax = hunter_layout(w.num_hunters, w.num_obstacles), 0.5 * w.arena_size, w.decision_period, \
+        w.target_max_speed
+    starts, lengths = np.asarray(starts), np.asarray(lengths)
+    E, M = len(starts), obs.shape[1]
+    vel, prev, known = np.zeros((E, M, 2)), np.full((E, M, 2), np.nan), np.zeros((E, M), bool)
+    out = np.zeros(obs.shape[:-1] + (3,), np.float32)
+    out_next = np.zeros_like(out) if next_obs is not None else None
+
+    def step(v, p, k, o):
+        target, sensed = _sensed_target(o, lay, half)
+        k = k | (sensed & np.isfinite(p[..., 0]))
+        v, p = target_velocity_step(v, p, target, sensed, dt)
+        return v, p, k, np.concatenate([cap_norm(v, vmax), k[..., None]], -1)
+
+    for t in range(int(lengths.max(initial=0))):
+        live = np.flatnonzero(lengths > t)
+        rows = starts[live] + t
+        v, p, k, out[rows] = step(vel[live], prev[live], known[live], obs[rows])
+        vel[live], prev[live], known[live] = v, p, k
+        if next_obs is not None:
+            out_next[rows] = step(v, p, k, next_obs[rows])[3]
+    return out if next_obs is None else (out, out_next)
+
+
+def teammate_observations(obs_i: np.ndarray, layout: ObsLayout, viewer: int, num_agents: int) -> np.ndarray:
+    """Every hunter's observation (..., M, D) as hunter ``viewer`` can rebuild it from its own.
+
+    Positions of teammates, the target and the obstacles are shared knowledge (eq. 14), so a
+    teammate's observation is exact except its velocity and heading, which are zero (CTDE).
+    """
+    M = num_agents
+    out = np.repeat(np.asarray(obs_i, np.float32)[..., None, :], M, -2)
+    pos = layout.take(obs_i, "position")
+    others = layout.take(obs_i, "others").reshape(obs_i.shape[:-1] + (M - 1, 2))
+    everyone = np.concatenate([others[..., :viewer, :], pos[..., None, :], others[..., viewer:, :]], -2)
+    ids = np.eye(M, dtype=np.float32)
+    for j in range(M):
+        if j == viewer:
+            continue
+        out[..., j, layout["velocity"]] = 0.0
+        out[..., j, layout["heading"]] = 0.0
+        out[..., j, layout["position"]] = everyone[..., j, :]
+        out[..., j, layout["others"]] = np.delete(everyone, j, axis=-2).reshape(obs_i.shape[:-1] + (2 * (M - 1),))
+        out[..., j, layout["agent_id"]] = ids[j]
+    return out
+
+
+def hide_teammates(feats: np.ndarray, enc: EgoFeatures, viewer: np.ndarray) -> np.ndarray:
+    """Zero the velocity and heading of every hunter but ``viewer`` (B,) in features (B, M, F):
+    what the viewer knows of its teammates (equal to :func:`teammate_observations`' features)."""
+    out = np.array(feats, copy=True)
+    hide = np.ones(feats.shape[:2], dtype=bool)
+    hide[np.arange(len(viewer)), viewer] = False
+    for name in ("velocity", "heading"):
+        block = out[..., enc.slices[name]]
+        block[hide] = 0.0
+        out[..., enc.slices[name]] = block
+    return out
+
+
+# ----------------------------------------------------------------------------- planners' frame
+
+PLAN_FEATURES = 9
 _POS, _TGT, _SENSED = slice(4, 6), slice(6, 8), 8
 
 
-def to_plan_frame(x, origin):
-    """Features (..., M, [H,] F) in the absolute frame -> the plan frame around ``origin``.
+def plan_state(obs: np.ndarray, layout: ObsLayout, arena_size: float) -> np.ndarray:
+    """(..., M, obs_dim) -> (..., M, 9) [velocity, heading, own position [m], target [m], sensed]."""
+    half = 0.5 * arena_size
+    tgt = layout.take(obs, "target")
+    return np.concatenate([layout.take(obs, "velocity"), layout.take(obs, "heading"),
+                           (layout.take(obs, "position") + 1.0) * half, (tgt[..., :2] + 1.0) * half * tgt[..., 2:3],
+                           tgt[..., 2:3]], -1).astype(np.float32)
 
-    ``origin`` (..., M, 2): each hunter's own normalised position at the plan's start; a plan of
-    shape (..., M, H, F) takes it broadcast over H. The target's entry stays zero when unsensed.
+
+def plan_origin(first: torch.Tensor) -> torch.Tensor:
+    """The frame's origin (..., M, 2) from plan states at the plan's start (..., M, 9): the
+    target's position when sensed, else the hunter's own."""
+    sensed = first[..., _SENSED:_SENSED + 1] > 0.5
+    return torch.where(sensed, first[..., _TGT], first[..., _POS])
+
+
+def to_plan_frame(x: torch.Tensor, origin: torch.Tensor) -> torch.Tensor:
+    """Plan states (..., M, [H,] 9) in metres -> the plan frame around ``origin`` (..., M, 2).
+
+    Own position: relative to the target at the same step while it is sensed, else to the
+    origin; target: its displacement from the origin (0 when unsensed); both / ``PLAN_UNIT``.
     """
-    out = np.array(x, dtype=np.float32, copy=True)
-    o = origin if out.ndim == np.ndim(origin) else np.expand_dims(origin, -2)
-    out[..., _POS] = (out[..., _POS] - o) * REL_SCALE
-    sensed = out[..., _SENSED:_SENSED + 1] > 0.5
-    out[..., _TGT] = np.where(sensed, (out[..., _TGT] - o) * REL_SCALE, 0.0)
-    return out
-
-
-def mask_to_view(first: np.ndarray, viewer: np.ndarray) -> np.ndarray:
-    """Zero teammates' velocity and heading in true joint first steps (B, M, 9), per viewer (B,)."""
-    out = first.copy()
-    hide = np.ones(first.shape[:2], dtype=bool)
-    hide[np.arange(len(viewer)), viewer] = False
-    out[..., :4][hide] = 0.0
-    return out
+    o = origin if x.dim() == origin.dim() else origin.unsqueeze(-2)
+    sensed = x[..., _SENSED:_SENSED + 1] > 0.5
+    own = torch.where(sensed, x[..., _POS] - x[..., _TGT], x[..., _POS] - o) / PLAN_UNIT
+    tgt = torch.where(sensed, x[..., _TGT] - o, torch.zeros_like(o.expand_as(x[..., _TGT]))) / PLAN_UNIT
+    return torch.cat([x[..., :4], own, tgt, x[..., _SENSED:]], -1)

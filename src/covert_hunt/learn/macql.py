@@ -29,20 +29,21 @@ from pathlib import Path
 
 import torch
 
-from covert_hunt.learn.td3_common import (
+from covert_hunt.learn.common import stored_config
+from covert_hunt.learn.loop import load_run, train_learner
+from covert_hunt.learn.mlp import (
     QUICK,
     BaseConfig,
     Batch,
     MLPHunterPolicy,
+    MLPLearner,
     ObsNorm,
     TwinCritic,
     check_ranges,
-    load_run_policy,
     make_actor,
     make_dataclass_config,
     optimise,
     per_agent_mean,
-    run_training,
     soft_update,
 )
 
@@ -178,12 +179,20 @@ class MACQLLearner:
         return scalars
 
 
+def make_learner(cfg: MACQLConfig, env_cfg) -> MLPLearner:
+    return MLPLearner(NAME, MACQLLearner, cfg, env_cfg)
+
+
+def config_from_dict(values: dict) -> MACQLConfig:
+    return stored_config(MACQLConfig, values, "MACQL")
+
+
 def train(ds, cfg: MACQLConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None) -> Path:
-    """Train (or resume) in ``out``; returns the checkpoint (see :func:`td3_common.run_training`)."""
-    return run_training(NAME, MACQLLearner, ds, cfg, out, target, progress, stop_after)
+          stop_after: int | None = None, device: str = "cpu") -> Path:
+    """Train (or resume) in ``out``; returns the checkpoint (see :func:`covert_hunt.learn.loop.train_learner`)."""
+    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
 
 
 def load_policy(run: str | Path, env_cfg=None, **overrides) -> MLPHunterPolicy:
     """The MACQL actor of a run folder (or checkpoint file) as a policy."""
-    return load_run_policy(NAME, MACQLConfig, MACQLLearner, run, env_cfg, **overrides)
+    return load_run(run, env_cfg, expect=NAME).policy(**overrides)

@@ -19,9 +19,10 @@ from pathlib import Path
 
 from covert_hunt.data.schema import Dataset
 from covert_hunt.learn import amadp
-from covert_hunt.learn.amadp import AMADPConfig
-from covert_hunt.learn.amadp import load_policy as load_policy  # run folders record "madiff"
+from covert_hunt.learn.amadp import AMADPConfig, AMADPLearner, config_from_dict  # noqa: F401 (the protocol)
+from covert_hunt.learn.loop import load_run, train_learner
 
+NAME = "madiff"
 MADIFF = {"attention": "self", "attention_at": "bottleneck+skips"}
 PRESETS = {name: {**preset, **MADIFF} for name, preset in amadp.PRESETS.items()}
 
@@ -31,6 +32,14 @@ def make_config(preset: str = "paper", **overrides) -> AMADPConfig:
     return amadp.make_config(preset, **{**MADIFF, **overrides})
 
 
+def make_learner(cfg: AMADPConfig, env_cfg) -> AMADPLearner:
+    return AMADPLearner(cfg, env_cfg, NAME)
+
+
 def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None) -> Path:
-    return amadp.train(ds, cfg, out, target=target, progress=progress, stop_after=stop_after, algorithm="madiff")
+          stop_after: int | None = None, device: str = "cpu") -> Path:
+    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
+
+
+def load_policy(run: str | Path, env_cfg=None, **overrides):
+    return load_run(run, env_cfg, expect=NAME).policy(**overrides)

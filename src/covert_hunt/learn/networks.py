@@ -94,13 +94,18 @@ class TemporalUNet(nn.Module):
     ``attention_at`` chooses where agents exchange information: ``"bottleneck"`` (AMADP: one
     module between the down and the up path) or ``"bottleneck+skips"`` (MADiff: also on each
     encoder feature before it is concatenated in the decoder); ``attention`` is ``off``,
-    ``self`` or ``adaptive``. The condition y = (current state, return-to-go, episode time) is
+    ``self`` or ``adaptive``. The condition y = (current state, conditions, episode time) is
     embedded and added in every residual block of the down path, the bottleneck and the up
     path; the current state also enters by inpainting the first planned step (see the planner).
+    The state condition is each hunter's egocentric features (``state_dim`` wide, the plan's
+    ``features`` by default); the conditions are ``conditions`` scalars per plan: the
+    return-to-go, and with covert conditioning the fraction of covert steps (Decision
+    Diffuser's constraint conditioning), dropped out together for classifier-free guidance.
     """
 
     def __init__(self, features: int, num_agents: int, horizon: int, dim: int = 32,
-                 mults=(1, 2, 4), attention: str = "adaptive", attention_at: str = "bottleneck"):
+                 mults=(1, 2, 4), attention: str = "adaptive", attention_at: str = "bottleneck",
+                 state_dim: int | None = None, conditions: int = 1):
         super().__init__()
         if horizon % (2 ** len(mults)) != 0:
             raise ValueError(f"horizon {horizon} must be divisible by {2 ** len(mults)} "
@@ -108,9 +113,10 @@ class TemporalUNet(nn.Module):
         self.num_agents, self.dim, self.horizon = num_agents, dim, horizon
         self.attention, self.attention_at = attention, attention_at
         cond_dim = dim * 4
-        self.state_mlp = nn.Sequential(nn.Linear(features, dim), nn.Mish(), nn.Linear(dim, dim))
+        self.state_dim = features if state_dim is None else state_dim
+        self.state_mlp = nn.Sequential(nn.Linear(self.state_dim, dim), nn.Mish(), nn.Linear(dim, dim))
         self.step_mlp = nn.Sequential(nn.Linear(dim, dim * 2), nn.Mish(), nn.Linear(dim * 2, dim))
-        self.return_mlp = nn.Sequential(nn.Linear(1, dim), nn.Mish(), nn.Linear(dim, dim))
+        self.return_mlp = nn.Sequential(nn.Linear(conditions, dim), nn.Mish(), nn.Linear(dim, dim))
         self.time_mlp = nn.Sequential(nn.Linear(dim, dim), nn.Mish(), nn.Linear(dim, dim))
         chans = [features] + [dim * m for m in mults]
         self.down = nn.ModuleList()
@@ -139,9 +145,9 @@ class TemporalUNet(nn.Module):
         return module(h.reshape(B, self.num_agents, C, T)).reshape(BM, C, T)
 
     def forward(self, x, k, returns, episode_time, cond_mask=None, state=None):
-        """x (B, M, H, F), k (B,), returns (B, 1), episode_time (B,), cond_mask (B,) 1 = keep
-        the return and time condition; state (B, M, F) the current state (absolute frame; the
-        first planned step when None), embedded per hunter and never dropped."""
+        """x (B, M, H, F), k (B,), returns (B, conditions), episode_time (B,), cond_mask (B,)
+        1 = keep the conditions and time; state (B, M, state_dim) the current state (the first
+        planned step when None), embedded per hunter and never dropped."""
         B, M, H, F = x.shape
         state = x[:, :, 0] if state is None else state
         y_ret = self.return_mlp(returns)
@@ -149,7 +155,7 @@ class TemporalUNet(nn.Module):
         if cond_mask is not None:
             y_ret, y_time = y_ret * cond_mask[:, None], y_time * cond_mask[:, None]
         cond = torch.cat([self.step_mlp(sinusoidal(k, self.dim)), y_ret, y_time], -1)
-        cond = torch.cat([cond.repeat_interleave(M, dim=0), self.state_mlp(state.reshape(B * M, F))], -1)
+        cond = torch.cat([cond.repeat_interleave(M, dim=0), self.state_mlp(state.reshape(B * M, -1))], -1)
         h = x.reshape(B * M, H, F).transpose(1, 2)
         skips = []
         for i, (block, down) in enumerate(self.down):
@@ -170,18 +176,21 @@ class InverseDynamics(nn.Module):
     The commanded heading theta = pi a_0 wraps at a_0 = +-1 (due west), so regressing a_0
     directly would average west-bound commands to a_0 ~ 0, due east. The MLP therefore predicts
     (cos theta, sin theta, a_1) (:meth:`circular`) and the action is recovered with atan2.
+    With ``context`` > 0 it also reads the hunter's own egocentric features (obstacles, walls,
+    teammates: what the plan state leaves out), passed as ``ctx``.
     """
 
-    def __init__(self, features: int, num_agents: int, hidden: int = 128):
+    def __init__(self, features: int, num_agents: int, hidden: int = 128, context: int = 0):
         super().__init__()
+        self.context = context
         self.nets = nn.ModuleList([
-            nn.Sequential(nn.Linear(2 * features, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
+            nn.Sequential(nn.Linear(2 * features + context, hidden), nn.ReLU(), nn.Linear(hidden, hidden),
                           nn.ReLU(), nn.Linear(hidden, 3))
             for _ in range(num_agents)])
 
-    def circular(self, s, s_next):
-        """s, s_next (B, M, F) -> (cos theta, sin theta, a_1) (B, M, 3), a_1 in (-1, 1)."""
-        x = torch.cat([s, s_next], -1)
+    def circular(self, s, s_next, ctx=None):
+        """s, s_next (B, M, F), ctx (B, M, context) -> (cos theta, sin theta, a_1) (B, M, 3)."""
+        x = torch.cat([s, s_next] + ([ctx] if self.context else []), -1)
         out = torch.stack([net(x[:, i]) for i, net in enumerate(self.nets)], 1)
         return torch.cat([out[..., :2], torch.tanh(out[..., 2:])], -1)
 
@@ -191,7 +200,7 @@ class InverseDynamics(nn.Module):
         theta = torch.pi * actions[..., 0]
         return torch.stack([torch.cos(theta), torch.sin(theta), actions[..., 1]], -1)
 
-    def forward(self, s, s_next):
+    def forward(self, s, s_next, ctx=None):
         """s, s_next (B, M, F) -> normalised actions (B, M, 2) in [-1, 1]."""
-        c = self.circular(s, s_next)
+        c = self.circular(s, s_next, ctx)
         return torch.stack([torch.atan2(c[..., 1], c[..., 0]) / torch.pi, c[..., 2]], -1)

@@ -24,15 +24,16 @@ from pathlib import Path
 
 import torch
 
+from covert_hunt.learn.common import stored_config
+from covert_hunt.learn.loop import load_run, train_learner
 from covert_hunt.learn.macql import MACQLConfig, MACQLLearner
-from covert_hunt.learn.td3_common import (
+from covert_hunt.learn.mlp import (
     QUICK,
     MLPHunterPolicy,
+    MLPLearner,
     check_ranges,
-    load_run_policy,
     make_dataclass_config,
     per_agent_mean,
-    run_training,
 )
 
 NAME = "omar"
@@ -108,12 +109,20 @@ class OMARLearner(MACQLLearner):
                       "train/rectified_fraction": better.float().mean().item()}
 
 
+def make_learner(cfg: OMARConfig, env_cfg) -> MLPLearner:
+    return MLPLearner(NAME, OMARLearner, cfg, env_cfg)
+
+
+def config_from_dict(values: dict) -> OMARConfig:
+    return stored_config(OMARConfig, values, "OMAR")
+
+
 def train(ds, cfg: OMARConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None) -> Path:
-    """Train (or resume) in ``out``; returns the checkpoint (see :func:`td3_common.run_training`)."""
-    return run_training(NAME, OMARLearner, ds, cfg, out, target, progress, stop_after)
+          stop_after: int | None = None, device: str = "cpu") -> Path:
+    """Train (or resume) in ``out``; returns the checkpoint (see :func:`covert_hunt.learn.loop.train_learner`)."""
+    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
 
 
 def load_policy(run: str | Path, env_cfg=None, **overrides) -> MLPHunterPolicy:
     """The OMAR actor of a run folder (or checkpoint file) as a policy."""
-    return load_run_policy(NAME, OMARConfig, OMARLearner, run, env_cfg, **overrides)
+    return load_run(run, env_cfg, expect=NAME).policy(**overrides)

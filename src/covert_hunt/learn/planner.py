@@ -14,7 +14,14 @@ import numpy as np
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler
 
-from covert_hunt.learn.features import joint_view, plan_features, to_plan_frame
+from covert_hunt.learn.features import (
+    EgoFeatures,
+    TargetTracker,
+    plan_origin,
+    plan_state,
+    teammate_observations,
+    to_plan_frame,
+)
 from covert_hunt.policies.base import Policy
 
 
@@ -31,7 +38,8 @@ def make_scheduler(kind: str, config: dict):
 def sample_plans(net, scheduler, first, returns, episode_time, steps: int, guidance: float,
                  temperature: float, generator: torch.Generator, state=None) -> torch.Tensor:
     """Reverse diffusion of joint plans (B, M, H, F) with the first step fixed to ``first``
-    (plan frame) and conditioned on ``state`` (absolute frame; ``first`` when None)."""
+    (plan frame), toward the conditions ``returns`` (B, C), conditioned on ``state`` (the
+    denoiser's state input, (B, M, state_dim); ``first`` when None)."""
     B, M, F = first.shape
     H = net.horizon
     scheduler.set_timesteps(steps)
@@ -49,70 +57,90 @@ def sample_plans(net, scheduler, first, returns, episode_time, steps: int, guida
 
 
 class DiffusionPlanner(Policy):
-    """Acts through a trained planner (AMADP or MADiff), batched over episodes and hunters."""
+    """Acts through a trained planner (AMADP or MADiff), batched over episodes and hunters.
 
-    def __init__(self, cfg, net, inverse_dynamics, scheduler_config: dict, target_return: float,
+    ``target`` is the condition asked of every plan: [normalised return-to-go] or [return,
+    covert fraction]. Plans live in the frame of :func:`~covert_hunt.learn.features.to_plan_frame`;
+    the denoiser is conditioned on the planning hunter's (normalised) egocentric view of every
+    hunter, and each hunter's inverse dynamics reads its own egocentric features.
+    """
+
+    def __init__(self, cfg, net, inverse_dynamics, norm, scheduler_config: dict, target,
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
                  replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",
                  lookahead: int = 1):
         super().__init__(cfg)
-        self.net, self.inv = net.eval(), inverse_dynamics.eval()
+        self.net, self.inv, self.norm = net.eval(), inverse_dynamics.eval(), norm.eval()
         self.scheduler = make_scheduler(sampler, scheduler_config)
         self.steps = steps if sampler == "ddim" else scheduler_config["num_train_timesteps"]
         self.guidance, self.temperature = guidance, temperature
-        self.target_return, self.replan_every = target_return, replan_every
+        self.target = torch.as_tensor(np.atleast_1d(np.asarray(target, np.float32)))
+        self.replan_every = replan_every
         self.decentralised, self.name = decentralised, name
         self.lookahead = lookahead  # act toward the planned state this many decisions ahead
         self.generator = torch.Generator().manual_seed(seed)
         self.M = cfg.world.num_hunters
+        self.encoder = EgoFeatures(cfg)
+        self.tracker = TargetTracker(cfg)
         self.plan = None          # (B, M, H, F): each hunter's own planned trajectory (plan frame)
-        self.origin = None        # (B, M, 2): each hunter's position when its plan was made
+        self.origin = None        # (B, M, 2): the frame origin of each hunter's plan [m]
         self.age = None           # decisions since each episode's plan was made
         self.network_calls = 0
 
     def reset(self, batch_size, mask=None):
+        self.tracker.reset(batch_size, mask)
         if self.age is None or mask is None or len(self.age) != batch_size:
             self.age = np.full(batch_size, 10**9)
             self.plan = None
         else:
             self.age[np.asarray(mask, dtype=bool)] = 10**9
 
-    def _replan(self, obs, which):
-        M, lay = self.M, self.hunter_layout
-        sub = obs[which]                                                        # (b, M, D)
+    def _replan(self, obs, est, which):
+        M, lay, arena = self.M, self.hunter_layout, self.cfg.world.arena_size
+        sub, sub_est = obs[which], est[which]                                   # (b, M, D), (b, M, 3)
         tnow = torch.as_tensor(lay.take(sub[:, 0], "time")[:, 0], dtype=torch.float32)
-        if self.decentralised:
-            views = np.stack([joint_view(sub[:, i], lay, i, M) for i in range(M)], 1)   # (b, M, M, F)
-            state = views.reshape(-1, M, views.shape[-1])
+        if self.decentralised:  # every hunter rebuilds the joint picture from its own observation
+            joint = np.stack([teammate_observations(sub[:, i], lay, i, M) for i in range(M)], 1)
+            joint = joint.reshape(-1, M, joint.shape[-1])
+            # the target estimate is shared knowledge: every teammate's equals the viewer's
+            joint_est = np.repeat(sub_est[:, :, None], M, 2).reshape(-1, M, 3)
             tnow = tnow.repeat_interleave(M)
         else:
-            state = plan_features(sub, lay).astype(np.float32)
-        first = to_plan_frame(state, state[..., 4:6])
-        returns = torch.full((first.shape[0], 1), float(self.target_return))
-        plans = sample_plans(self.net, self.scheduler, torch.as_tensor(first), returns, tnow, self.steps,
-                             self.guidance, self.temperature, self.generator,
-                             state=torch.as_tensor(state)).numpy()
+            joint, joint_est = sub, sub_est
+        state = torch.as_tensor(plan_state(joint, lay, arena))
+        origin = plan_origin(state)
+        first = to_plan_frame(state, origin)
+        ego = self.norm(torch.as_tensor(self.encoder(joint, joint_est)))
+        cond = self.target.expand(first.shape[0], -1)
+        plans = sample_plans(self.net, self.scheduler, first, cond, tnow, self.steps, self.guidance,
+                             self.temperature, self.generator, state=ego).numpy()
+        origin = origin.numpy()
         self.network_calls += self.steps
         if self.decentralised:  # keep hunter i's slice of the plan it made from its own view
-            plans = plans.reshape(len(sub), M, M, *plans.shape[2:])[:, np.arange(M), np.arange(M)]
+            diag = (np.arange(M), np.arange(M))
+            plans = plans.reshape(len(sub), M, M, *plans.shape[2:])[:, diag[0], diag[1]]
+            origin = origin.reshape(len(sub), M, M, 2)[:, diag[0], diag[1]]
         if self.plan is None or self.plan.shape[0] != obs.shape[0]:
             self.plan = np.zeros((obs.shape[0],) + plans.shape[1:], dtype=np.float32)
             self.origin = np.zeros((obs.shape[0], M, 2), dtype=np.float32)
         self.plan[which] = plans
-        self.origin[which] = plan_features(sub, lay)[..., 4:6]
+        self.origin[which] = origin
         self.age[which] = 0
 
     def act(self, obs):
         obs = np.asarray(obs, dtype=np.float32)
         if self.age is None or len(self.age) != obs.shape[0]:
             self.reset(obs.shape[0])
+        est = self.tracker.update(obs)
         due = self.age >= self.replan_every
         if due.any():
-            self._replan(obs, due)
+            self._replan(obs, est, due)
         H = self.plan.shape[2]
         nxt = self.plan[np.arange(len(obs)), :, np.minimum(self.age + self.lookahead, H - 1)]  # (B, M, F)
-        now = to_plan_frame(plan_features(obs, self.hunter_layout), self.origin)
+        state = torch.as_tensor(plan_state(obs, self.hunter_layout, self.cfg.world.arena_size))
+        now = to_plan_frame(state, torch.as_tensor(self.origin))
+        ego = self.norm(torch.as_tensor(self.encoder(obs, est)))
         with torch.no_grad():
-            act = self.inv(torch.as_tensor(now), torch.as_tensor(nxt)).numpy()
+            act = self.inv(now, torch.as_tensor(nxt), ego).numpy()
         self.age += 1
         return act.astype(np.float64)

@@ -1,6 +1,7 @@
-"""Every offline learner by name. Each module exposes the same four things:
-``PRESETS``, ``make_config(preset, **overrides)``, ``train(ds, cfg, out, target, progress,
-stop_after) -> checkpoint`` and ``load_policy(run, env_cfg=None, **overrides) -> Policy``."""
+"""Every offline learner by name. Each module exposes the same things: ``NAME``, ``PRESETS``,
+``make_config(preset, **overrides)``, ``config_from_dict(values)``, ``make_learner(cfg,
+env_cfg)`` (the protocol of :mod:`covert_hunt.learn.loop`), ``train(ds, cfg, out, target,
+progress, stop_after, device) -> checkpoint`` and ``load_policy(run, env_cfg=None, **overrides)``."""
 
 from __future__ import annotations
 
@@ -55,4 +56,6 @@ def run_algorithm(run: str | Path) -> str:
 
 def load_policy(run: str | Path, env_cfg=None, **overrides):
     """Load any trained run as a hunter policy."""
-    return learner(run_algorithm(run)).load_policy(run, env_cfg=env_cfg, **overrides)
+    from covert_hunt.learn.loop import load_run
+
+    return load_run(run, env_cfg).policy(**overrides)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from covert_hunt.physics import covert
-from covert_hunt.policies.base import Policy, avoidance, cap_norm, velocity_to_action
+from covert_hunt.policies.base import Policy, avoidance, cap_norm, target_velocity_step, velocity_to_action
 from covert_hunt.policies.decode import decode_hunters
 
 
@@ -40,10 +40,8 @@ class _Pursuer(Policy):
     def _target_velocity(self, target, sensed):
         if self._prev is None or self._prev.shape[0] != target.shape[0]:
             self.reset(target.shape[0])
-        fresh = sensed & np.isfinite(self._prev[:, 0])
-        raw = (target - np.nan_to_num(self._prev)) / self.cfg.world.decision_period
-        self._vel = np.where(fresh[:, None], 0.7 * self._vel + 0.3 * raw, self._vel)
-        self._prev = np.where(sensed[:, None], target, np.nan)
+        self._vel, self._prev = target_velocity_step(self._vel, self._prev, target, sensed,
+                                                     self.cfg.world.decision_period)
         return cap_norm(self._vel, self.cfg.world.target_max_speed)
 
     wall_margin = 20.0  # metres the controllers keep their aim points off the walls

@@ -1,4 +1,4 @@
-"""Plumbing of the MLP baselines (BC, MACQL, OMAR): per-hunter networks, the policy, the loop.
+"""The MLP learners (BC, MACQL, OMAR): their networks, config base, update plumbing and policy.
 
 * :class:`AgentMLP` holds ``n`` independent MLPs as stacked weights ``(n, in, out)`` and runs
   them in one ``baddbmm`` per layer: decentralised (no parameter is shared between hunters)
@@ -6,22 +6,20 @@
 * :class:`ObsNorm` standardises observations with the dataset's per-feature mean and std; it
   lives in the checkpoint, so a loaded policy normalises exactly as in training.
 * :class:`MLPHunterPolicy` is a deterministic actor as a :class:`~covert_hunt.policies.base.Policy`.
-* :func:`run_training` / :func:`load_run_policy` are the run-folder loop and loader that each
-  algorithm module wraps (same files and resume semantics as :func:`covert_hunt.learn.amadp.train`).
+* :class:`MLPLearner` puts an update rule on the hunt (features, data, policy) for the one
+  training loop and loader of :mod:`covert_hunt.learn.loop`.
 
-A *learner* is any object with ``modules`` (name -> module or optimizer, all checkpointed),
-``actor`` and ``norm``, and ``update(batch: Batch, step: int) -> dict`` of logged scalars. Its
-update takes plain tensors (:class:`Batch`), so the same classes train on other offline data
+An *update rule* (``BCLearner``, ``MACQLLearner``, ``OMARLearner``) is any object with
+``modules`` (name -> module or optimizer, all checkpointed), ``actor`` and ``norm``, and
+``update(batch: Batch, step: int) -> dict`` of logged scalars. It takes plain tensors
+(:class:`Batch`), so the same classes train on other offline data
 (``benchmarks/sanity_offline_rl.py`` trains them on Pendulum with one agent).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import time
-from dataclasses import asdict, dataclass, fields
-from pathlib import Path
+from dataclasses import dataclass, fields
 from typing import NamedTuple
 
 import numpy as np
@@ -30,10 +28,13 @@ from torch import nn
 
 from covert_hunt.config import ConfigError
 from covert_hunt.learn.common import coerce_option
+from covert_hunt.learn.features import EgoFeatures, TargetTracker, target_estimates
 from covert_hunt.policies.base import Policy
 
 # ----------------------------------------------------------------------------- configuration
 
+
+FEATURE_KINDS = ("egocentric", "observation")
 
 QUICK = {"train_steps": 200, "batch_size": 256, "eval_every": 100, "eval_episodes": 4, "checkpoint_every": 100}
 """The seconds-long smoke preset every MLP learner shares."""
@@ -62,12 +63,19 @@ class BaseConfig:
     """steps between checkpoints"""
     seed: int = 0
     """seed of initialisation, batch sampling, noise and evaluation"""
-    heading_features: bool = False
+    heading_features: bool = True
     """networks see the heading theta = pi a_0 (eq. 15) as (cos, sin), so that a_0 = -1 and +1,
     both due west, are one action: the actor outputs (cos, sin, speed) and the critics read
     (cos pi a_0, sin pi a_0, a_1); for the hunt's 2-d actions only"""
+    share_actor: bool = True
+    """one actor network for all hunters, told apart by the agent id in its input (parameter
+    sharing, as MADiff's networks); False: one actor per hunter (OMAR's code)"""
+    features: str = "egocentric"
+    """what the networks read: egocentric (learn/features.py: positions relative to the hunter)
+    or observation (eq. 14 as it is, normalised over the arena; the old input, for ablations)"""
 
     def __post_init__(self):
+        check_choices(self, {"features": FEATURE_KINDS})
         check_ranges(self, {"learning_rate": (0.0, None), "hidden_dim": (1, None), "hidden_layers": (1, None),
                             "grad_clip": (0.0, None), "train_steps": (1, None), "batch_size": (1, None),
                             "eval_every": (0, None), "eval_episodes": (1, None), "checkpoint_every": (1, None)})
@@ -81,6 +89,14 @@ def check_ranges(cfg, ranges: dict) -> None:
         if bad or (lo is not None and v < lo) or (hi is not None and v > hi):
             span = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
             raise ConfigError(f"{type(cfg).__name__} option '{key}' must be {span}, got {v}")
+
+
+def check_choices(cfg, choices: dict) -> None:
+    """ConfigError naming the first field whose value is not one of its allowed strings."""
+    for key, allowed in choices.items():
+        v = getattr(cfg, key)
+        if v not in allowed:
+            raise ConfigError(f"{type(cfg).__name__} option '{key}' must be one of {', '.join(allowed)}, got '{v}'")
 
 
 def make_dataclass_config(cls, presets: dict, preset: str, overrides: dict, name: str):
@@ -103,15 +119,19 @@ class AgentMLP(nn.Module):
     """``n`` independent ReLU MLPs ``in -> hidden^layers -> out``, evaluated together.
 
     Input ``(..., n, in)``, output ``(..., n, out)``; network ``j`` sees only slice ``j``.
-    Initialised like ``nn.Linear`` (uniform in +-1/sqrt(fan_in)); ``final_init`` sets the last
-    layer's weights to uniform in +-final_init (OMAR's actor: 3e-3, so tanh starts unsaturated).
+    ``shared``: one network for all n slices (parameter sharing; the input must then tell the
+    agents apart, as the features' agent id does). Initialised like ``nn.Linear`` (uniform in
+    +-1/sqrt(fan_in)); ``final_init`` sets the last layer's weights to uniform in +-final_init
+    (OMAR's actor: 3e-3, so tanh starts unsaturated).
     """
 
     def __init__(self, n: int, inp: int, out: int, hidden: int = 64, layers: int = 2, tanh: bool = False,
-                 final_init: float | None = None):
+                 final_init: float | None = None, shared: bool = False):
         super().__init__()
         dims = [inp] + [hidden] * layers + [out]
-        self.n, self.tanh = n, tanh
+        self.shared, self.tanh = shared, tanh
+        n = 1 if shared else n
+        self.n = n
         self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
         for a, b in zip(dims[:-1], dims[1:], strict=True):
             bound = 1.0 / math.sqrt(a)
@@ -124,13 +144,14 @@ class AgentMLP(nn.Module):
     def forward(self, x: torch.Tensor, nets: slice = slice(None)) -> torch.Tensor:
         """Run the networks ``nets`` (a slice of the n; x's agent axis must match it)."""
         lead, (k, d) = x.shape[:-2], x.shape[-2:]
-        h = x.reshape(-1, k, d).transpose(0, 1)                         # (k, N, in)
+        h = x.reshape(1, -1, d) if self.shared else x.reshape(-1, k, d).transpose(0, 1)   # (k, N, in)
+        nets = slice(None) if self.shared else nets
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             h = torch.baddbmm(b[nets], h, w[nets])
             if i < last:
                 h = torch.relu_(h)
-        h = h.transpose(0, 1).reshape(*lead, k, -1)
+        h = h.reshape(*lead, k, -1) if self.shared else h.transpose(0, 1).reshape(*lead, k, -1)
         return torch.tanh(h) if self.tanh else h
 
 
@@ -147,12 +168,22 @@ class HeadingActor(AgentMLP):
     """``n`` actors whose raw output (u, v, s) is the action (atan2(v, u) / pi, tanh(s)): the
     heading lives on the circle, so no bound of a tanh sits at due west."""
 
-    def __init__(self, n: int, inp: int, hidden: int = 64, layers: int = 2):
-        super().__init__(n, inp, 3, hidden, layers)
+    def __init__(self, n: int, inp: int, hidden: int = 64, layers: int = 2, shared: bool = False,
+                 linear_speed: bool = False):
+        super().__init__(n, inp, 3, hidden, layers, shared=shared)
+        self.linear_speed = linear_speed
+
+    def circular(self, x: torch.Tensor, nets: slice = slice(None)) -> torch.Tensor:
+        """The raw heading vector (u, v) and the speed s: what behaviour cloning regresses onto
+        (cos theta, sin theta, a_1), free to shrink where the data's headings disagree. The
+        speed is tanh(s), or with ``linear_speed`` s itself (clipped only when acting), so that
+        full speed (a_1 = 1, 37 % of the mixed data's commands) is reached, not approached."""
+        h = AgentMLP.forward(self, x, nets)
+        return torch.cat([h[..., :2], h[..., 2:] if self.linear_speed else torch.tanh(h[..., 2:])], -1)
 
     def forward(self, x: torch.Tensor, nets: slice = slice(None)) -> torch.Tensor:
-        h = super().forward(x, nets)
-        return torch.stack([torch.atan2(h[..., 1], h[..., 0]) / math.pi, torch.tanh(h[..., 2])], -1)
+        h = self.circular(x, nets)
+        return torch.stack([torch.atan2(h[..., 1], h[..., 0]) / math.pi, h[..., 2].clamp(-1.0, 1.0)], -1)
 
 
 class TwinCritic(nn.Module):
@@ -197,14 +228,16 @@ def observation_stats(ds) -> tuple[np.ndarray, np.ndarray]:
     return x.mean(0), x.std(0)
 
 
-def make_actor(cfg: BaseConfig, num_agents: int, obs_dim: int, act_dim: int) -> AgentMLP:
+def make_actor(cfg: BaseConfig, num_agents: int, obs_dim: int, act_dim: int, linear_speed: bool = False) -> AgentMLP:
     """tanh actor pi_i(o_i) in [-1, 1]^act_dim per hunter (OMAR's actor: small last layer), or
     with ``heading_features`` a :class:`HeadingActor`."""
     if cfg.heading_features:
         if act_dim != 2:
             raise ConfigError(f"heading_features needs (heading, speed) actions, got {act_dim}-d actions")
-        return HeadingActor(num_agents, obs_dim, cfg.hidden_dim, cfg.hidden_layers)
-    return AgentMLP(num_agents, obs_dim, act_dim, cfg.hidden_dim, cfg.hidden_layers, tanh=True, final_init=3e-3)
+        return HeadingActor(num_agents, obs_dim, cfg.hidden_dim, cfg.hidden_layers, shared=cfg.share_actor,
+                            linear_speed=linear_speed)
+    return AgentMLP(num_agents, obs_dim, act_dim, cfg.hidden_dim, cfg.hidden_layers, tanh=True, final_init=3e-3,
+                    shared=cfg.share_actor)
 
 
 def per_agent_mean(x: torch.Tensor) -> torch.Tensor:
@@ -217,11 +250,15 @@ def clip_grad_per_agent(module: nn.Module, num_agents: int, max_norm: float) -> 
     """Clip each hunter's gradient norm (over all its networks in ``module``) to ``max_norm``.
 
     Every parameter has a leading network axis n = k M; network j belongs to hunter j mod M.
+    A shared network (n = 1) serves every hunter: its whole gradient is clipped.
     """
     if max_norm <= 0:
         return
     grads = [p.grad for p in module.parameters() if p.grad is not None]
     if not grads:
+        return
+    if grads[0].shape[0] % num_agents:
+        torch.nn.utils.clip_grad_norm_([p for p in module.parameters() if p.grad is not None], max_norm)
         return
     sq = sum(g.reshape(g.shape[0], -1).pow(2).sum(1) for g in grads)          # (n,)
     per_agent = sq.reshape(-1, num_agents).sum(0).sqrt()                       # (M,)
@@ -267,96 +304,74 @@ def batch_from_sample(s: dict) -> Batch:
 # ----------------------------------------------------------------------------- policy
 
 
-class MLPHunterPolicy(Policy):
-    """A deterministic per-hunter actor: obs (B, M, obs_dim) -> actions (B, M, 2) in [-1, 1]."""
+def feature_encoder(features: str, env_cfg) -> EgoFeatures | None:
+    """The encoder of a learner's ``features`` option (None: the observation as it is)."""
+    return EgoFeatures(env_cfg) if features == "egocentric" else None
 
-    def __init__(self, cfg, actor: AgentMLP, norm: ObsNorm, name: str):
+
+class MLPHunterPolicy(Policy):
+    """A deterministic per-hunter actor: obs (B, M, obs_dim) -> actions (B, M, 2) in [-1, 1],
+    through the learner's feature encoder (which remembers each episode's last observation)."""
+
+    def __init__(self, cfg, actor: AgentMLP, norm: ObsNorm, name: str, encoder: EgoFeatures | None = None):
         super().__init__(cfg)
-        self.actor, self.norm, self.name = actor.eval(), norm.eval(), name
+        self.actor, self.norm, self.name, self.encoder = actor.eval(), norm.eval(), name, encoder
+        self.tracker = TargetTracker(cfg)
+
+    def reset(self, batch_size, mask=None):
+        self.tracker.reset(batch_size, mask)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        x = obs if self.encoder is None else self.encoder(obs, self.tracker.update(obs))
         with torch.no_grad():
-            a = self.actor(self.norm(torch.as_tensor(np.asarray(obs, dtype=np.float32))))
+            a = self.actor(self.norm(torch.as_tensor(x)))
         return np.clip(a.numpy(), -1.0, 1.0)
 
 
-# ----------------------------------------------------------------------------- loop
+# ----------------------------------------------------------------------------- learner
 
 
-def run_training(name: str, make_learner, ds, cfg, out: str | Path, target: str = "ddpg", progress: bool = True,
-                 stop_after: int | None = None) -> Path:
-    """Train (or resume) ``make_learner(cfg, M, obs_dim, act_dim, obs_mean, obs_std)`` on ``ds``
-    in ``out``; returns the checkpoint. ``stop_after`` ends early at that step, as an
-    interruption would; rerunning continues from the checkpoint exactly."""
-    from tqdm import tqdm
+class MLPLearner:
+    """An MLP learner's update rule (``core``: BC, MACQL or OMAR) on the hunt: its feature
+    encoder, its data as tensors and its policy; the protocol of :mod:`covert_hunt.learn.loop`."""
 
-    from covert_hunt.data.samplers import Transitions
-    from covert_hunt.evaluation.rollout import rollout, summarise
-    from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
-    from covert_hunt.policies import make_target_policy
-    from covert_hunt.provenance import provenance
+    def __init__(self, name: str, core_cls, cfg, env_cfg):
+        from covert_hunt.world.scenario import hunter_layout
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    torch.manual_seed(cfg.seed)
-    env_cfg = ds.config
-    _, M, obs_dim = ds["observations"].shape
-    mean, std = observation_stats(ds)
-    learner = make_learner(cfg, M, obs_dim, ds["actions"].shape[-1], mean, std)
-    data = Transitions(ds)
-    rng = np.random.default_rng(cfg.seed)
-    ckpt, step = out / "checkpoint.pt", 0
-    logger = RunLogger(out)
-    if ckpt.exists():
-        step = load_checkpoint(ckpt, learner.modules, rng)["step"]
-        logger.truncate_after(step)
-    else:
-        write_json(out / "config.json", {"algorithm": name, "algo": asdict(cfg), "env": env_cfg.to_dict(),
-                                         "dataset": str(ds.path), "provenance": provenance()})
-    start = time.perf_counter()
-    end = cfg.train_steps if stop_after is None else min(stop_after, cfg.train_steps)
-    bar = tqdm(total=cfg.train_steps, initial=step, desc=f"train {name}", disable=not progress)
-    while step < end:
-        scalars = learner.update(batch_from_sample(data.sample(cfg.batch_size, rng)), step)
-        step += 1
-        bar.update(1)
-        if step % 50 == 0 or step == cfg.train_steps:
-            logger.log(step, scalars)
-        if cfg.eval_every and step % cfg.eval_every == 0:
-            policy = MLPHunterPolicy(env_cfg, learner.actor, learner.norm, name)
-            m = summarise(rollout(env_cfg, policy, make_target_policy(target, env_cfg), cfg.eval_episodes,
-                                  seed=10_000 + step))
-            learner.actor.train()
-            logger.log(step, {"eval/success_rate": m["success_rate"], "eval/violation_rate": m["violation_rate"]})
-            bar.set_postfix(success=f"{m['success_rate']:.2f}")
-        if step % cfg.checkpoint_every == 0 or step == end:
-            save_checkpoint(ckpt, step, learner.modules, rng, {"algorithm": name, name: asdict(cfg)})
-    bar.close()
-    write_json(out / "train_time.json", {"steps": step, "wall_time_s_this_session": time.perf_counter() - start})
-    return ckpt
+        self.name, self.cfg = name, cfg
+        self.encoder = feature_encoder(cfg.features, env_cfg)
+        w = env_cfg.world
+        dim = self.encoder.dim if self.encoder is not None else hunter_layout(w.num_hunters, w.num_obstacles).dim
+        self.core = core_cls(cfg, w.num_hunters, dim, 2, np.zeros(dim), np.ones(dim))
+        self.modules, self.extra = self.core.modules, {}
+        self.data = None
 
+    def attach(self, ds) -> None:
+        """Features of every transition (with the target-velocity estimate along its episode)
+        and their normaliser; the whole dataset as tensors, indexed once per batch."""
+        obs, nxt = ds["observations"], ds["next_observations"]
+        if self.encoder is None:
+            mean, std = observation_stats(ds)
+        else:
+            est, est_next = target_estimates(obs, ds.episodes["starts"], ds.episodes["lengths"], ds.config, nxt)
+            obs, nxt = self.encoder(obs, est), self.encoder(nxt, est_next)
+            flat = obs.reshape(-1, obs.shape[-1]).astype(np.float64)
+            mean, std = flat.mean(0), flat.std(0)
+        self.core.norm.load_state_dict(ObsNorm(mean, std).state_dict())
+        as_t = lambda a: torch.as_tensor(np.asarray(a, np.float32))  # noqa: E731
+        self.data = Batch(as_t(obs), as_t(ds["actions"]), as_t(ds["rewards"]), as_t(nxt),
+                          as_t(ds["terminations"]))
 
-def load_run_policy(name: str, config_cls, make_learner, run: str | Path, env_cfg=None, **overrides) -> MLPHunterPolicy:
-    """The actor of a run folder (or its checkpoint file) as a policy."""
-    from covert_hunt.config import EnvConfig
+    def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
+        i = torch.as_tensor(rng.integers(len(self.data.act), size=batch_size))
+        return Batch(*(x[i] for x in self.data))
 
-    if overrides:
-        raise ConfigError(f"the {name} policy takes no options, got {sorted(overrides)}")
-    run = Path(run)
-    folder = run if run.is_dir() else run.parent
-    ckpt = run / "checkpoint.pt" if run.is_dir() else run
-    if not ckpt.exists() or not (folder / "config.json").exists():
-        raise ConfigError(f"no checkpoint at '{ckpt}'; train with `covert-hunt train {name}` first")
-    meta = json.loads((folder / "config.json").read_text())
-    if meta.get("algorithm") != name:
-        raise ConfigError(f"'{folder}' is a {meta.get('algorithm')} run, not {name}")
-    cfg = config_cls(**meta["algo"])
-    env_cfg = env_cfg or EnvConfig.from_dict(meta["env"])
-    state = torch.load(ckpt, map_location="cpu", weights_only=False)["modules"]
-    M, obs_dim, act_dim = state["actor"]["weights.0"].shape[0], state["norm"]["mean"].shape[0], \
-        state["actor"][f"weights.{cfg.hidden_layers}"].shape[-1]
-    act_dim = 2 if cfg.heading_features else act_dim  # a HeadingActor has 3 raw outputs
-    learner = make_learner(cfg, M, obs_dim, act_dim, np.zeros(obs_dim), np.ones(obs_dim))
-    learner.actor.load_state_dict(state["actor"])
-    learner.norm.load_state_dict(state["norm"])
-    return MLPHunterPolicy(env_cfg, learner.actor, learner.norm, name)
+    def update(self, batch: Batch, step: int) -> dict:
+        return self.core.update(batch, step)
+
+    def policy(self, env_cfg, **overrides) -> MLPHunterPolicy:
+        if overrides:
+            raise ConfigError(f"the {self.name} policy takes no options, got {sorted(overrides)}")
+        return MLPHunterPolicy(env_cfg, self.core.actor, self.core.norm, self.name,
+                               feature_encoder(self.cfg.features, env_cfg))

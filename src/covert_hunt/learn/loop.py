@@ -1,0 +1,223 @@
+"""The one training loop and the one run loader of every offline learner.
+
+A *learner* (AMADP, MADiff, BC, MACQL, OMAR) is built by its module's ``make_learner(cfg,
+env_cfg)`` and offers:
+
+* ``modules``: name -> ``nn.Module`` or optimizer, everything a checkpoint holds;
+* ``extra``: a JSON-able dict fitted to the data and needed to act (e.g. AMADP's return
+  condition), saved in the checkpoint and in ``config.json``;
+* ``attach(ds)``: fit normalisers and samplers to a dataset (training only);
+* ``sample(batch_size, rng)`` -> batch of tensors; ``update(batch, step)`` -> logged scalars;
+* ``policy(env_cfg, **overrides)`` -> a :class:`~covert_hunt.policies.base.Policy`.
+
+A run folder holds ``config.json`` (``algorithm``, ``hyperparameters``, ``env``, ``dataset``,
+``extra``, ``provenance``), ``checkpoint.pt`` (modules, step, every RNG state, the training
+time so far: exact resume), ``metrics.csv`` + TensorBoard and ``train_time.json``. Resuming
+with a different algorithm, hyper-parameter or dataset is refused with the difference named;
+a second process training into the same folder is refused while the first holds its lock.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import time
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from covert_hunt.config import ConfigError
+from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
+
+
+def resolve_device(device: str) -> torch.device:
+    """``auto`` (a GPU when one is present), ``cpu`` or ``cuda``; ConfigError if unavailable."""
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device not in ("cpu", "cuda"):
+        raise ConfigError(f"--device must be auto, cpu or cuda, got '{device}'")
+    if device == "cuda" and not torch.cuda.is_available():
+        raise ConfigError("--device cuda: no CUDA GPU is visible to torch here; use --device cpu or auto")
+    return torch.device(device)
+
+
+def _to(batch, device):
+    if isinstance(batch, torch.Tensor):
+        return batch.to(device, non_blocking=True)
+    if isinstance(batch, dict):
+        return {k: _to(v, device) for k, v in batch.items()}
+    if isinstance(batch, tuple):
+        return type(batch)(*(_to(v, device) for v in batch))
+    return batch
+
+
+def _move(learner, device) -> None:
+    for m in learner.modules.values():
+        if isinstance(m, torch.nn.Module):
+            m.to(device)
+        else:  # an optimizer: its state follows its parameters
+            for state in m.state.values():
+                for k, v in state.items():
+                    if isinstance(v, torch.Tensor) and v.dim() > 0:
+                        state[k] = v.to(device)
+
+
+@contextmanager
+def run_lock(folder: Path):
+    """Hold ``folder/.lock`` for the duration; a second holder is refused at once."""
+    folder.mkdir(parents=True, exist_ok=True)
+    handle = (folder / ".lock").open("w")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.close()
+        raise ConfigError(f"another process is training into '{folder}'; wait for it or use another --out") from None
+    try:
+        yield
+    finally:
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        handle.close()
+
+
+def _check_resume(meta_path: Path, meta: dict) -> None:
+    """ConfigError naming the first difference between a run folder and what is asked of it."""
+    old = json.loads(meta_path.read_text())
+    if old.get("algorithm") != meta["algorithm"]:
+        raise ConfigError(f"'{meta_path.parent}' holds a {old.get('algorithm')} run, not {meta['algorithm']}; "
+                          "train into a new --out")
+    if old.get("dataset_checksum") != meta["dataset_checksum"]:
+        raise ConfigError(f"'{meta_path.parent}' was trained on dataset '{old.get('dataset')}', not "
+                          f"'{meta['dataset']}' (their checksums differ); resume on the same data or use a new --out")
+    was, now = old.get("hyperparameters", {}), meta["hyperparameters"]
+    for key in sorted(set(was) | set(now)):
+        if was.get(key) != now.get(key):
+            raise ConfigError(f"'{meta_path.parent}' was trained with {key}={was.get(key)!r}, now {now.get(key)!r}; "
+                              "resume with the same settings or train into a new --out")
+    if old.get("env") != meta["env"]:
+        raise ConfigError(f"'{meta_path.parent}' was trained on another environment config; "
+                          "train into a new --out")
+
+
+def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str = "ddpg", progress: bool = True,
+                  stop_after: int | None = None, device: str = "cpu") -> Path:
+    """Train (or resume) ``make_learner(cfg, env_cfg)`` on ``ds`` in ``out``; returns the
+    checkpoint. ``stop_after`` ends early at that step, as an interruption would; rerunning
+    continues exactly (the learner is built after seeding, so its initial weights are the seed's)."""
+    from tqdm import tqdm
+
+    from covert_hunt.evaluation.rollout import rollout, summarise
+    from covert_hunt.policies import make_target_policy
+    from covert_hunt.provenance import provenance
+
+    out = Path(out)
+    dev = resolve_device(device)
+    env_cfg = ds.config
+    meta = {"algorithm": name, "hyperparameters": asdict(cfg), "env": env_cfg.to_dict(), "dataset": str(ds.path),
+            "dataset_checksum": ds.attrs.get("checksum", "in-memory")}
+    with run_lock(out):
+        ckpt, meta_path = out / "checkpoint.pt", out / "config.json"
+        if meta_path.exists():
+            _check_resume(meta_path, meta)
+        torch.manual_seed(cfg.seed)
+        learner = make_learner(cfg, env_cfg)
+        learner.attach(ds)
+        rng = np.random.default_rng(cfg.seed)
+        step, trained_s = 0, 0.0
+        logger = RunLogger(out)
+        if ckpt.exists():
+            state = load_checkpoint(ckpt, learner.modules, rng)
+            step, trained_s = state["step"], state["extra"].get("train_time_s", 0.0)
+            learner.extra.update({k: v for k, v in state["extra"].items() if k != "train_time_s"})
+            logger.truncate_after(step)
+        else:
+            write_json(meta_path, {**meta, "extra": learner.extra, "provenance": provenance()})
+        _move(learner, dev)
+        start = time.perf_counter()
+        end = cfg.train_steps if stop_after is None else min(stop_after, cfg.train_steps)
+        bar = tqdm(total=cfg.train_steps, initial=step, desc=f"train {name}", disable=not progress)
+        while step < end:
+            scalars = learner.update(_to(learner.sample(cfg.batch_size, rng), dev), step)
+            step += 1
+            bar.update(1)
+            if step % 50 == 0 or step == cfg.train_steps:
+                logger.log(step, scalars)
+            if cfg.eval_every and step % cfg.eval_every == 0:
+                _move(learner, "cpu")   # policies act on the CPU, batched over episodes
+                m = summarise(rollout(env_cfg, learner.policy(env_cfg), make_target_policy(target, env_cfg),
+                                      cfg.eval_episodes, seed=10_000 + step))
+                _move(learner, dev)
+                for module in learner.modules.values():
+                    if isinstance(module, torch.nn.Module):
+                        module.train()
+                logger.log(step, {"eval/success_rate": m["success_rate"], "eval/violation_rate": m["violation_rate"]})
+                bar.set_postfix(success=f"{m['success_rate']:.2f}")
+            if step % cfg.checkpoint_every == 0 or step == end:
+                _move(learner, "cpu")
+                save_checkpoint(ckpt, step, learner.modules, rng,
+                                {**learner.extra, "train_time_s": trained_s + time.perf_counter() - start})
+                _move(learner, dev)
+        bar.close()
+        _move(learner, "cpu")
+        write_json(out / "train_time.json", {"steps": step, "wall_time_s_this_session": time.perf_counter() - start,
+                                             "wall_time_s_total": trained_s + time.perf_counter() - start})
+    return ckpt
+
+
+@dataclass
+class LoadedRun:
+    """A trained run: its algorithm, hyper-parameters, environment and learner (weights loaded)."""
+
+    algorithm: str
+    cfg: object
+    env_cfg: object
+    learner: object
+    folder: Path
+
+    def policy(self, env_cfg=None, **overrides):
+        return self.learner.policy(env_cfg or self.env_cfg, **overrides)
+
+
+def run_files(run: str | Path) -> tuple[Path, Path, dict]:
+    """(folder, checkpoint, config.json contents) of a run folder or a checkpoint inside one."""
+    run = Path(run)
+    folder = run if run.is_dir() else run.parent
+    ckpt = run / "checkpoint.pt" if run.is_dir() else run
+    meta_path = folder / "config.json"
+    if not meta_path.exists() or not ckpt.exists():
+        raise ConfigError(f"no checkpoint at '{ckpt}'; train one with `covert-hunt train`")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except json.JSONDecodeError:
+        raise ConfigError(f"'{meta_path}' is not valid JSON; retrain the run") from None
+    if "hyperparameters" not in meta or "algorithm" not in meta:
+        raise ConfigError(f"'{meta_path}' predates this version's run layout (no 'hyperparameters'); retrain the run")
+    return folder, ckpt, meta
+
+
+def load_run(run: str | Path, env_cfg=None, expect: str | None = None) -> LoadedRun:
+    """The one loader: any learner's run folder (or checkpoint file) with its weights."""
+    from covert_hunt.config import EnvConfig
+    from covert_hunt.learn.registry import learner as learner_module
+
+    folder, ckpt, meta = run_files(run)
+    if expect is not None and meta["algorithm"] != expect:
+        raise ConfigError(f"'{folder}' is a {meta['algorithm']} run, not {expect}")
+    module = learner_module(meta["algorithm"])
+    cfg = module.config_from_dict(meta["hyperparameters"])
+    env_cfg = env_cfg or EnvConfig.from_dict(meta["env"])
+    learner = module.make_learner(cfg, env_cfg)
+    try:
+        state = torch.load(ckpt, map_location="cpu", weights_only=False)
+    except Exception as err:  # a truncated or foreign file: name it
+        raise ConfigError(f"cannot read checkpoint '{ckpt}' ({type(err).__name__}); retrain or restore it") from None
+    try:
+        for key, m in learner.modules.items():
+            m.load_state_dict(state["modules"][key])
+    except (KeyError, RuntimeError, ValueError) as err:
+        raise ConfigError(f"checkpoint '{ckpt}' does not fit its config.json ({str(err).splitlines()[0][:120]}); "
+                          "retrain the run") from None
+    learner.extra.update({k: v for k, v in state.get("extra", {}).items() if k != "train_time_s"})
+    return LoadedRun(meta["algorithm"], cfg, env_cfg, learner, folder)
