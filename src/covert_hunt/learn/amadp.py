@@ -223,8 +223,9 @@ def make_policy(env_cfg, net, inv, norm, cfg: AMADPConfig, target_return: float,
     """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
     opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
                 replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed)
+    covert = overrides.pop("target_covert", cfg.target_covert)
     opts.update(overrides)
-    target = [target_return] + ([cfg.target_covert] if cfg.covert_condition else [])
+    target = [target_return] + ([covert] if cfg.covert_condition else [])
     return DiffusionPlanner(env_cfg, net, inv, norm, scheduler_config(cfg), target, name=name, **opts)
 
 

@@ -22,6 +22,7 @@ from covert_hunt.learn.mlp import (
     MLPLearner,
     ObsNorm,
     action_features,
+    check_ranges,
     make_actor,
     make_dataclass_config,
     optimise,
@@ -43,6 +44,13 @@ class BCConfig(BaseConfig):
     """units per hidden layer"""
     batch_size: int = 512
     """transitions per batch"""
+    top_fraction: float = 1.0
+    """imitate only the episodes whose return is in this top fraction (%BC, Chen et al. 2021's
+    filtered behaviour cloning); 1: the whole dataset, the plain BC baseline"""
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_ranges(self, {"top_fraction": (1e-3, 1.0)})
     train_steps: int = 20_000
     """gradient steps"""
     eval_every: int = 2000

@@ -332,6 +332,15 @@ class MLPHunterPolicy(Policy):
 # ----------------------------------------------------------------------------- learner
 
 
+def top_episode_rows(ds, fraction: float) -> np.ndarray:
+    """Transitions of the episodes whose return is in the top ``fraction`` (1: all), ties kept."""
+    if fraction >= 1.0:
+        return np.arange(ds.num_transitions)
+    ep = ds.episodes
+    keep = ep["returns"] >= np.quantile(ep["returns"], 1.0 - fraction)
+    return np.concatenate([np.arange(s, s + n) for s, n in zip(ep["starts"][keep], ep["lengths"][keep], strict=True)])
+
+
 class MLPLearner:
     """An MLP learner's update rule (``core``: BC, MACQL or OMAR) on the hunt: its feature
     encoder, its data as tensors and its policy; the protocol of :mod:`covert_hunt.learn.loop`."""
@@ -359,7 +368,8 @@ class MLPLearner:
             flat = obs.reshape(-1, obs.shape[-1]).astype(np.float64)
             mean, std = flat.mean(0), flat.std(0)
         self.core.norm.load_state_dict(ObsNorm(mean, std).state_dict())
-        as_t = lambda a: torch.as_tensor(np.asarray(a, np.float32))  # noqa: E731
+        rows = top_episode_rows(ds, getattr(self.cfg, "top_fraction", 1.0))
+        as_t = lambda a: torch.as_tensor(np.asarray(a[rows], np.float32))  # noqa: E731
         self.data = Batch(as_t(obs), as_t(ds["actions"]), as_t(ds["rewards"]), as_t(nxt),
                           as_t(ds["terminations"]))
 
