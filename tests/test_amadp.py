@@ -70,14 +70,14 @@ def test_loss_ignores_padding(tiny_dataset):
     cfg = amadp.make_config("quick", horizon=16, dim=8)
     learner = amadp.make_learner(cfg, tiny_dataset.config)
     learner.attach(tiny_dataset)
-    net, inv, norm, sched = learner.net, learner.inv, learner.norm, learner.scheduler
+    net, inv, norm, pn, sched = learner.net, learner.inv, learner.norm, learner.plan_norm, learner.scheduler
     batch = learner.sample(8, np.random.default_rng(0))
     assert (batch["mask"] == 0).any()  # 30-step episodes and H = 16: windows run past the ends
-    _, full = amadp.loss_fn(net, inv, norm, sched, batch, cfg)
+    _, full = amadp.loss_fn(net, inv, norm, pn, sched, batch, cfg)
     assert full["train/diffusion_loss"] > 0 and full["train/inverse_loss"] > 0
     # Only the (inpainted, never predicted) first step valid: nothing is left to learn from.
     batch["mask"][:, 1:] = 0.0
-    _, none = amadp.loss_fn(net, inv, norm, sched, batch, cfg)
+    _, none = amadp.loss_fn(net, inv, norm, pn, sched, batch, cfg)
     assert none["train/diffusion_loss"] == 0.0 and none["train/inverse_loss"] == 0.0
 
 

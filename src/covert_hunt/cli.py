@@ -15,6 +15,28 @@ from covert_hunt.config import ConfigError, EnvConfig, describe
 from covert_hunt.data.schema import DatasetError
 
 
+class _UsageError(Exception):
+    """A bad command line, reported in one line (not argparse's usage block)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise _UsageError(f"{self.prog}: {message} (see `{self.prog} --help`)")
+
+
+def _int_at_least(minimum: int):
+    """An argparse type: an integer >= ``minimum`` (argparse then exits 2 with one line)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got '{text}'") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
 def _load_config(args) -> EnvConfig:
     cfg = EnvConfig.from_yaml(args.config) if args.config else EnvConfig()
     return cfg.override(args.set or [])
@@ -246,7 +268,7 @@ def build_parser() -> argparse.ArgumentParser:
     from covert_hunt.learn.registry import ALGORITHMS
     from covert_hunt.policies import HUNTER_POLICIES, TARGET_POLICIES
 
-    parser = argparse.ArgumentParser(prog="covert-hunt", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="covert-hunt", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("simulate", aliases=["demo"], help="simulate scripted hunters and write figures",
@@ -255,8 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hunter controller: covert (covert-aware encirclement), greedy, random")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
                    help="target policy (default: the shipped DDPG evader)")
-    p.add_argument("--episodes", type=int, default=20, help="episodes, simulated as one batch")
-    p.add_argument("--seed", type=int, default=0, help="base seed; episode b uses (seed, b)")
+    p.add_argument("--episodes", type=_int_at_least(1), default=20, help="episodes, simulated as one batch")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed; episode b uses (seed, b)")
     p.add_argument("--out", default="runs/simulate", help="output folder")
     p.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -266,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train-evader", help="train the target's DDPG escape policy",
                        description=cmd_train_evader.__doc__)
     p.add_argument("--steps", type=int, default=60_000, help="environment steps of training")
-    p.add_argument("--seed", type=int, default=0, help="seed")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed")
     p.add_argument("--out", default="runs/evader", help="run folder (checkpoints; rerun to resume)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
@@ -282,28 +304,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="run folder (checkpoints, metrics.csv, tensorboard)")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
                    help="target policy of the periodic evaluations")
-    p.add_argument("--threads", type=int, default=2, help="torch threads")
+    p.add_argument("--threads", type=_int_at_least(1), default=2, help="torch threads")
     p.add_argument("--device", default="auto", help="auto (a GPU when one is present), cpu or cuda")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="evaluate a trained run (any learner)", description=cmd_evaluate.__doc__)
     p.add_argument("run", help="run folder (or its checkpoint.pt)")
-    p.add_argument("--episodes", type=int, default=50, help="episodes, simulated and planned as one batch")
-    p.add_argument("--seed", type=int, default=0, help="seed of the episodes")
+    p.add_argument("--episodes", type=_int_at_least(1), default=50, help="episodes, simulated and planned as one batch")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the episodes")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES), help="target policy")
     p.add_argument("--sampler", choices=["ddpm", "ddim"], help="override the run's sampler")
     p.add_argument("--steps", type=int, help="DDIM steps")
     p.add_argument("--replan-every", type=int, help="decisions between replans")
     p.add_argument("--out", help="output folder (default RUN/eval)")
-    p.add_argument("--threads", type=int, default=2, help="torch threads")
+    p.add_argument("--threads", type=_int_at_least(1), default=2, help="torch threads")
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("reproduce", help="reproduce the paper's experiments (resumable, parallel on Ray)",
                        description=cmd_reproduce.__doc__)
     p.add_argument("--preset", default="quick", choices=["paper", "quick"],
                    help="paper: Table I, 400-episode dataset, 50 final episodes; quick: minutes, smoke test")
-    p.add_argument("--seeds", type=int, default=3, help="training seeds per algorithm")
+    p.add_argument("--seeds", type=_int_at_least(1), default=3, help="training seeds per algorithm")
     p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), metavar="ALGO[:KEY=VALUE,...]",
                    help=f"learners to train ({', '.join(ALGORITHMS)}); a variant such as amadp:attention=off "
@@ -311,14 +333,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1,
                    help="parallel jobs; >1 starts a local Ray on 127.0.0.1 (1 torch thread per job)")
     p.add_argument("--ray-address", help="connect to an existing Ray cluster (e.g. 10.0.0.1:6379)")
-    p.add_argument("--threads", type=int, help="torch threads per job (default: 2 in-process, 1 per Ray worker)")
+    p.add_argument("--threads", type=_int_at_least(1),
+                   help="torch threads per job (default: 2 in-process, 1 per Ray worker)")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES), help="target policy")
     p.add_argument("--retrain-evader", action="store_true", help="retrain the DDPG evader instead of the shipped one")
     p.add_argument("--opt", action="append", metavar="KEY=VALUE",
                    help="override a learner hyper-parameter for every learner that has it (repeatable)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override an environment config key")
-    p.add_argument("--episodes", type=int, help="final evaluation episodes (default: the preset's)")
-    p.add_argument("--dataset-episodes", type=int, help="dataset episodes (default: the preset's)")
+    p.add_argument("--episodes", type=_int_at_least(1), help="final evaluation episodes (default: the preset's)")
+    p.add_argument("--dataset-episodes", type=_int_at_least(1), help="dataset episodes (default: the preset's)")
     p.add_argument("--publish", metavar="DIR", help="also copy results.md and figures into DIR (e.g. docs)")
     p.add_argument("--report-only", action="store_true",
                    help="train nothing: report the finished jobs (others may still be running) and list the rest")
@@ -332,8 +355,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--targets", nargs="+", default=["ddpg", "scripted"], choices=sorted(TARGET_POLICIES),
                    help="target policies")
     p.add_argument("--evader", help="DDPG weights (.npz); default: the shipped ones")
-    p.add_argument("--episodes", type=int, default=200, help="episodes per pair")
-    p.add_argument("--seed", type=int, default=0, help="seed (the same episodes for every pair)")
+    p.add_argument("--episodes", type=_int_at_least(1), default=200, help="episodes per pair")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed (the same episodes for every pair)")
     p.add_argument("--out", help="write the table as JSON here")
     _add_config_args(p)
     p.set_defaults(func=cmd_evaluate_evader)
@@ -344,12 +367,12 @@ def build_parser() -> argparse.ArgumentParser:
                        description=cmd_collect.__doc__)
     p.add_argument("--tier", required=True, choices=list(TIERS),
                    help="expert (covert), medium (noisy/late covert), mixed, random")
-    p.add_argument("--episodes", type=int, default=200, help="episodes to collect")
-    p.add_argument("--seed", type=int, default=0, help="seed; the same seed gives the same file")
+    p.add_argument("--episodes", type=_int_at_least(1), default=200, help="episodes to collect")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed; the same seed gives the same file")
     p.add_argument("--out", required=True, help="output FILE.h5 (written atomically)")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
                    help="target policy (default: the shipped DDPG evader)")
-    p.add_argument("--batch-size", type=int, default=256, help="episodes simulated at once")
+    p.add_argument("--batch-size", type=_int_at_least(1), default=256, help="episodes simulated at once")
     p.add_argument("--overwrite", action="store_true", help="replace an existing file")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
@@ -368,7 +391,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except _UsageError as exc:
+        print(f"covert-hunt: error: {exc}", file=sys.stderr)
+        return 2
     try:
         return args.func(args)
     except (ConfigError, DatasetError) as exc:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import platform
 import subprocess
 import sys
@@ -13,6 +12,7 @@ from pathlib import Path
 import yaml
 
 from covert_hunt import __version__
+from covert_hunt.jsonio import write_json
 from covert_hunt.world.core import ENV_ID
 
 _PACKAGES = ("numpy", "scipy", "numba", "torch", "gymnasium", "pettingzoo", "h5py")
@@ -49,5 +49,5 @@ def write_run_files(out: Path, cfg, args: dict, metrics: dict) -> None:
     (out / "config.yaml").write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
     prov = provenance()
     prov["arguments"] = {k: v for k, v in args.items() if k != "func"}
-    (out / "provenance.json").write_text(json.dumps(prov, indent=2, default=str))
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    write_json(out / "provenance.json", prov)
+    write_json(out / "metrics.json", metrics)

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
 from covert_hunt.evaluation.rollout import Rollout, rollout, summarise
+from covert_hunt.jsonio import write_json
 
 
 def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
@@ -58,7 +58,5 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
         plots.trajectory_figure(ro.positions[:T + 1, shown], ro.obstacles[shown], ro.kl[:T, shown], ro.kl_bound,
                                 w.arena_size, w.attack_radius, bool(ro.captured[shown]), out / "trajectory.png")
         plots.kl_figure(ro.kl, ro.active, ro.kl_bound, w.decision_period, out / "kl_per_step.png")
-    tmp = out / "metrics.json.partial"
-    tmp.write_text(json.dumps(metrics, indent=2))
-    tmp.replace(out / "metrics.json")
+    write_json(out / "metrics.json", metrics)
     return metrics, ro

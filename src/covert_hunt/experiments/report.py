@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import json
 import os
 import shutil
 from pathlib import Path
@@ -12,6 +11,7 @@ import numpy as np
 
 from covert_hunt.config import EnvConfig
 from covert_hunt.evaluation.rollout import METRIC_COLUMNS, format_metric
+from covert_hunt.jsonio import write_json
 from covert_hunt.learn.registry import ALGORITHMS
 from covert_hunt.provenance import provenance
 from covert_hunt.viz import figures, plots
@@ -67,7 +67,7 @@ def write_report(plan: dict, dataset: dict, trained: list[dict], references: lis
         writer.writerows(rows)
     results = {"plan": plan, "rows": rows, "per_seed": trained, "references": references,
                "dataset_card": dataset["card"], "session": session, "provenance": provenance()}
-    (out / "results.json").write_text(json.dumps(results, indent=2, default=str))
+    write_json(out / "results.json", results)
     _figures(plan, trained, references, specs, fig_dir)
     return results
 

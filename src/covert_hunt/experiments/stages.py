@@ -8,6 +8,8 @@ import hashlib
 import json
 from pathlib import Path
 
+from covert_hunt.jsonio import write_json
+
 
 def config_hash(config: dict) -> str:
     """A stable 10-hex-digit digest of a JSON-able config (key order does not matter)."""
@@ -33,7 +35,5 @@ def mark_done(folder: Path, result: dict) -> dict:
     """Atomically record a stage's result (written last, so its presence means complete)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    tmp = folder / "done.json.partial"
-    tmp.write_text(json.dumps(result, indent=2, default=str))
-    tmp.replace(folder / "done.json")
+    write_json(folder / "done.json", result)
     return result

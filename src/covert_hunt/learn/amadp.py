@@ -138,13 +138,14 @@ def conditions(cfg: AMADPConfig) -> int:
 
 
 def build_networks(cfg: AMADPConfig, env_cfg):
-    """The denoiser, the inverse dynamics and the egocentric-feature normaliser."""
+    """The denoiser, the inverse dynamics, the egocentric-feature and the plan normalisers."""
     enc = EgoFeatures(env_cfg)
     M = env_cfg.world.num_hunters
     net = TemporalUNet(PLAN_FEATURES, M, cfg.horizon, dim=cfg.dim, attention=cfg.attention,
                        attention_at=cfg.attention_at, state_dim=enc.dim, conditions=conditions(cfg))
     inv = InverseDynamics(PLAN_FEATURES, M, hidden=cfg.inverse_hidden, context=enc.dim)
-    return net, inv, ObsNorm(np.zeros(enc.dim), np.ones(enc.dim))
+    return (net, inv, ObsNorm(np.zeros(enc.dim), np.ones(enc.dim)),
+            ObsNorm(np.zeros(PLAN_FEATURES), np.ones(PLAN_FEATURES)))
 
 
 class WindowBatches:
@@ -170,6 +171,14 @@ class WindowBatches:
         self.time = torch.as_tensor(w.timesteps / self.max_steps, dtype=torch.float32)
         self.steps = torch.arange(cfg.horizon)
 
+    def plan_stats(self, rng: np.random.Generator, windows: int = 8192) -> tuple[np.ndarray, np.ndarray]:
+        """Per-channel mean and std of plan-frame states over existing steps of sampled windows
+        (Decision Diffuser and MADiff normalise every state dimension the same way)."""
+        b = self.sample(windows, rng)
+        x = to_plan_frame(b["plan"], plan_origin(b["plan"][:, :, 0]))          # (B, M, H, 9)
+        x = x.transpose(1, 2)[b["mask"] > 0].reshape(-1, x.shape[-1]).double()
+        return x.mean(0).numpy(), x.std(0).numpy()
+
     def sample(self, batch: int, rng: np.random.Generator) -> dict:
         i = torch.as_tensor(rng.integers(len(self.starts), size=batch))
         idx = self.starts[i, None] + self.steps                                    # (B, H)
@@ -188,13 +197,14 @@ def hide_teammates(x: torch.Tensor, viewer: torch.Tensor) -> torch.Tensor:
     return torch.cat([x[..., :4] * keep, x[..., 4:]], -1)
 
 
-def loss_fn(net, inv, norm, scheduler, batch: dict, cfg: AMADPConfig):
+def loss_fn(net, inv, norm, plan_norm, scheduler, batch: dict, cfg: AMADPConfig):
     """Eq. 24: ||eps - eps_theta(tau_k, (1-beta) y + beta 0, k)||^2 + sum_i ||a^i - f_phi^i||^2."""
     plan, mask, viewer = batch["plan"], batch["mask"], batch["viewer"]
     B, M = plan.shape[:2]
-    x0 = to_plan_frame(plan, plan_origin(plan[:, :, 0]))
+    raw = to_plan_frame(plan, plan_origin(plan[:, :, 0]))
+    x0 = plan_norm(raw)
     ego = norm(batch["ego"])
-    first = hide_teammates(x0[:, :, 0], viewer)                   # what the viewer knows now
+    first = plan_norm(hide_teammates(raw[:, :, 0], viewer))      # what the viewer knows now
     state = norm(hide_teammates(batch["ego"][:, :, 0], viewer))  # hidden before normalising, as executed
     k, keep = batch["k"], batch["keep"]
     noise = torch.randn_like(x0)
@@ -218,7 +228,7 @@ def inverse_loss(inv, s, s1, ctx, actions, pair):
     return err.sum() / (pair.sum() * M * 3).clamp(min=1)
 
 
-def make_policy(env_cfg, net, inv, norm, cfg: AMADPConfig, target_return: float, name: str = "amadp",
+def make_policy(env_cfg, net, inv, norm, plan_norm, cfg: AMADPConfig, target_return: float, name: str = "amadp",
                 **overrides) -> DiffusionPlanner:
     """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
     opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
@@ -226,7 +236,7 @@ def make_policy(env_cfg, net, inv, norm, cfg: AMADPConfig, target_return: float,
     covert = overrides.pop("target_covert", cfg.target_covert)
     opts.update(overrides)
     target = [target_return] + ([covert] if cfg.covert_condition else [])
-    return DiffusionPlanner(env_cfg, net, inv, norm, scheduler_config(cfg), target, name=name, **opts)
+    return DiffusionPlanner(env_cfg, net, inv, norm, plan_norm, scheduler_config(cfg), target, name=name, **opts)
 
 
 class AMADPLearner:
@@ -235,18 +245,21 @@ class AMADPLearner:
 
     def __init__(self, cfg: AMADPConfig, env_cfg, name: str = "amadp"):
         self.cfg, self.name = cfg, name
-        self.net, self.inv, self.norm = build_networks(cfg, env_cfg)
+        self.net, self.inv, self.norm, self.plan_norm = build_networks(cfg, env_cfg)
         swa = torch.optim.swa_utils
         self.ema = swa.AveragedModel(self.net, multi_avg_fn=swa.get_ema_multi_avg_fn(cfg.ema_decay))
         self.opt = torch.optim.Adam(list(self.net.parameters()) + list(self.inv.parameters()), lr=cfg.learning_rate)
         self.scheduler = DDPMScheduler.from_config(scheduler_config(cfg))
-        self.modules = {"net": self.net, "inv": self.inv, "ema": self.ema, "opt": self.opt, "norm": self.norm}
+        self.modules = {"net": self.net, "inv": self.inv, "ema": self.ema, "opt": self.opt, "norm": self.norm,
+                        "plan_norm": self.plan_norm}
         self.extra = {}
         self.data = None
 
     def attach(self, ds: Dataset) -> None:
         self.data = WindowBatches(ds, self.cfg)
         self.norm.load_state_dict(ObsNorm(self.data.ego_mean, self.data.ego_std).state_dict())
+        mean, std = self.data.plan_stats(np.random.default_rng(self.cfg.seed))
+        self.plan_norm.load_state_dict(ObsNorm(mean, std).state_dict())
         self.extra["target_return"] = float(np.quantile(self.data.windows.returns, self.cfg.target_return_quantile))
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict:
@@ -257,7 +270,7 @@ class AMADPLearner:
         return batch
 
     def update(self, batch: dict, step: int) -> dict:
-        loss, scalars = loss_fn(self.net, self.inv, self.norm, self.scheduler, batch, self.cfg)
+        loss, scalars = loss_fn(self.net, self.inv, self.norm, self.plan_norm, self.scheduler, batch, self.cfg)
         self.opt.zero_grad()
         loss.backward()
         self.opt.step()
@@ -266,7 +279,8 @@ class AMADPLearner:
 
     def policy(self, env_cfg, **overrides) -> DiffusionPlanner:
         """The EMA denoiser's planner; ``overrides``: sampler, steps, guidance, replan_every, ..."""
-        return make_policy(env_cfg, self.ema.module, self.inv, self.norm, self.cfg, self.extra["target_return"],
+        return make_policy(env_cfg, self.ema.module, self.inv, self.norm, self.plan_norm, self.cfg,
+                           self.extra["target_return"],
                            name=self.name, **overrides)
 
 

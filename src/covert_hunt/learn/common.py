@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from covert_hunt import jsonio
 from covert_hunt.config import ConfigError
 
 
@@ -79,7 +79,7 @@ def load_checkpoint(path: Path, modules: dict, rng: np.random.Generator) -> dict
 
 
 def write_json(path: Path, data: dict) -> None:
-    Path(path).write_text(json.dumps(data, indent=2, default=str))
+    jsonio.write_json(path, data)
 
 
 def stored_config(cls, values: dict, name: str):

@@ -65,12 +65,12 @@ class DiffusionPlanner(Policy):
     hunter, and each hunter's inverse dynamics reads its own egocentric features.
     """
 
-    def __init__(self, cfg, net, inverse_dynamics, norm, scheduler_config: dict, target,
+    def __init__(self, cfg, net, inverse_dynamics, norm, plan_norm, scheduler_config: dict, target,
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
                  replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",
                  lookahead: int = 1):
         super().__init__(cfg)
-        self.net, self.inv, self.norm = net.eval(), inverse_dynamics.eval(), norm.eval()
+        self.net, self.inv, self.norm, self.plan_norm = net.eval(), inverse_dynamics.eval(), norm.eval(), plan_norm
         self.scheduler = make_scheduler(sampler, scheduler_config)
         self.steps = steps if sampler == "ddim" else scheduler_config["num_train_timesteps"]
         self.guidance, self.temperature = guidance, temperature
@@ -109,7 +109,7 @@ class DiffusionPlanner(Policy):
             joint, joint_est = sub, sub_est
         state = torch.as_tensor(plan_state(joint, lay, arena))
         origin = plan_origin(state)
-        first = to_plan_frame(state, origin)
+        first = self.plan_norm(to_plan_frame(state, origin))
         ego = self.norm(torch.as_tensor(self.encoder(joint, joint_est)))
         cond = self.target.expand(first.shape[0], -1)
         plans = sample_plans(self.net, self.scheduler, first, cond, tnow, self.steps, self.guidance,
@@ -138,7 +138,7 @@ class DiffusionPlanner(Policy):
         H = self.plan.shape[2]
         nxt = self.plan[np.arange(len(obs)), :, np.minimum(self.age + self.lookahead, H - 1)]  # (B, M, F)
         state = torch.as_tensor(plan_state(obs, self.hunter_layout, self.cfg.world.arena_size))
-        now = to_plan_frame(state, torch.as_tensor(self.origin))
+        now = self.plan_norm(to_plan_frame(state, torch.as_tensor(self.origin)))
         ego = self.norm(torch.as_tensor(self.encoder(obs, est)))
         with torch.no_grad():
             act = self.inv(now, torch.as_tensor(nxt), ego).numpy()

@@ -1,0 +1,40 @@
+"""JSON that strict parsers accept: NaN and infinities become null, files are written atomically."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+
+def strict(obj):
+    """``obj`` with every non-finite float (and NumPy scalar) made JSON-safe, recursively."""
+    if isinstance(obj, dict):
+        return {str(k): strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return strict(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def dumps(obj, **kw) -> str:
+    return json.dumps(strict(obj), allow_nan=False, default=str, **kw)
+
+
+def write_json(path: str | Path, obj, indent: int = 2) -> Path:
+    """Write ``obj`` as strict JSON through ``PATH.partial`` and a rename: never half a file."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".partial")
+    tmp.write_text(dumps(obj, indent=indent))
+    os.replace(tmp, path)
+    return path

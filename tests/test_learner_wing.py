@@ -1,0 +1,119 @@
+"""The one learner protocol: every learner trains through one loop, resumes exactly, validates
+its config in one line, and a run folder refuses what it was not trained with."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from covert_hunt import jsonio
+from covert_hunt.cli import main
+from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.data.collect import collect
+from covert_hunt.data.schema import Dataset
+from covert_hunt.learn.loop import load_run, run_lock
+from covert_hunt.learn.registry import ALGORITHMS, learner
+
+TINY = {"amadp": {"train_steps": 8, "horizon": 16, "dim": 8, "sampling_steps": 2},
+        "madiff": {"train_steps": 8, "horizon": 16, "dim": 8, "sampling_steps": 2},
+        "bc": {"train_steps": 8, "batch_size": 32, "hidden_dim": 16},
+        "macql": {"train_steps": 8, "batch_size": 32},
+        "omar": {"train_steps": 8, "batch_size": 32}}
+
+
+@pytest.fixture(scope="module")
+def tiny_dataset():
+    cfg = EnvConfig().override(["world.max_steps=30"])
+    return Dataset(*collect(cfg, "mixed", 6, seed=0, target="scripted"))
+
+
+def tiny_config(name, **kw):
+    return learner(name).make_config("quick", **{**TINY[name], "eval_every": 4, "eval_episodes": 2,
+                                                 "checkpoint_every": 3, **kw})
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_every_learner_trains_through_the_loop_and_resumes_exactly(name, tiny_dataset, tmp_path):
+    algo, cfg = learner(name), tiny_config(name)
+    algo.train(tiny_dataset, cfg, tmp_path / "a", target="scripted", progress=False)
+    algo.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False, stop_after=5)
+    algo.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False)
+    sa = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
+    sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    assert sa["step"] == sb["step"] == 8
+    for module, state in sa["modules"].items():
+        if "opt" in module:
+            continue
+        for key, value in state.items():
+            assert torch.equal(value, sb["modules"][module][key]), (module, key)
+    assert (tmp_path / "a" / "metrics.csv").read_text() == (tmp_path / "b" / "metrics.csv").read_text()
+    meta = json.loads((tmp_path / "a" / "config.json").read_text())
+    assert meta["algorithm"] == name and meta["hyperparameters"]["train_steps"] == 8   # one key, every learner
+    assert sb["extra"]["train_time_s"] > 0                                            # kept across sessions
+    run = load_run(tmp_path / "a")
+    assert run.algorithm == name and run.cfg == cfg
+    policy = run.policy()
+    obs = np.zeros((2, 3, tiny_dataset["observations"].shape[-1]), np.float32)
+    obs[..., :] = tiny_dataset["observations"][:2]
+    policy.reset(2)
+    assert policy.act(obs).shape == (2, 3, 2)
+
+
+@pytest.mark.parametrize("name", ALGORITHMS)
+def test_every_config_rejects_a_typo_and_a_bad_value_in_one_line(name):
+    algo = learner(name)
+    for kwargs, match in (({"learning_rat": 1e-3}, "unknown .* option"), ({"batch_size": 0}, "batch_size"),
+                          ({"train_steps": "many"}, "train_steps"), ({"seed": [1]}, "seed")):
+        with pytest.raises(ConfigError, match=match) as err:
+            algo.make_config("paper", **kwargs)
+        assert "\n" not in str(err.value)
+
+
+def test_a_run_folder_refuses_other_settings_and_a_second_trainer(tiny_dataset, tmp_path):
+    bc = learner("bc")
+    run = tmp_path / "run"
+    bc.train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
+    with pytest.raises(ConfigError, match="learning_rate=0.001, now 0.002"):
+        bc.train(tiny_dataset, tiny_config("bc", learning_rate=2e-3), run, target="scripted", progress=False)
+    with pytest.raises(ConfigError, match="holds a bc run, not amadp"):
+        learner("amadp").train(tiny_dataset, tiny_config("amadp"), run, target="scripted", progress=False)
+    other = Dataset(*collect(tiny_dataset.config, "mixed", 6, seed=1, target="scripted"))
+    other.attrs["checksum"] = "another"
+    tiny_dataset.attrs.setdefault("checksum", "in-memory")
+    with pytest.raises(ConfigError, match="checksums differ"):
+        bc.train(other, tiny_config("bc"), run, target="scripted", progress=False)
+    with run_lock(run), pytest.raises(ConfigError, match="another process is training"):
+        bc.train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
+
+
+def test_a_truncated_checkpoint_is_named(tiny_dataset, tmp_path):
+    run = tmp_path / "run"
+    learner("bc").train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
+    data = (run / "checkpoint.pt").read_bytes()
+    (run / "checkpoint.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ConfigError, match="cannot read checkpoint .*checkpoint.pt"):
+        load_run(run)
+
+
+def test_json_is_strict(tmp_path):
+    path = jsonio.write_json(tmp_path / "m.json", {"a": math.nan, "b": [np.float32(1.5), np.inf], "c": np.int64(3)})
+    text = path.read_text()
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(f"non-strict {c}")) == \
+        {"a": None, "b": [1.5, None], "c": 3}
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--seed", "-1"], ["collect", "--seed", "-1", "--out", "x.h5"],
+    ["evaluate", "run", "--seed", "-1"], ["evaluate", "run", "--episodes", "0"],
+    ["evaluate", "run", "--episodes", "-1"], ["evaluate", "run", "--threads", "0"],
+    ["collect", "--batch-size", "0", "--out", "x.h5"], ["evaluate-evader", "--episodes", "0"],
+    ["reproduce", "--episodes", "0"], ["reproduce", "--dataset-episodes", "0"], ["train", "bc"],
+])
+def test_bad_command_lines_are_one_line_exit_2(argv, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("covert-hunt: error:") and "Traceback" not in err[0]
+    flag = next((a for a in argv if a.startswith("--")), None)
+    assert flag is None or flag in err[0]
