@@ -19,9 +19,9 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install --quiet -e ".[dev]"
 	touch $(STAMP)
 
-# The quick reproduction: dataset, every learner, evaluation, figures and table in a few minutes.
+# The demo reproduction: dataset, every learner, evaluation, figures and table in about five minutes.
 demo: $(STAMP)
-	$(BIN)/covert-hunt reproduce --preset quick --seeds 2 --out $(OUT)
+	$(BIN)/covert-hunt reproduce --preset demo --seeds 1 --workers $(WORKERS) --out $(OUT)
 
 # The paper preset (Table I), 3 seeds, on a local Ray with WORKERS workers; rerun to resume.
 reproduce: $(STAMP)

@@ -147,16 +147,33 @@ def test_dataset_estimates_equal_the_trackers_and_the_experts_filter():
     assert np.all(tracker.update(seen[0])[0, :, 2] == 0)                     # episode 0 forgot its estimate
 
 
-def test_plan_frame_is_target_centred_and_translation_free():
+def test_plan_frame_is_displacement_and_translation_free():
     obs = scene(HUNTERS, [460.0, 470.0], OBST)[None]
     x = torch.as_tensor(plan_state(obs, LAY, A))                                  # (1, 3, 9) metres
     origin = plan_origin(x)
-    np.testing.assert_allclose(origin[0, 1], [460.0, 470.0], atol=1e-3)          # the target, when sensed
-    f = to_plan_frame(x, origin)
-    np.testing.assert_allclose(f[0, 1, 4:6], np.array([90.0, 50.0]) / PLAN_UNIT, atol=1e-5)
-    np.testing.assert_allclose(f[0, :, 6:8], 0.0, atol=1e-6)                     # no displacement yet
-    moved = scene((np.asarray(HUNTERS) + 100).tolist(), [560.0, 570.0], OBST)[None]
-    y = torch.as_tensor(plan_state(moved, LAY, A))
-    np.testing.assert_allclose(to_plan_frame(y, plan_origin(y)), f, atol=1e-5)
+    np.testing.assert_allclose(origin[0, 1], [550.0, 520.0, 460.0, 470.0], atol=1e-3)  # own, target
+    np.testing.assert_allclose(to_plan_frame(x, origin, "displacement")[..., 4:8], 0.0, atol=1e-6)     # nothing moved yet
+    later = torch.as_tensor(plan_state(scene((np.asarray(HUNTERS) + [30, -60]).tolist(), [463.0, 474.0],
+                                             OBST)[None], LAY, A))
+    f = to_plan_frame(later, origin, "displacement")
+    np.testing.assert_allclose(f[0, 1, 4:6], np.array([30.0, -60.0]) / PLAN_UNIT, atol=1e-5)
+    np.testing.assert_allclose(f[0, 1, 6:8], np.array([3.0, 4.0]) / PLAN_UNIT, atol=1e-5)
+    shift = [100.0, -50.0]
+    moved = lambda pts: (np.asarray(pts) + shift).tolist()  # noqa: E731
+    y0 = torch.as_tensor(plan_state(scene(moved(HUNTERS), moved([460.0, 470.0]), OBST)[None], LAY, A))
+    y1 = torch.as_tensor(plan_state(scene(moved(np.asarray(HUNTERS) + [30, -60]), moved([463.0, 474.0]),
+                                          OBST)[None], LAY, A))
+    np.testing.assert_allclose(to_plan_frame(y1, plan_origin(y0), "displacement"), f, atol=1e-5)
     blind = torch.as_tensor(plan_state(scene(HUNTERS, [0, 0], OBST, sensed=False)[None], LAY, A))
-    np.testing.assert_allclose(to_plan_frame(blind, plan_origin(blind))[..., 4:8], 0.0, atol=1e-6)
+    np.testing.assert_allclose(to_plan_frame(blind, plan_origin(blind), "displacement")[..., 6:8], 0.0, atol=1e-6)
+
+
+def test_target_frame_is_the_formation_around_the_target():
+    x = torch.as_tensor(plan_state(scene(HUNTERS, [460.0, 470.0], OBST)[None], LAY, A))
+    f = to_plan_frame(x, plan_origin(x), "target")
+    np.testing.assert_allclose(f[0, 1, 4:6], np.array([90.0, 50.0]) / PLAN_UNIT, atol=1e-5)
+    later = torch.as_tensor(plan_state(scene((np.asarray(HUNTERS) + 10).tolist(), [470.0, 480.0], OBST)[None],
+                                       LAY, A))
+    g = to_plan_frame(later, plan_origin(x), "target")     # everyone moved together: same pattern
+    np.testing.assert_allclose(g[..., 4:6], f[..., 4:6], atol=1e-5)
+    np.testing.assert_allclose(g[0, 0, 6:8], np.array([10.0, 10.0]) / PLAN_UNIT, atol=1e-5)

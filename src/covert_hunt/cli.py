@@ -323,8 +323,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="reproduce the paper's experiments (resumable, parallel on Ray)",
                        description=cmd_reproduce.__doc__)
-    p.add_argument("--preset", default="quick", choices=["paper", "quick"],
-                   help="paper: Table I, 400-episode dataset, 50 final episodes; quick: minutes, smoke test")
+    p.add_argument("--preset", default="quick", choices=["paper", "demo", "quick"],
+                   help="paper: Table I, 400-episode dataset, 50 final episodes; demo: ~5 min, captures; "
+                        "quick: seconds, smoke test")
     p.add_argument("--seeds", type=_int_at_least(1), default=3, help="training seeds per algorithm")
     p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), metavar="ALGO[:KEY=VALUE,...]",

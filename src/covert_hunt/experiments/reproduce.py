@@ -26,7 +26,11 @@ PRESETS = {
               "algo_overrides": {}, "episodes": 50,
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}},
-    # The same pipeline in a few minutes: short episodes, a tiny dataset, a few hundred steps.
+    # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
+    "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
+             "algo_overrides": {}, "episodes": 10, "references": ["covert", "greedy"],
+             "evader": {"steps": 2_000, "seed": 0}},
+    # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
               "algo_preset": "quick", "algo_overrides": {}, "episodes": 8, "references": ["covert", "greedy"],
               "evader": {"steps": 2_000, "seed": 0}},

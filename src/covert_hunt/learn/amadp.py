@@ -24,6 +24,7 @@ from covert_hunt.data.schema import Dataset
 from covert_hunt.learn.common import stored_config
 from covert_hunt.learn.features import (
     PLAN_FEATURES,
+    PLAN_FRAMES,
     EgoFeatures,
     plan_origin,
     plan_state,
@@ -77,6 +78,18 @@ class AMADPConfig:
     """test-time covert condition: the fraction of covert steps asked of a plan (1: throughout)"""
     inverse_hidden: int = 256
     """units per hidden layer of each hunter's inverse dynamics"""
+    plan_frame: str = "target"
+    """positions in the plan: target (relative to the target at each step) or displacement
+    (since the plan began); learn/features.py, measured in docs/amadp.md"""
+    plan_normaliser: bool = False
+    """standardise every plan channel by its dataset mean and std (Decision Diffuser's normaliser);
+    False: the plan frame's own units"""
+    inverse_lookahead: int = 1
+    """j: the inverse dynamics maps (s_t, s_{t+j}) to a_t and the planner acts toward the planned
+    state j decisions ahead (eq. 23 is j = 1; a larger j asks less precision of the plan)"""
+    inverse_noise: float = 0.0
+    """std of Gaussian noise (normalised units) on the s_{t+j} the inverse dynamics trains on, so it
+    weighs a sampled plan against its own egocentric features"""
     sampler: str = "ddim"
     """evaluation sampler: ddpm (all K steps) or ddim"""
     sampling_steps: int = 20
@@ -95,13 +108,14 @@ class AMADPConfig:
     """seed of sampling, initialisation and evaluation"""
 
     def __post_init__(self):
-        check_choices(self, {"attention": ("off", "self", "adaptive"),
+        check_choices(self, {"attention": ("off", "self", "adaptive"), "plan_frame": PLAN_FRAMES,
                              "attention_at": ("bottleneck", "bottleneck+skips"), "sampler": ("ddpm", "ddim")})
         check_ranges(self, {"diffusion_steps": (2, None), "learning_rate": (0.0, None), "train_steps": (1, None),
                             "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
                             "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
                             "guidance": (0.0, None), "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
-                            "target_covert": (0.0, 1.0), "inverse_hidden": (1, None), "sampling_steps": (1, None),
+                            "target_covert": (0.0, 1.0), "inverse_hidden": (1, None),
+                            "inverse_lookahead": (1, None), "inverse_noise": (0.0, None), "sampling_steps": (1, None),
                             "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
                             "checkpoint_every": (1, None)})
         if self.horizon % 8:
@@ -110,6 +124,9 @@ class AMADPConfig:
         if self.sampler == "ddim" and self.sampling_steps > self.diffusion_steps:
             raise ConfigError(f"AMADP option 'sampling_steps' ({self.sampling_steps}) must not exceed "
                               f"diffusion_steps ({self.diffusion_steps})")
+        if self.inverse_lookahead >= self.horizon:
+            raise ConfigError(f"AMADP option 'inverse_lookahead' ({self.inverse_lookahead}) must be below the "
+                              f"horizon ({self.horizon})")
         if self.dim % 8:
             raise ConfigError(f"AMADP option 'dim' must be a multiple of 8 (GroupNorm), got {self.dim}")
 
@@ -118,6 +135,9 @@ PRESETS = {
     "paper": {},
     "quick": {"train_steps": 200, "horizon": 16, "dim": 16, "eval_every": 100, "eval_episodes": 4,
               "checkpoint_every": 100, "sampling_steps": 4, "replan_every": 8},
+    # `make demo`: a minute or two per learner on one core, long enough to see a capture.
+    "demo": {"train_steps": 2000, "horizon": 16, "eval_every": 1000, "eval_episodes": 4, "checkpoint_every": 500,
+             "sampling_steps": 10, "replan_every": 4},
 }
 
 
@@ -170,12 +190,13 @@ class WindowBatches:
         self.conditions = torch.as_tensor(np.concatenate(cond, -1))
         self.time = torch.as_tensor(w.timesteps / self.max_steps, dtype=torch.float32)
         self.steps = torch.arange(cfg.horizon)
+        self.frame = cfg.plan_frame
 
     def plan_stats(self, rng: np.random.Generator, windows: int = 8192) -> tuple[np.ndarray, np.ndarray]:
         """Per-channel mean and std of plan-frame states over existing steps of sampled windows
         (Decision Diffuser and MADiff normalise every state dimension the same way)."""
         b = self.sample(windows, rng)
-        x = to_plan_frame(b["plan"], plan_origin(b["plan"][:, :, 0]))          # (B, M, H, 9)
+        x = to_plan_frame(b["plan"], plan_origin(b["plan"][:, :, 0]), self.frame)   # (B, M, H, 9)
         x = x.transpose(1, 2)[b["mask"] > 0].reshape(-1, x.shape[-1]).double()
         return x.mean(0).numpy(), x.std(0).numpy()
 
@@ -201,7 +222,7 @@ def loss_fn(net, inv, norm, plan_norm, scheduler, batch: dict, cfg: AMADPConfig)
     """Eq. 24: ||eps - eps_theta(tau_k, (1-beta) y + beta 0, k)||^2 + sum_i ||a^i - f_phi^i||^2."""
     plan, mask, viewer = batch["plan"], batch["mask"], batch["viewer"]
     B, M = plan.shape[:2]
-    raw = to_plan_frame(plan, plan_origin(plan[:, :, 0]))
+    raw = to_plan_frame(plan, plan_origin(plan[:, :, 0]), cfg.plan_frame)
     x0 = plan_norm(raw)
     ego = norm(batch["ego"])
     first = plan_norm(hide_teammates(raw[:, :, 0], viewer))      # what the viewer knows now
@@ -213,10 +234,13 @@ def loss_fn(net, inv, norm, plan_norm, scheduler, batch: dict, cfg: AMADPConfig)
     eps = net(xk, k, batch["conditions"], batch["time"], keep, state)
     w = mask[:, None, 1:, None]                                    # planned steps that exist
     diffusion = ((eps[:, :, 1:] - noise[:, :, 1:]) ** 2 * w).sum() / (w.sum() * M * x0.shape[-1]).clamp(min=1)
-    pair = (mask[:, :-1] * mask[:, 1:])[:, :, None, None]          # (B, H-1, 1, 1)
-    s, s1 = x0[:, :, :-1].transpose(1, 2), x0[:, :, 1:].transpose(1, 2)   # (B, H-1, M, F)
-    inverse = inverse_loss(inv, s, s1, ego[:, :, :-1].transpose(1, 2),
-                           batch["actions"][:, :, :-1].transpose(1, 2), pair)
+    j = cfg.inverse_lookahead                                      # a_t from (s_t, s_{t+j})
+    pair = (mask[:, :-j] * mask[:, j:])[:, :, None, None]          # (B, H-j, 1, 1)
+    s, s1 = x0[:, :, :-j].transpose(1, 2), x0[:, :, j:].transpose(1, 2)   # (B, H-j, M, F)
+    if cfg.inverse_noise > 0:  # the planned s_{t+j} is a sample, not the truth: do not trust it blindly
+        s1 = s1 + cfg.inverse_noise * batch["inverse_noise"][:, :s1.shape[1]]
+    inverse = inverse_loss(inv, s, s1, ego[:, :, :-j].transpose(1, 2),
+                           batch["actions"][:, :, :-j].transpose(1, 2), pair)
     return diffusion + inverse, {"train/diffusion_loss": diffusion.item(), "train/inverse_loss": inverse.item()}
 
 
@@ -232,7 +256,8 @@ def make_policy(env_cfg, net, inv, norm, plan_norm, cfg: AMADPConfig, target_ret
                 **overrides) -> DiffusionPlanner:
     """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
     opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
-                replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed)
+                replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed,
+                lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame)
     covert = overrides.pop("target_covert", cfg.target_covert)
     opts.update(overrides)
     target = [target_return] + ([covert] if cfg.covert_condition else [])
@@ -258,8 +283,9 @@ class AMADPLearner:
     def attach(self, ds: Dataset) -> None:
         self.data = WindowBatches(ds, self.cfg)
         self.norm.load_state_dict(ObsNorm(self.data.ego_mean, self.data.ego_std).state_dict())
-        mean, std = self.data.plan_stats(np.random.default_rng(self.cfg.seed))
-        self.plan_norm.load_state_dict(ObsNorm(mean, std).state_dict())
+        if self.cfg.plan_normaliser:  # else plan_norm stays the identity
+            mean, std = self.data.plan_stats(np.random.default_rng(self.cfg.seed))
+            self.plan_norm.load_state_dict(ObsNorm(mean, std).state_dict())
         self.extra["target_return"] = float(np.quantile(self.data.windows.returns, self.cfg.target_return_quantile))
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict:
@@ -267,6 +293,9 @@ class AMADPLearner:
         # the loss's own draws (diffusion step, dropout), made here so the step stays torch-only
         batch["k"] = torch.as_tensor(rng.integers(self.cfg.diffusion_steps, size=batch_size))
         batch["keep"] = torch.as_tensor(rng.random(batch_size) >= self.cfg.condition_dropout, dtype=torch.float32)
+        if self.cfg.inverse_noise > 0:
+            batch["inverse_noise"] = torch.randn(batch["plan"].shape[0], self.cfg.horizon, batch["plan"].shape[1],
+                                                 PLAN_FEATURES)
         return batch
 
     def update(self, batch: dict, step: int) -> dict:

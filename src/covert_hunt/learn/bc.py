@@ -15,6 +15,7 @@ import torch
 from covert_hunt.learn.common import stored_config
 from covert_hunt.learn.loop import load_run, train_learner
 from covert_hunt.learn.mlp import (
+    DEMO,
     QUICK,
     BaseConfig,
     Batch,
@@ -59,7 +60,7 @@ class BCConfig(BaseConfig):
     """steps between checkpoints"""
 
 
-PRESETS = {"paper": {}, "quick": QUICK}
+PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 4000}}
 
 
 def make_config(preset: str = "paper", **overrides) -> BCConfig:

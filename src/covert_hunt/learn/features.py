@@ -38,11 +38,11 @@ evaluation seeds, docs/baselines.md.)
 
 **The planners' frame** (:func:`plan_state`, :func:`to_plan_frame`): each hunter's plan state
 is [velocity (2), heading (2), own position (2), target position (2), sensed (1)]; in the plan
-frame a hunter's position is taken relative to the *target at the same step* while the target
-is sensed, so an encirclement is one fixed pattern around the origin wherever it happens, and
-the target's entry is its displacement since the plan began. Both are in ``PLAN_UNIT`` = 300 m
-(the arena's diagonal spans 5.7). While the target is unsensed, positions are relative to the
-planning hunter's own position at the plan's start.
+frame (``PLAN_UNIT`` = 300 m) the target's entry is its displacement since the plan began and
+the hunter's own position is either relative to the target at the same step (``target``: an
+encirclement is one fixed pattern wherever it happens) or its displacement since the plan
+began (``displacement``: a plan is motion, continuous from its inpainted first step). Both are
+measured in docs/amadp.md.
 """
 
 from __future__ import annotations
@@ -224,20 +224,29 @@ def plan_state(obs: np.ndarray, layout: ObsLayout, arena_size: float) -> np.ndar
 
 
 def plan_origin(first: torch.Tensor) -> torch.Tensor:
-    """The frame's origin (..., M, 2) from plan states at the plan's start (..., M, 9): the
-    target's position when sensed, else the hunter's own."""
+    """The frame's origin (..., M, 4) from plan states at the plan's start (..., M, 9): each
+    hunter's own position and the target's (the hunter's own while the target is unsensed)."""
     sensed = first[..., _SENSED:_SENSED + 1] > 0.5
-    return torch.where(sensed, first[..., _TGT], first[..., _POS])
+    return torch.cat([first[..., _POS], torch.where(sensed, first[..., _TGT], first[..., _POS])], -1)
 
 
-def to_plan_frame(x: torch.Tensor, origin: torch.Tensor) -> torch.Tensor:
-    """Plan states (..., M, [H,] 9) in metres -> the plan frame around ``origin`` (..., M, 2).
+PLAN_FRAMES = ("target", "displacement")
 
-    Own position: relative to the target at the same step while it is sensed, else to the
-    origin; target: its displacement from the origin (0 when unsensed); both / ``PLAN_UNIT``.
+
+def to_plan_frame(x: torch.Tensor, origin: torch.Tensor, frame: str = "target") -> torch.Tensor:
+    """Plan states (..., M, [H,] 9) in metres -> the plan frame around ``origin`` (..., M, 4), in
+    ``PLAN_UNIT``. The target's entry is its displacement since the plan began (0 while unsensed);
+    the hunter's own position is, with ``frame``:
+
+    * ``target``: relative to the target at the same step while it is sensed (else to the
+      origin's target entry), so an encirclement is one fixed pattern around the origin;
+    * ``displacement``: its displacement since the plan began.
     """
     o = origin if x.dim() == origin.dim() else origin.unsqueeze(-2)
     sensed = x[..., _SENSED:_SENSED + 1] > 0.5
-    own = torch.where(sensed, x[..., _POS] - x[..., _TGT], x[..., _POS] - o) / PLAN_UNIT
-    tgt = torch.where(sensed, x[..., _TGT] - o, torch.zeros_like(o.expand_as(x[..., _TGT]))) / PLAN_UNIT
+    if frame == "target":
+        own = torch.where(sensed, x[..., _POS] - x[..., _TGT], x[..., _POS] - o[..., 2:]) / PLAN_UNIT
+    else:
+        own = (x[..., _POS] - o[..., :2]) / PLAN_UNIT
+    tgt = torch.where(sensed, x[..., _TGT] - o[..., 2:], torch.zeros_like(x[..., _TGT])) / PLAN_UNIT
     return torch.cat([x[..., :4], own, tgt, x[..., _SENSED:]], -1)

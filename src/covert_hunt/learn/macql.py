@@ -32,6 +32,7 @@ import torch
 from covert_hunt.learn.common import stored_config
 from covert_hunt.learn.loop import load_run, train_learner
 from covert_hunt.learn.mlp import (
+    DEMO,
     QUICK,
     BaseConfig,
     Batch,
@@ -81,15 +82,20 @@ class MACQLConfig(BaseConfig):
     MA-MuJoCo code); False: uniform only (OMAR's MPE code, 4x cheaper, fails the sanity check)"""
     cql_noise: float = 0.2
     """std of the noise on the CQL policy actions (OMAR: 0.2)"""
+    covert_weight: float = 0.0
+    """beyond the paper: add covert_weight x (+1 covert step, -1 not) to the dataset's reward,
+    whose own covert term (eq. 18, +-nu = +-10) is ~1 % of the formation bonus (eq. 16, up to
+    720), too small for a Q-function to tell covert actions apart; 0 keeps eq. 19's reward"""
 
     def __post_init__(self):
         super().__post_init__()
         check_ranges(self, {"gamma": (0.0, 1.0), "tau": (0.0, 1.0), "reward_scale": (0.0, None),
                             "target_noise": (0.0, None), "noise_clip": (0.0, None), "policy_delay": (1, None),
-                            "cql_alpha": (0.0, None), "cql_samples": (1, None), "cql_noise": (1e-6, None)})
+                            "cql_alpha": (0.0, None), "cql_samples": (1, None), "cql_noise": (1e-6, None),
+                            "covert_weight": (0.0, None)})
 
 
-PRESETS = {"paper": {}, "quick": QUICK}
+PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 300}}
 
 
 def make_config(preset: str = "paper", **overrides) -> MACQLConfig:

@@ -39,6 +39,9 @@ FEATURE_KINDS = ("egocentric", "observation")
 QUICK = {"train_steps": 200, "batch_size": 256, "eval_every": 100, "eval_episodes": 4, "checkpoint_every": 100}
 """The seconds-long smoke preset every MLP learner shares."""
 
+DEMO = {"eval_every": 0, "checkpoint_every": 500}
+"""`make demo`'s preset base: a minute or so per learner (each adds its step count)"""
+
 @dataclass
 class BaseConfig:
     """Fields every MLP baseline has (the loop's and the networks')."""
@@ -370,8 +373,9 @@ class MLPLearner:
         self.core.norm.load_state_dict(ObsNorm(mean, std).state_dict())
         rows = top_episode_rows(ds, getattr(self.cfg, "top_fraction", 1.0))
         as_t = lambda a: torch.as_tensor(np.asarray(a[rows], np.float32))  # noqa: E731
-        self.data = Batch(as_t(obs), as_t(ds["actions"]), as_t(ds["rewards"]), as_t(nxt),
-                          as_t(ds["terminations"]))
+        rewards = ds["rewards"] + getattr(self.cfg, "covert_weight", 0.0) * \
+            np.where(ds["covert_ok"], 1.0, -1.0)[:, None]
+        self.data = Batch(as_t(obs), as_t(ds["actions"]), as_t(rewards), as_t(nxt), as_t(ds["terminations"]))
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
         i = torch.as_tensor(rng.integers(len(self.data.act), size=batch_size))

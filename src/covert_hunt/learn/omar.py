@@ -28,6 +28,7 @@ from covert_hunt.learn.common import stored_config
 from covert_hunt.learn.loop import load_run, train_learner
 from covert_hunt.learn.macql import MACQLConfig, MACQLLearner
 from covert_hunt.learn.mlp import (
+    DEMO,
     QUICK,
     MLPHunterPolicy,
     MLPLearner,
@@ -70,7 +71,7 @@ class OMARConfig(MACQLConfig):
                             "omar_mu": (-1.0, 1.0), "omar_sigma": (1e-6, None)})
 
 
-PRESETS = {"paper": {}, "quick": QUICK}
+PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 500}}
 
 
 def make_config(preset: str = "paper", **overrides) -> OMARConfig:

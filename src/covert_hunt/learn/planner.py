@@ -68,7 +68,7 @@ class DiffusionPlanner(Policy):
     def __init__(self, cfg, net, inverse_dynamics, norm, plan_norm, scheduler_config: dict, target,
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
                  replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",
-                 lookahead: int = 1):
+                 lookahead: int = 1, frame: str = "target"):
         super().__init__(cfg)
         self.net, self.inv, self.norm, self.plan_norm = net.eval(), inverse_dynamics.eval(), norm.eval(), plan_norm
         self.scheduler = make_scheduler(sampler, scheduler_config)
@@ -78,12 +78,13 @@ class DiffusionPlanner(Policy):
         self.replan_every = replan_every
         self.decentralised, self.name = decentralised, name
         self.lookahead = lookahead  # act toward the planned state this many decisions ahead
+        self.frame = frame
         self.generator = torch.Generator().manual_seed(seed)
         self.M = cfg.world.num_hunters
         self.encoder = EgoFeatures(cfg)
         self.tracker = TargetTracker(cfg)
         self.plan = None          # (B, M, H, F): each hunter's own planned trajectory (plan frame)
-        self.origin = None        # (B, M, 2): the frame origin of each hunter's plan [m]
+        self.origin = None        # (B, M, 4): each hunter's plan frame origin, own and target [m]
         self.age = None           # decisions since each episode's plan was made
         self.network_calls = 0
 
@@ -109,7 +110,7 @@ class DiffusionPlanner(Policy):
             joint, joint_est = sub, sub_est
         state = torch.as_tensor(plan_state(joint, lay, arena))
         origin = plan_origin(state)
-        first = self.plan_norm(to_plan_frame(state, origin))
+        first = self.plan_norm(to_plan_frame(state, origin, self.frame))
         ego = self.norm(torch.as_tensor(self.encoder(joint, joint_est)))
         cond = self.target.expand(first.shape[0], -1)
         plans = sample_plans(self.net, self.scheduler, first, cond, tnow, self.steps, self.guidance,
@@ -119,10 +120,10 @@ class DiffusionPlanner(Policy):
         if self.decentralised:  # keep hunter i's slice of the plan it made from its own view
             diag = (np.arange(M), np.arange(M))
             plans = plans.reshape(len(sub), M, M, *plans.shape[2:])[:, diag[0], diag[1]]
-            origin = origin.reshape(len(sub), M, M, 2)[:, diag[0], diag[1]]
+            origin = origin.reshape(len(sub), M, M, 4)[:, diag[0], diag[1]]
         if self.plan is None or self.plan.shape[0] != obs.shape[0]:
             self.plan = np.zeros((obs.shape[0],) + plans.shape[1:], dtype=np.float32)
-            self.origin = np.zeros((obs.shape[0], M, 2), dtype=np.float32)
+            self.origin = np.zeros((obs.shape[0], M, 4), dtype=np.float32)
         self.plan[which] = plans
         self.origin[which] = origin
         self.age[which] = 0
@@ -138,7 +139,7 @@ class DiffusionPlanner(Policy):
         H = self.plan.shape[2]
         nxt = self.plan[np.arange(len(obs)), :, np.minimum(self.age + self.lookahead, H - 1)]  # (B, M, F)
         state = torch.as_tensor(plan_state(obs, self.hunter_layout, self.cfg.world.arena_size))
-        now = self.plan_norm(to_plan_frame(state, torch.as_tensor(self.origin)))
+        now = self.plan_norm(to_plan_frame(state, torch.as_tensor(self.origin), self.frame))
         ego = self.norm(torch.as_tensor(self.encoder(obs, est)))
         with torch.no_grad():
             act = self.inv(now, torch.as_tensor(nxt), ego).numpy()
