@@ -126,7 +126,7 @@ def test_resume_equals_uninterrupted_and_policy_round_trips(algo, tiny_dataset, 
     policy = algo.load_policy(run)
     assert policy.name == algo.NAME
     obs = tiny_dataset["observations"][:16].reshape(8, 2, 3, -1)
-    feats = EgoFeatures(tiny_dataset.config)(obs, obs)   # a first decision: no previous observation
+    feats = EgoFeatures(tiny_dataset.config)(obs, np.zeros(obs.shape[:-1] + (3,)))  # a first decision: no estimate
     core = algo.make_learner(cfg, tiny_dataset.config).core
     actor, norm = core.actor, core.norm
     actor.load_state_dict(sa["modules"]["actor"])
@@ -134,7 +134,7 @@ def test_resume_equals_uninterrupted_and_policy_round_trips(algo, tiny_dataset, 
     with torch.no_grad():
         expected = actor(norm(torch.as_tensor(feats))).numpy()
     np.testing.assert_allclose(policy.act(obs), expected, rtol=0, atol=1e-6)
-    np.testing.assert_array_equal(algo.load_policy(run / "checkpoint.pt").act(obs), policy.act(obs))
+    np.testing.assert_array_equal(algo.load_policy(run / "checkpoint.pt").act(obs), expected.clip(-1, 1))
 
     # it acts on a batch of environments
     world = HuntWorld(policy.cfg, 5)

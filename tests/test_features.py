@@ -152,7 +152,7 @@ def test_plan_frame_is_displacement_and_translation_free():
     x = torch.as_tensor(plan_state(obs, LAY, A))                                  # (1, 3, 9) metres
     origin = plan_origin(x)
     np.testing.assert_allclose(origin[0, 1], [550.0, 520.0, 460.0, 470.0], atol=1e-3)  # own, target
-    np.testing.assert_allclose(to_plan_frame(x, origin, "displacement")[..., 4:8], 0.0, atol=1e-6)     # nothing moved yet
+    np.testing.assert_allclose(to_plan_frame(x, origin, "displacement")[..., 4:8], 0.0, atol=1e-6)  # not moved
     later = torch.as_tensor(plan_state(scene((np.asarray(HUNTERS) + [30, -60]).tolist(), [463.0, 474.0],
                                              OBST)[None], LAY, A))
     f = to_plan_frame(later, origin, "displacement")

@@ -38,7 +38,7 @@ class TrajectoryWindows:
         self.horizon, self.gamma, self.return_scale = horizon, gamma, return_scale
         ep = ds.episodes
         obs, acts = ds["observations"], ds["actions"]
-        covert = ds["covert_ok"]
+        covert = ds.arrays.get("covert_ok", np.zeros(len(acts), bool))  # hand-built datasets may lack it
         pieces_o, pieces_a, pieces_m, pieces_c, offsets = [], [], [], [], []
         pos = 0
         for s, n in zip(ep["starts"], ep["lengths"], strict=True):

@@ -186,8 +186,11 @@ def run_files(run: str | Path) -> tuple[Path, Path, dict]:
     folder = run if run.is_dir() else run.parent
     ckpt = run / "checkpoint.pt" if run.is_dir() else run
     meta_path = folder / "config.json"
-    if not meta_path.exists() or not ckpt.exists():
-        raise ConfigError(f"no checkpoint at '{ckpt}'; train one with `covert-hunt train`")
+    if not meta_path.exists():
+        raise ConfigError(f"no checkpoint in '{folder}': it is not a run folder (no config.json); "
+                          "train one with `covert-hunt train`")
+    if not ckpt.exists():
+        raise ConfigError(f"no checkpoint at '{ckpt}'; train with `covert-hunt train` (rerun it to resume)")
     try:
         meta = json.loads(meta_path.read_text())
     except json.JSONDecodeError:
