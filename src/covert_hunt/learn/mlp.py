@@ -39,7 +39,7 @@ FEATURE_KINDS = ("egocentric", "observation")
 QUICK = {"train_steps": 200, "batch_size": 256, "eval_every": 100, "eval_episodes": 4, "checkpoint_every": 100}
 """The seconds-long smoke preset every MLP learner shares."""
 
-DEMO = {"eval_every": 0, "checkpoint_every": 500}
+DEMO = {"eval_every": 1000, "eval_episodes": 4, "checkpoint_every": 500}
 """`make demo`'s preset base: a minute or so per learner (each adds its step count)"""
 
 @dataclass
