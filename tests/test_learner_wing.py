@@ -117,3 +117,20 @@ def test_bad_command_lines_are_one_line_exit_2(argv, capsys):
     assert len(err) == 1 and err[0].startswith("covert-hunt: error:") and "Traceback" not in err[0]
     flag = next((a for a in argv if a.startswith("--")), None)
     assert flag is None or flag in err[0]
+
+
+def test_filtered_bc_and_the_covert_weight_change_the_data_as_documented(tiny_dataset):
+    ep = tiny_dataset.episodes
+    full = learner("bc").make_learner(tiny_config("bc"), tiny_dataset.config)
+    full.attach(tiny_dataset)
+    half = learner("bc").make_learner(tiny_config("bc", top_fraction=0.5), tiny_dataset.config)
+    half.attach(tiny_dataset)
+    best = ep["returns"] >= np.median(ep["returns"])
+    assert len(full.data.act) == tiny_dataset.num_transitions
+    assert len(half.data.act) == int(ep["lengths"][best].sum()) < len(full.data.act)
+    plain = learner("macql").make_learner(tiny_config("macql"), tiny_dataset.config)
+    plain.attach(tiny_dataset)
+    shaped = learner("macql").make_learner(tiny_config("macql", covert_weight=50.0), tiny_dataset.config)
+    shaped.attach(tiny_dataset)
+    sign = np.where(tiny_dataset["covert_ok"], 1.0, -1.0)[:, None]
+    np.testing.assert_allclose((shaped.data.rew - plain.data.rew).numpy(), 50.0 * sign.repeat(3, 1), atol=1e-3)
