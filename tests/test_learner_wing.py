@@ -77,7 +77,7 @@ def test_a_run_folder_refuses_other_settings_and_a_second_trainer(tiny_dataset, 
     bc.train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
     with pytest.raises(ConfigError, match="learning_rate=0.001, now 0.002"):
         bc.train(tiny_dataset, tiny_config("bc", learning_rate=2e-3), run, target="scripted", progress=False)
-    with pytest.raises(ConfigError, match="holds a bc run, not amadp"):
+    with pytest.raises(ConfigError, match="holds a run of bc, not of amadp"):
         learner("amadp").train(tiny_dataset, tiny_config("amadp"), run, target="scripted", progress=False)
     other = Dataset(*collect(tiny_dataset.config, "mixed", 6, seed=1, target="scripted"))
     other.attrs["checksum"] = "another"
@@ -95,6 +95,8 @@ def test_a_truncated_checkpoint_is_named(tiny_dataset, tmp_path):
     (run / "checkpoint.pt").write_bytes(data[: len(data) // 2])
     with pytest.raises(ConfigError, match="cannot read checkpoint .*checkpoint.pt"):
         load_run(run)
+    with pytest.raises(ConfigError, match="cannot resume from .*checkpoint.pt"):
+        learner("bc").train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
 
 
 def test_json_is_strict(tmp_path):

@@ -86,7 +86,7 @@ def _check_resume(meta_path: Path, meta: dict) -> None:
     """ConfigError naming the first difference between a run folder and what is asked of it."""
     old = json.loads(meta_path.read_text())
     if old.get("algorithm") != meta["algorithm"]:
-        raise ConfigError(f"'{meta_path.parent}' holds a {old.get('algorithm')} run, not {meta['algorithm']}; "
+        raise ConfigError(f"'{meta_path.parent}' holds a run of {old.get('algorithm')}, not of {meta['algorithm']}; "
                           "train into a new --out")
     if old.get("dataset_checksum") != meta["dataset_checksum"]:
         raise ConfigError(f"'{meta_path.parent}' was trained on dataset '{old.get('dataset')}', not "
@@ -128,7 +128,11 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
         step, trained_s = 0, 0.0
         logger = RunLogger(out)
         if ckpt.exists():
-            state = load_checkpoint(ckpt, learner.modules, rng)
+            try:
+                state = load_checkpoint(ckpt, learner.modules, rng)
+            except (RuntimeError, EOFError, KeyError, ValueError, OSError) as err:
+                raise ConfigError(f"cannot resume from '{ckpt}' ({type(err).__name__}): it is truncated or from "
+                                  "another version; delete it to start over, or restore it") from None
             step, trained_s = state["step"], state["extra"].get("train_time_s", 0.0)
             learner.extra.update({k: v for k, v in state["extra"].items() if k != "train_time_s"})
             logger.truncate_after(step)
