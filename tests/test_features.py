@@ -114,7 +114,8 @@ def test_teammate_observations_equal_the_teammates_own_but_velocity():
     for i in range(M):
         rebuilt = teammate_observations(obs[:, i], world.hunter_layout, i, M)
         view = enc(rebuilt, est[:, i:i + 1].repeat(M, 1))
-        np.testing.assert_allclose(view, hide_teammates(truth, enc, np.full(4, i)), atol=1e-5)
+        hidden = hide_teammates(torch.as_tensor(truth), torch.full((4,), i)).numpy()
+        np.testing.assert_allclose(view, hidden, atol=1e-5)
         np.testing.assert_array_equal(rebuilt[:, i], obs[:, i])
 
 

@@ -26,6 +26,7 @@ from covert_hunt.learn.features import (
     PLAN_FEATURES,
     PLAN_FRAMES,
     EgoFeatures,
+    hide_teammates,
     plan_origin,
     plan_state,
     target_estimates,
@@ -209,13 +210,6 @@ class WindowBatches:
                 "mask": self.mask[idx],                                              # (B, H)
                 "conditions": self.conditions[i], "time": self.time[i],
                 "viewer": torch.as_tensor(rng.integers(self.plan.shape[1], size=batch))}
-
-
-def hide_teammates(x: torch.Tensor, viewer: torch.Tensor) -> torch.Tensor:
-    """Zero the first 4 entries (velocity, heading) of every hunter but ``viewer`` in (B, M, F):
-    what the viewer knows of its teammates (CTDE)."""
-    keep = torch.nn.functional.one_hot(viewer, x.shape[1]).to(x.dtype)[..., None]     # (B, M, 1)
-    return torch.cat([x[..., :4] * keep, x[..., 4:]], -1)
 
 
 def loss_fn(net, inv, norm, plan_norm, scheduler, batch: dict, cfg: AMADPConfig):

@@ -195,17 +195,12 @@ def teammate_observations(obs_i: np.ndarray, layout: ObsLayout, viewer: int, num
     return out
 
 
-def hide_teammates(feats: np.ndarray, enc: EgoFeatures, viewer: np.ndarray) -> np.ndarray:
-    """Zero the velocity and heading of every hunter but ``viewer`` (B,) in features (B, M, F):
-    what the viewer knows of its teammates (equal to :func:`teammate_observations`' features)."""
-    out = np.array(feats, copy=True)
-    hide = np.ones(feats.shape[:2], dtype=bool)
-    hide[np.arange(len(viewer)), viewer] = False
-    for name in ("velocity", "heading"):
-        block = out[..., enc.slices[name]]
-        block[hide] = 0.0
-        out[..., enc.slices[name]] = block
-    return out
+def hide_teammates(x: torch.Tensor, viewer: torch.Tensor) -> torch.Tensor:
+    """Zero the velocity and heading (the first 4 entries of both egocentric features and plan
+    states) of every hunter but ``viewer`` (B,) in (B, M, F): what the viewer knows of its
+    teammates (CTDE), equal to the features of :func:`teammate_observations`."""
+    keep = torch.nn.functional.one_hot(viewer, x.shape[1]).to(x.dtype)[..., None]     # (B, M, 1)
+    return torch.cat([x[..., :4] * keep, x[..., 4:]], -1)
 
 
 # ----------------------------------------------------------------------------- planners' frame

@@ -1,8 +1,8 @@
 """The MLP learners (BC, MACQL, OMAR): their networks, config base, update plumbing and policy.
 
 * :class:`AgentMLP` holds ``n`` independent MLPs as stacked weights ``(n, in, out)`` and runs
-  them in one ``baddbmm`` per layer: decentralised (no parameter is shared between hunters)
-  but one call for all of them.
+  them in one ``baddbmm`` per layer (the critics: one per hunter), or with ``shared`` one MLP
+  for all hunters (the actors by default, ``share_actor``; the agent id tells them apart).
 * :class:`ObsNorm` standardises observations with the dataset's per-feature mean and std; it
   lives in the checkpoint, so a loaded policy normalises exactly as in training.
 * :class:`MLPHunterPolicy` is a deterministic actor as a :class:`~covert_hunt.policies.base.Policy`.
