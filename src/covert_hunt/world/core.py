@@ -161,8 +161,7 @@ class HuntWorld:
 
         hunters, target = self.hunter_positions(), self.target_position()
         dist = np.linalg.norm(hunters - target[:, None], axis=-1)
-        beta = covert.snr_at_target(dist[:, 1:], dist[:, :1], tx_power_w=self.cfg.acoustics.tx_power_w,
-                                    jammer_power_w=self.cfg.acoustics.jammer_power_w, **self._channel)
+        beta = scenario.transmitter_snr(dist, self.cfg)
         kl = covert.kl_divergence(beta, self.cfg.covert.channel_uses).sum(axis=-1)
         covert_ok = kl <= self.kl_bound
         detected_slots = self._radiometer(dist[:, 0], beta, active)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from covert_hunt.config import EnvConfig
+from covert_hunt.physics import covert
 
 
 @dataclass(frozen=True)
@@ -84,6 +85,21 @@ def commands_to_actions(heading, speed, vmax) -> np.ndarray:
     """Inverse of :func:`actions_to_commands` (heading wrapped to [-pi, pi))."""
     theta = (np.asarray(heading) + np.pi) % (2 * np.pi) - np.pi
     return np.stack([theta / np.pi, 2.0 * np.asarray(speed) / vmax - 1.0], axis=-1)
+
+
+def transmitter_snr(distances: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """beta_T of eq. 8 of every transmitter (..., M-1) from the hunters' distances to the target
+    (..., M) [m]; hunter 0 jams, hunters 1..M-1 transmit."""
+    a = cfg.acoustics
+    return covert.snr_at_target(distances[..., 1:], distances[..., :1], f_khz=a.frequency_khz,
+                                spreading=a.spreading, bandwidth_hz=a.bandwidth_hz, shipping=a.shipping,
+                                wind_mps=a.wind_mps, tx_power_w=a.tx_power_w, jammer_power_w=a.jammer_power_w)
+
+
+def step_divergence(distances: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """The step's D (...,): the sum over transmitters of D(beta_i, L) (eq. 10-11), to be held
+    under :func:`~covert_hunt.physics.covert.covert_bound` (2 eps^2)."""
+    return covert.kl_divergence(transmitter_snr(distances, cfg), cfg.covert.channel_uses).sum(axis=-1)
 
 
 def wall_bearings(target: np.ndarray, arena_size: float, reach: float, samples: int = 9) -> np.ndarray:

@@ -1,0 +1,235 @@
+"""A covert guard: a safety filter that holds the per-step KL bound (eq. 10-11) at execution.
+
+:class:`CovertGuard` wraps any hunter :class:`~covert_hunt.policies.base.Policy` (scripted or
+learned). Every decision it
+
+1. predicts where each hunter will be at the end of the decision under the proposed action, by
+   running the vehicle model itself (:class:`~covert_hunt.physics.dynamics.VehicleDynamics`,
+   the world's RK4 and autopilot) from a state rebuilt from the hunter's observation, and where
+   the target will be from the hunters' estimate of its motion (the filter the scripted hunters
+   use, :func:`~covert_hunt.policies.base.target_velocity_step`);
+2. computes the step's D with the game's own function (:func:`scenario.step_divergence`);
+3. if D <= ``margin`` * 2 eps^2, returns the proposal untouched. Otherwise it searches joint
+   actions: for each hunter the proposal, "stop" and ``headings`` bearings at full and half
+   speed, each predicted with the vehicle model; it returns the combination with the fewest
+   changed hunters and, among those, the smallest change (heading difference / pi plus speed
+   difference / V_1) whose predicted D is under the budget. Candidates that end within
+   ``clearance`` of an obstacle or a wall are not offered, so a hunter that must back off moves
+   round the obstacle instead. The jammer's candidates move it toward or away from the target
+   like any other hunter's: the search finds "jam closer" and "transmit from further out" by
+   itself, because D falls with both.
+4. When no candidate meets the budget (the formation cannot be made covert in one decision: the
+   co-located start, a target that dashed toward a transmitter) it takes the cheapest combination
+   that does not make the step less covert than the present one (predicted D <= D now), and when
+   even that is impossible the one of least D. From the co-located start this lets the formation
+   open as fast as the vehicles allow while it keeps hunting: the jammer closing in lowers D, so
+   a proposal that moves the jammer in and keeps the transmitters back passes untouched.
+
+It reads only the hunters' observations (eq. 14) — never the world — so it runs as the hunters
+could. While the target is unsensed it dead-reckons the last sensed position with the velocity
+estimate for ``memory`` decisions, then stops guarding (without a target position D is unknown;
+with R_1 = 800 m in a 1 km arena the target is nearly always sensed). ``target_noise`` adds
+Gaussian noise of that many metres to every target position it uses (robustness studies).
+
+What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
+vehicle's internal reference filter and the current are not observed), the target's next
+position is an extrapolation, and a formation too far from covert cannot be mended in one
+decision; ``stats`` counts interventions and decisions where no candidate met the budget.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.physics import covert
+from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, U, U_REF, V, VehicleDynamics, X, Y
+from covert_hunt.policies.base import Policy, cap_norm, target_velocity_step
+from covert_hunt.policies.decode import decode_hunters
+from covert_hunt.world import scenario
+
+#: most joint combinations examined per guarded episode and decision; with M hunters the
+#: number of candidate actions per hunter is the largest C with C**M under it (C = 34 for M = 3).
+MAX_COMBINATIONS = 50_000
+
+#: a changed hunter costs this much more than any change of heading and speed, so the guard
+#: first changes as few hunters as it can, then changes them as little as it can.
+_CHANGE_COST = 10.0
+
+
+class CovertGuard(Policy):
+    """Wraps ``policy`` so that every decision's predicted D stays under ``margin`` * 2 eps^2."""
+
+    def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
+                 headings: int = 16, clearance: float = 5.0, memory: int = 15,
+                 target_uncertainty: float = 3.0, progress: float = 0.0,
+                 target_noise: float = 0.0, seed: int = 0):
+        super().__init__(cfg or policy.cfg)
+        if not 0.0 < margin <= 1.0:
+            raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
+        if headings < 2 or min(clearance, memory, target_uncertainty, target_noise) < 0 or not 0 <= progress < 1:
+            raise ConfigError("guard needs headings >= 2, 0 <= progress < 1 and clearance, memory, "
+                              f"target_uncertainty, target_noise >= 0; got headings={headings}, "
+                              f"progress={progress}, clearance={clearance}, memory={memory}, "
+                              f"target_uncertainty={target_uncertainty}, target_noise={target_noise}")
+        self.target_uncertainty, self.progress = target_uncertainty, progress
+        self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
+        self.name = f"{policy.name}+guard"
+        w = self.cfg.world
+        M = w.num_hunters
+        per_hunter = int(math.floor(MAX_COMBINATIONS ** (1.0 / M) + 1e-9))
+        self.headings = max(2, min(headings, (per_hunter - 2) // 2))
+        self.budget = margin * covert.covert_bound(self.cfg.covert.epsilon)
+        self.target_noise = target_noise
+        self.rng = np.random.default_rng(seed)
+        self.dynamics = VehicleDynamics(self.cfg.dynamics)
+        self._vel = self._prev = self._last = self._age = None
+        self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
+
+    # ------------------------------------------------------------------ memory
+    def reset(self, batch_size, mask=None):
+        self.policy.reset(batch_size, mask)
+        if self._vel is None or mask is None or len(self._vel) != batch_size:
+            self._vel = np.zeros((batch_size, 2))
+            self._prev = np.full((batch_size, 2), np.nan)
+            self._last = np.full((batch_size, 2), np.nan)
+            self._age = np.full(batch_size, 10**9)
+        else:
+            mask = np.asarray(mask, bool)
+            self._vel[mask], self._prev[mask], self._last[mask], self._age[mask] = 0.0, np.nan, np.nan, 10**9
+
+    def _target(self, view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The target now and at the end of the decision [m] (B, 2) each, and whether it is known."""
+        w = self.cfg.world
+        seen = view.target
+        if self.target_noise > 0:
+            seen = seen + self.rng.normal(0.0, self.target_noise, size=seen.shape)
+        self._vel, self._prev = target_velocity_step(self._vel, self._prev, seen, view.sensed,
+                                                     w.decision_period)
+        vel = cap_norm(self._vel, w.target_max_speed)
+        self._age = np.where(view.sensed, 0, self._age + 1)
+        self._last = np.where(view.sensed[:, None], seen, self._last)
+        known = self._age <= self.memory
+        now = self._last + vel * w.decision_period * np.minimum(self._age, self.memory)[:, None]
+        return now, now + vel * w.decision_period, known
+
+    def divergence(self, distances: np.ndarray) -> np.ndarray:
+        """The step's D (...,) for hunter-target distances (..., M), at its worst for a target
+        ``target_uncertainty`` metres off its predicted position: the jammer that far further,
+        every transmitter that far closer (a bound: no one target position does both)."""
+        r = self.target_uncertainty
+        if r > 0:
+            distances = np.concatenate([distances[..., :1] + r, np.maximum(distances[..., 1:] - r, 1.0)], -1)
+        return scenario.step_divergence(distances, self.cfg)
+
+    # -------------------------------------------------------------- prediction
+    def _rebuild_states(self, obs: np.ndarray, view) -> np.ndarray:
+        """Each hunter's vehicle state (B, M, 8) as its observation gives it: position, heading
+        and velocity (taken as through-water: the current is not observed), no turn rate, the
+        autopilot's references at the present heading and surge."""
+        heading = self.hunter_layout.take(np.asarray(obs, float), "heading")
+        psi = np.arctan2(heading[..., 1], heading[..., 0])
+        c, s = np.cos(psi), np.sin(psi)
+        vx, vy = view.velocity[..., 0], view.velocity[..., 1]
+        st = np.zeros(view.hunters.shape[:2] + (STATE_DIM,))
+        st[..., X], st[..., Y], st[..., PSI], st[..., PSI_REF] = view.hunters[..., 0], view.hunters[..., 1], psi, psi
+        st[..., U], st[..., V] = c * vx + s * vy, -s * vx + c * vy
+        st[..., U_REF] = np.maximum(st[..., U], 0.0)
+        return st
+
+    def predict(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Positions [m] (..., 2) after one decision from ``states`` (..., 8) under ``actions`` (..., 2)."""
+        w = self.cfg.world
+        run = np.array(np.broadcast_to(states, actions.shape[:-1] + (STATE_DIM,)))
+        commands = scenario.actions_to_commands(actions, w.hunter_max_speed)
+        self.dynamics.advance(run, commands, w.hunter_max_speed, w.hunter_max_accel, np.zeros(2),
+                              w.decision_period)
+        return run[..., [X, Y]]
+
+    def _candidates(self, proposed: np.ndarray) -> np.ndarray:
+        """(B, M, C, 2) actions: the proposal, stop, then each bearing at full and half speed."""
+        B, M = proposed.shape[:2]
+        H = self.headings
+        heading = np.linspace(-1.0, 1.0, H, endpoint=False)
+        fixed = np.concatenate([np.stack([heading, np.ones(H)], -1), np.stack([heading, np.zeros(H)], -1)])
+        stop = np.stack([proposed[..., 0], -np.ones((B, M))], -1)
+        return np.concatenate([proposed[:, :, None], stop[:, :, None],
+                               np.broadcast_to(fixed, (B, M) + fixed.shape)], 2)
+
+    def _blocked(self, pos: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+        """Predicted positions (b, M, C, 2) within ``clearance`` of a wall or obstacle."""
+        size, m = self.cfg.world.arena_size, self.clearance
+        out = np.any((pos < m) | (pos > size - m), axis=-1)
+        if obstacles.shape[1]:
+            gap = np.linalg.norm(pos[..., None, :] - obstacles[:, None, None, :, :2], axis=-1)
+            out |= np.any((gap < obstacles[:, None, None, :, 2] + m) & (obstacles[:, None, None, :, 2] > 0), -1)
+        return out
+
+    # -------------------------------------------------------------------- act
+    def act(self, obs):
+        raw = np.asarray(self.policy.act(obs), dtype=float)
+        proposed = np.clip(raw, -1.0, 1.0)  # as the world reads it
+        w = self.cfg.world
+        view = decode_hunters(obs, self.hunter_layout, w.arena_size, w.hunter_max_speed)
+        now, nxt, known = self._target(view)
+        self.stats["decisions"] += len(proposed)
+        self.stats["blind"] += int((~known).sum())
+        states = self._rebuild_states(obs, view)
+        pos = self.predict(states, proposed)
+        d_next = self.divergence(np.linalg.norm(pos - nxt[:, None], axis=-1))
+        guard = np.flatnonzero(known & (d_next > self.budget))
+        self.stats["guarded"] += len(guard)
+        if len(guard) == 0:
+            return raw
+        d_now = self.divergence(np.linalg.norm(view.hunters[guard] - now[guard, None], axis=-1))
+        choice, met = self._search(proposed[guard], states[guard], nxt[guard], d_now, view.obstacles[guard])
+        out = raw.copy()
+        out[guard] = choice
+        self.stats["changed"] += int(np.any(choice != proposed[guard], axis=(1, 2)).sum())
+        self.stats["infeasible"] += int((~met).sum())
+        return out
+
+    def _search(self, proposed, states, target, d_now, obstacles):
+        """The cheapest joint candidate under the budget (else no worse than now, else least D)
+        for b guarded episodes: actions (b, M, 2) and whether the budget was met (b,)."""
+        b, M = proposed.shape[:2]
+        cand = self._candidates(proposed)                                    # (b, M, C, 2)
+        C = cand.shape[2]
+        pos = self.predict(states[:, :, None], cand)                         # (b, M, C, 2)
+        dist = np.linalg.norm(pos - target[:, None, None], axis=-1)          # (b, M, C)
+        turn = np.abs((cand[..., 0] - proposed[:, :, None, 0] + 1.0) % 2.0 - 1.0)
+        cost = _CHANGE_COST + turn + 0.5 * np.abs(cand[..., 1] - proposed[:, :, None, 1])
+        cost[:, :, 0] = 0.0
+        cost = np.where(self._blocked(pos, obstacles) & (np.arange(C) > 0), np.inf, cost)
+        # D of every joint combination: the jammer's candidate sets the noise for every transmitter.
+        r = self.target_uncertainty  # as in :meth:`divergence`
+        jam = dist[:, 0, :, None] + r                                        # (b, Cj, 1)
+        D = np.zeros((b,) + (C,) * M)
+        total = np.broadcast_to(cost[:, 0].reshape((b, C) + (1,) * (M - 1)), D.shape).copy()
+        for i in range(1, M):
+            pair = np.stack(np.broadcast_arrays(jam, np.maximum(dist[:, i, None, :] - r, 1.0)), -1)
+            term = covert.kl_divergence(scenario.transmitter_snr(pair, self.cfg),
+                                        self.cfg.covert.channel_uses)[..., 0]
+            shape = [b, C] + [1] * (M - 1)
+            shape[1 + i] = C
+            D += term.reshape(shape)
+            total += cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i))
+        D, total = D.reshape(b, -1), total.reshape(b, -1)
+        met = (D <= self.budget) & np.isfinite(total)
+        calm = (D <= (1.0 - self.progress) * d_now[:, None]) & np.isfinite(total)
+        score = np.where(met, total, np.where(calm, 1e6 + total, np.where(np.isfinite(total), 2e6, 3e6) + D / self.budget))
+        best = np.unravel_index(np.argmin(score, axis=1), (C,) * M)
+        idx = np.stack(best, 1)                                              # (b, M)
+        choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
+        return choice, met.any(axis=1)
+
+
+def guarded(policy: Policy, guard: str | None, **options) -> Policy:
+    """``policy`` wrapped by the guard named ``guard`` (``none``/None: unchanged, ``covert``)."""
+    if guard in (None, "none"):
+        return policy
+    if guard == "covert":
+        return CovertGuard(policy, **options)
+    raise ConfigError(f"unknown guard '{guard}'; choose none or covert")
