@@ -66,17 +66,18 @@ SMOOTHING = 0.3
 
 
 def target_velocity_step(vel: np.ndarray, prev: np.ndarray, target: np.ndarray, sensed: np.ndarray,
-                         decision_period: float) -> tuple[np.ndarray, np.ndarray]:
+                         decision_period: float, smoothing: float = SMOOTHING) -> tuple[np.ndarray, np.ndarray]:
     """One decision of the hunters' estimate of the target's velocity [m/s].
 
     An exponential filter of the target's displacement between two decisions at which it was
     sensed: vel <- 0.7 vel + 0.3 (x_t - x_{t-1}) / T_d; it holds while the target is unsensed.
     ``vel``, ``prev`` (last sensed position [m], NaN when none), ``target`` [m]: (..., 2);
-    ``sensed`` (...,). Returns the new (vel, prev). The scripted hunters act on it and the
+    ``sensed`` (...,); ``smoothing`` the weight of the new measurement (0.3 above).
+    Returns the new (vel, prev). The scripted hunters act on it and the
     learners' features (:mod:`covert_hunt.learn.features`) read it, so both see the same estimate.
     """
     fresh = sensed & np.isfinite(prev[..., 0])
     raw = (target - np.nan_to_num(prev)) / decision_period
-    vel = np.where(fresh[..., None], (1.0 - SMOOTHING) * vel + SMOOTHING * raw, vel)
+    vel = np.where(fresh[..., None], (1.0 - smoothing) * vel + smoothing * raw, vel)
     prev = np.where(sensed[..., None], target, np.nan)
     return vel, prev

@@ -60,21 +60,27 @@ _CHANGE_COST = 10.0
 
 
 class CovertGuard(Policy):
-    """Wraps ``policy`` so that every decision's predicted D stays under ``margin`` * 2 eps^2."""
+    """Wraps ``policy`` so that every decision's predicted D stays under ``margin`` * 2 eps^2.
+
+    After :meth:`act`, ``predicted_divergence`` (B,) holds the predicted (worst-case) D of the
+    actions it returned (NaN where the target is unknown).
+    """
 
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
-                 target_uncertainty: float = 3.0, progress: float = 0.0,
+                 target_uncertainty: float = 3.0, smoothing: float = 0.6,
                  target_noise: float = 0.0, seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
-        if headings < 2 or min(clearance, memory, target_uncertainty, target_noise) < 0 or not 0 <= progress < 1:
-            raise ConfigError("guard needs headings >= 2, 0 <= progress < 1 and clearance, memory, "
-                              f"target_uncertainty, target_noise >= 0; got headings={headings}, "
-                              f"progress={progress}, clearance={clearance}, memory={memory}, "
-                              f"target_uncertainty={target_uncertainty}, target_noise={target_noise}")
-        self.target_uncertainty, self.progress = target_uncertainty, progress
+        if headings < 2 or min(clearance, memory, target_uncertainty, target_noise) < 0:
+            raise ConfigError("guard needs headings >= 2 and clearance, memory, target_uncertainty, "
+                              f"target_noise >= 0; got headings={headings}, clearance={clearance}, "
+                              f"memory={memory}, target_uncertainty={target_uncertainty}, "
+                              f"target_noise={target_noise}")
+        if not 0.0 < smoothing <= 1.0:
+            raise ConfigError(f"guard smoothing must be in (0, 1], got {smoothing}")
+        self.target_uncertainty, self.smoothing = target_uncertainty, smoothing
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -85,7 +91,8 @@ class CovertGuard(Policy):
         self.target_noise = target_noise
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
-        self._vel = self._prev = self._last = self._age = None
+        self._vel = self._prev = self._last = self._age = self._reached = None
+        self.predicted_divergence = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
 
     # ------------------------------------------------------------------ memory
@@ -96,24 +103,26 @@ class CovertGuard(Policy):
             self._prev = np.full((batch_size, 2), np.nan)
             self._last = np.full((batch_size, 2), np.nan)
             self._age = np.full(batch_size, 10**9)
+            self._reached = np.zeros(batch_size, bool)
         else:
             mask = np.asarray(mask, bool)
             self._vel[mask], self._prev[mask], self._last[mask], self._age[mask] = 0.0, np.nan, np.nan, 10**9
+            self._reached[mask] = False
 
     def _target(self, view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The target now and at the end of the decision [m] (B, 2) each, and whether it is known."""
+        """The target now [m] and its estimated velocity [m/s], (B, 2) each, and whether it is known."""
         w = self.cfg.world
         seen = view.target
         if self.target_noise > 0:
             seen = seen + self.rng.normal(0.0, self.target_noise, size=seen.shape)
         self._vel, self._prev = target_velocity_step(self._vel, self._prev, seen, view.sensed,
-                                                     w.decision_period)
+                                                     w.decision_period, self.smoothing)
         vel = cap_norm(self._vel, w.target_max_speed)
         self._age = np.where(view.sensed, 0, self._age + 1)
         self._last = np.where(view.sensed[:, None], seen, self._last)
         known = self._age <= self.memory
         now = self._last + vel * w.decision_period * np.minimum(self._age, self.memory)[:, None]
-        return now, now + vel * w.decision_period, known
+        return now, vel, known
 
     def divergence(self, distances: np.ndarray) -> np.ndarray:
         """The step's D (...,) for hunter-target distances (..., M), at its worst for a target
@@ -139,14 +148,18 @@ class CovertGuard(Policy):
         st[..., U_REF] = np.maximum(st[..., U], 0.0)
         return st
 
-    def predict(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Positions [m] (..., 2) after one decision from ``states`` (..., 8) under ``actions`` (..., 2)."""
+    def advance(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Vehicle states (..., 8) after one decision from ``states`` under ``actions`` (..., 2)."""
         w = self.cfg.world
         run = np.array(np.broadcast_to(states, actions.shape[:-1] + (STATE_DIM,)))
         commands = scenario.actions_to_commands(actions, w.hunter_max_speed)
         self.dynamics.advance(run, commands, w.hunter_max_speed, w.hunter_max_accel, np.zeros(2),
                               w.decision_period)
-        return run[..., [X, Y]]
+        return run
+
+    def predict(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Positions [m] (..., 2) after one decision from ``states`` (..., 8) under ``actions`` (..., 2)."""
+        return self.advance(states, actions)[..., [X, Y]]
 
     def _candidates(self, proposed: np.ndarray) -> np.ndarray:
         """(B, M, C, 2) actions: the proposal, stop, then each bearing at full and half speed."""
@@ -158,14 +171,22 @@ class CovertGuard(Policy):
         return np.concatenate([proposed[:, :, None], stop[:, :, None],
                                np.broadcast_to(fixed, (B, M) + fixed.shape)], 2)
 
-    def _blocked(self, pos: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
-        """Predicted positions (b, M, C, 2) within ``clearance`` of a wall or obstacle."""
-        size, m = self.cfg.world.arena_size, self.clearance
-        out = np.any((pos < m) | (pos > size - m), axis=-1)
+    def _room(self, pos: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+        """Distance [m] from positions (b, ..., 2) to the nearest wall or obstacle surface."""
+        size = self.cfg.world.arena_size
+        room = np.minimum(pos, size - pos).min(axis=-1)
         if obstacles.shape[1]:
-            gap = np.linalg.norm(pos[..., None, :] - obstacles[:, None, None, :, :2], axis=-1)
-            out |= np.any((gap < obstacles[:, None, None, :, 2] + m) & (obstacles[:, None, None, :, 2] > 0), -1)
-        return out
+            rocks = obstacles.reshape((len(obstacles),) + (1,) * (pos.ndim - 2) + obstacles.shape[1:])
+            gap = np.linalg.norm(pos[..., None, :] - rocks[..., :2], axis=-1) - rocks[..., 2]
+            room = np.minimum(room, np.where(rocks[..., 2] > 0, gap, np.inf).min(axis=-1))
+        return room
+
+    def _blocked(self, pos: np.ndarray, start: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
+        """Candidate end positions (b, M, C, 2) that come within ``clearance`` of a wall or an
+        obstacle, nearer than the hunter is now (``start`` (b, M, 2)): a hunter already close to
+        one may still move, but not further in."""
+        room = self._room(pos, obstacles)
+        return (room < self.clearance) & (room < self._room(start, obstacles)[..., None])
 
     # -------------------------------------------------------------------- act
     def act(self, obs):
@@ -173,57 +194,81 @@ class CovertGuard(Policy):
         proposed = np.clip(raw, -1.0, 1.0)  # as the world reads it
         w = self.cfg.world
         view = decode_hunters(obs, self.hunter_layout, w.arena_size, w.hunter_max_speed)
-        now, nxt, known = self._target(view)
+        now, vel, known = self._target(view)
+        nxt = now + vel * w.decision_period
         self.stats["decisions"] += len(proposed)
         self.stats["blind"] += int((~known).sum())
         states = self._rebuild_states(obs, view)
         pos = self.predict(states, proposed)
         d_next = self.divergence(np.linalg.norm(pos - nxt[:, None], axis=-1))
+        if self._reached is None or len(self._reached) != len(proposed):
+            self._reached = np.zeros(len(proposed), bool)
         guard = np.flatnonzero(known & (d_next > self.budget))
         self.stats["guarded"] += len(guard)
+        self.predicted_divergence = np.where(known, d_next, np.nan)  # of the actions returned
         if len(guard) == 0:
             return raw
-        d_now = self.divergence(np.linalg.norm(view.hunters[guard] - now[guard, None], axis=-1))
-        choice, met = self._search(proposed[guard], states[guard], nxt[guard], d_now, view.obstacles[guard])
+        dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)
+        self._reached |= known & (scenario.step_divergence(dist_now, self.cfg) <= self.budget / self.margin)
+        d_now = self.divergence(dist_now[guard])
+        choice, met, d_choice = self._search(proposed[guard], states[guard], now[guard], vel[guard], d_now,
+                                             view.obstacles[guard], self._reached[guard])
+        self.predicted_divergence[guard] = d_choice
         out = raw.copy()
         out[guard] = choice
         self.stats["changed"] += int(np.any(choice != proposed[guard], axis=(1, 2)).sum())
         self.stats["infeasible"] += int((~met).sum())
         return out
 
-    def _search(self, proposed, states, target, d_now, obstacles):
-        """The cheapest joint candidate under the budget (else no worse than now, else least D)
-        for b guarded episodes: actions (b, M, 2) and whether the budget was met (b,)."""
+    def _search(self, proposed, states, now, vel, d_now, obstacles, reached):
+        """The cheapest joint candidate whose D stays under the budget this decision and, held,
+        the next (else one no worse than now, else the least D) for b guarded episodes: actions
+        (b, M, 2), whether the budget was met (b,), and the chosen combination's D (b,)."""
         b, M = proposed.shape[:2]
         cand = self._candidates(proposed)                                    # (b, M, C, 2)
         C = cand.shape[2]
-        pos = self.predict(states[:, :, None], cand)                         # (b, M, C, 2)
-        dist = np.linalg.norm(pos - target[:, None, None], axis=-1)          # (b, M, C)
+        one = self.advance(states[:, :, None], cand)                         # (b, M, C, 8)
+        two = self.advance(one, cand)
+        step = vel * self.cfg.world.decision_period
+        D1 = self._joint_divergence(one[..., [X, Y]], now + step, 1)
+        D2 = self._joint_divergence(two[..., [X, Y]], now + 2 * step, 2)
         turn = np.abs((cand[..., 0] - proposed[:, :, None, 0] + 1.0) % 2.0 - 1.0)
         cost = _CHANGE_COST + turn + 0.5 * np.abs(cand[..., 1] - proposed[:, :, None, 1])
         cost[:, :, 0] = 0.0
-        cost = np.where(self._blocked(pos, obstacles) & (np.arange(C) > 0), np.inf, cost)
-        # D of every joint combination: the jammer's candidate sets the noise for every transmitter.
-        r = self.target_uncertainty  # as in :meth:`divergence`
+        blocked = self._blocked(one[..., [X, Y]], states[..., [X, Y]], obstacles)
+        cost = np.where(blocked & (np.arange(C) > 0), np.inf, cost)
+        total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
+        total = np.broadcast_to(total, D1.shape[:1] + (C,) * M).reshape(b, -1)
+        open_ = np.isfinite(total)
+        met = (D1 <= self.budget) & (D2 <= self.budget) & open_
+        # Nothing meets the budget. A formation that has been covert recovers as fast as it can
+        # (least D over the two decisions); one still forming keeps hunting, only never getting
+        # less covert than it is (the cheapest combination with D no higher than now).
+        calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
+        fallback = np.where(reached[:, None], D1 + D2, D1) / self.budget
+        score = np.where(met, total, np.where(calm, 1e6 + total, np.where(open_, 2e6, 3e6) + fallback))
+        pick = np.argmin(score, axis=1)
+        idx = np.stack(np.unravel_index(pick, (C,) * M), 1)                  # (b, M)
+        choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
+        return choice, met.any(axis=1), D1[np.arange(b), pick]
+
+    def _joint_divergence(self, pos: np.ndarray, target: np.ndarray, decisions: int) -> np.ndarray:
+        """Worst-case D (b, C**M) of every joint combination of the hunters' candidate end
+        positions ``pos`` (b, M, C, 2), ``decisions`` ahead of a target predicted at ``target``
+        (b, 2): as :meth:`divergence`, the target's uncertainty growing with the decisions."""
+        b, M, C = pos.shape[:3]
+        dist = np.linalg.norm(pos - target[:, None, None], axis=-1)          # (b, M, C)
+        r = self.target_uncertainty * decisions
         jam = dist[:, 0, :, None] + r                                        # (b, Cj, 1)
         D = np.zeros((b,) + (C,) * M)
-        total = np.broadcast_to(cost[:, 0].reshape((b, C) + (1,) * (M - 1)), D.shape).copy()
-        for i in range(1, M):
+        for i in range(1, M):  # the jammer's candidate sets the noise every transmitter is heard in
             pair = np.stack(np.broadcast_arrays(jam, np.maximum(dist[:, i, None, :] - r, 1.0)), -1)
             term = covert.kl_divergence(scenario.transmitter_snr(pair, self.cfg),
-                                        self.cfg.covert.channel_uses)[..., 0]
+                                        self.cfg.covert.channel_uses)[..., 0]  # (b, Cj, Ci)
             shape = [b, C] + [1] * (M - 1)
             shape[1 + i] = C
             D += term.reshape(shape)
-            total += cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i))
-        D, total = D.reshape(b, -1), total.reshape(b, -1)
-        met = (D <= self.budget) & np.isfinite(total)
-        calm = (D <= (1.0 - self.progress) * d_now[:, None]) & np.isfinite(total)
-        score = np.where(met, total, np.where(calm, 1e6 + total, np.where(np.isfinite(total), 2e6, 3e6) + D / self.budget))
-        best = np.unravel_index(np.argmin(score, axis=1), (C,) * M)
-        idx = np.stack(best, 1)                                              # (b, M)
-        choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
-        return choice, met.any(axis=1)
+        return D.reshape(b, -1)
 
 
 def guarded(policy: Policy, guard: str | None, **options) -> Policy:
