@@ -48,6 +48,20 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
                    help="override one config key, e.g. --set world.num_hunters=4 (repeatable)")
 
 
+def _add_guard_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--guard", default="none", choices=["none", "covert"],
+                   help="covert: wrap the hunters in the covert guard (docs/guard.md)")
+    p.add_argument("--guard-opt", action="append", metavar="KEY=VALUE",
+                   help="guard option, e.g. --guard-opt margin=0.3 (repeatable; see docs/guard.md)")
+
+
+def _guard(args) -> tuple[str, dict]:
+    from covert_hunt.learn.registry import parse_options
+    from covert_hunt.policies.guard import guard_options
+
+    return args.guard, guard_options(parse_options(args.guard_opt, "--guard-opt", "--guard-opt margin=0.3"))
+
+
 def cmd_config(args) -> int:
     """Print every config key with its default and meaning."""
     cfg = _load_config(args)
@@ -67,25 +81,30 @@ def cmd_simulate(args) -> int:
 
     from covert_hunt.evaluation.rollout import rollout, summarise
     from covert_hunt.policies import make_hunter_policy, make_target_policy
+    from covert_hunt.policies.guard import guarded
     from covert_hunt.provenance import write_run_files
     from covert_hunt.viz import plots
 
     cfg = _load_config(args)
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
-    hunters = make_hunter_policy(args.hunters, cfg)
+    guard, options = _guard(args)
+    hunters = guarded(make_hunter_policy(args.hunters, cfg), guard, cfg=cfg, **options)
+    label = hunters.name
     target = make_target_policy(args.target, cfg)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    with tqdm(total=args.episodes, desc=f"simulate {args.hunters} vs {args.target}", unit="ep",
+    with tqdm(total=args.episodes, desc=f"simulate {label} vs {args.target}", unit="ep",
               disable=args.quiet) as bar:
         ro = rollout(cfg, hunters, target, args.episodes, args.seed,
                      progress=lambda done: bar.update(done - bar.n))
     wall = time.perf_counter() - start
     metrics = summarise(ro)
     metrics["wall_time_s"] = wall
-    _print_table(metrics, f"{args.hunters} hunters vs {args.target} target, seed {args.seed}")
+    if guard != "none":
+        metrics["guard"] = dict(hunters.stats)
+    _print_table(metrics, f"{label} hunters vs {args.target} target, seed {args.seed}")
 
     shown = int(ro.captured.argmax()) if ro.captured.any() else 0
     T = int(ro.lengths[shown])
@@ -94,9 +113,9 @@ def cmd_simulate(args) -> int:
                             ro.kl_bound, w.arena_size, w.attack_radius, bool(ro.captured[shown]),
                             out / "trajectory.png",
                             title=f"episode {shown}: {'captured' if ro.captured[shown] else 'escaped'} "
-                                  f"after {T} decisions ({args.hunters})")
+                                  f"after {T} decisions ({label})")
     plots.kl_figure(ro.kl, ro.active, ro.kl_bound, w.decision_period, out / "kl_per_step.png",
-                    title=f"Per-step D over {args.episodes} episodes ({args.hunters})")
+                    title=f"Per-step D over {args.episodes} episodes ({label})")
     if not args.no_gif:
         plots.animate(ro.positions[:T + 1, shown], ro.obstacles[shown], ro.kl[:T, shown], ro.kl_bound,
                       w.arena_size, w.attack_radius, out / "hunt.gif")
@@ -156,9 +175,13 @@ def cmd_evaluate(args) -> int:
         raise ConfigError(f"--sampler/--steps/--replan-every apply to diffusion planners only, not to "
                           f"'{run_algorithm(args.run)}'; drop them")
     out = Path(args.out) if args.out else None
-    metrics, _ = evaluate_run(args.run, args.episodes, args.seed, args.target, out, **overrides)
-    _print_table(metrics, f"evaluate {args.run} vs {args.target}, {args.episodes} episodes")
-    out = out or (Path(args.run) if Path(args.run).is_dir() else Path(args.run).parent) / "eval"
+    guard, options = _guard(args)
+    metrics, _ = evaluate_run(args.run, args.episodes, args.seed, args.target, out, guard=guard,
+                              guard_options=options, **overrides)
+    _print_table(metrics, f"evaluate {args.run}{'' if guard == 'none' else ' + guard'} vs {args.target}, "
+                          f"{args.episodes} episodes")
+    out = out or (Path(args.run) if Path(args.run).is_dir() else Path(args.run).parent) / \
+        ("eval" if guard == "none" else "eval-guard")
     print(f"wrote {out}/metrics.json, rollout.npz, trajectory.png, kl_per_step.png")
     return 0
 
@@ -170,8 +193,12 @@ def cmd_reproduce(args) -> int:
 
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    from covert_hunt.learn.registry import parse_options
+    from covert_hunt.policies.guard import guard_options
+
+    options = guard_options(parse_options(args.guard_opt, "--guard-opt", "--guard-opt margin=0.3"))
     plan = make_plan(args.preset, args.seeds, args.algorithms, args.target, _algo_overrides(args.opt),
-                     args.set, args.episodes, args.dataset_episodes)
+                     args.set, args.episodes, args.dataset_episodes, guard=args.guard, guard_options=options)
     results = reproduce(plan, args.out, workers=args.workers, address=args.ray_address,
                         retrain_evader=args.retrain_evader, progress=not args.quiet, publish=args.publish,
                         report_only=args.report_only, threads=args.threads)
@@ -261,6 +288,10 @@ def _print_table(metrics: dict, title: str) -> None:
     print("-" * 56)
     for label, key, kind in rows:
         print(f"{label:42s} {format_metric(metrics[key], kind):>12}")
+    if "guard" in metrics:
+        g = metrics["guard"]
+        share = g["changed"] / max(g["decisions"], 1)
+        print(f"{'guard: decisions changed':42s} {format_metric(share, 'pct'):>12}")
     print("-" * 56)
 
 
@@ -281,6 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed; episode b uses (seed, b)")
     p.add_argument("--out", default="runs/simulate", help="output folder")
     p.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
+    _add_guard_args(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
     p.set_defaults(func=cmd_simulate)
@@ -317,8 +349,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sampler", choices=["ddpm", "ddim"], help="override the run's sampler")
     p.add_argument("--steps", type=int, help="DDIM steps")
     p.add_argument("--replan-every", type=int, help="decisions between replans")
-    p.add_argument("--out", help="output folder (default RUN/eval)")
+    p.add_argument("--out", help="output folder (default RUN/eval, RUN/eval-guard when guarded)")
     p.add_argument("--threads", type=_int_at_least(1), default=2, help="torch threads")
+    _add_guard_args(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("reproduce", help="reproduce the paper's experiments (resumable, parallel on Ray)",
@@ -330,7 +363,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
     p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), metavar="ALGO[:KEY=VALUE,...]",
                    help=f"learners to train ({', '.join(ALGORITHMS)}); a variant such as amadp:attention=off "
-                        "is an ablation row of its own")
+                        "is an ablation row of its own, amadp+guard the run evaluated inside the covert guard")
     p.add_argument("--workers", type=int, default=1,
                    help="parallel jobs; >1 starts a local Ray on 127.0.0.1 (1 torch thread per job)")
     p.add_argument("--ray-address", help="connect to an existing Ray cluster (e.g. 10.0.0.1:6379)")
@@ -343,6 +376,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override an environment config key")
     p.add_argument("--episodes", type=_int_at_least(1), help="final evaluation episodes (default: the preset's)")
     p.add_argument("--dataset-episodes", type=_int_at_least(1), help="dataset episodes (default: the preset's)")
+    p.add_argument("--guard", choices=["none", "covert"],
+                   help="covert: a +guard row beside every learner and reference (default: the preset's; "
+                        "paper and demo: covert)")
+    p.add_argument("--guard-opt", action="append", metavar="KEY=VALUE", help="guard option (docs/guard.md)")
     p.add_argument("--publish", metavar="DIR", help="also copy results.md and figures into DIR (e.g. docs)")
     p.add_argument("--report-only", action="store_true",
                    help="train nothing: report the finished jobs (others may still be running) and list the rest")

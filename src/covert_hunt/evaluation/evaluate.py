@@ -12,14 +12,19 @@ from covert_hunt.jsonio import write_json
 
 
 def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
-                 out: str | Path | None = None, figures: bool = True, **overrides) -> tuple[dict, Rollout]:
-    """Load a trained run's policy (``overrides`` go to its loader) and :func:`evaluate_policy` it;
-    ``out`` defaults to ``RUN/eval``."""
+                 out: str | Path | None = None, figures: bool = True, guard: str | None = None,
+                 guard_options: dict | None = None, **overrides) -> tuple[dict, Rollout]:
+    """Load a trained run's policy (``overrides`` go to its loader), wrap it in ``guard``
+    (:func:`~covert_hunt.policies.guard.guarded`) and :func:`evaluate_policy` it; ``out``
+    defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded)."""
     from covert_hunt.learn.registry import load_policy
+    from covert_hunt.policies.guard import guarded
 
     run = Path(run)
-    out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / "eval"
-    return evaluate_policy(load_policy(run, **overrides), episodes, seed, target, out, figures)
+    default = "eval" if guard in (None, "none") else "eval-guard"
+    out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / default
+    policy = guarded(load_policy(run, **overrides), guard, **(guard_options or {}))
+    return evaluate_policy(policy, episodes, seed, target, out, figures)
 
 
 def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Path,
@@ -41,9 +46,12 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
     metrics.update(algorithm=policy.name, target=target, seed=seed, wall_time_s=wall,
                    decision_latency_ms=1e3 * wall / max(decisions, 1),
                    latency_per_episode_ms=1e3 * wall / max(decisions, 1) / episodes)
-    if hasattr(policy, "network_calls"):
-        metrics.update(network_calls=policy.network_calls, sampler=policy.scheduler.__class__.__name__,
-                       sampling_steps=policy.steps)
+    planner = getattr(policy, "policy", policy)  # a guard's wrapped policy
+    if hasattr(planner, "network_calls"):
+        metrics.update(network_calls=planner.network_calls, sampler=planner.scheduler.__class__.__name__,
+                       sampling_steps=planner.steps)
+    if hasattr(policy, "stats"):  # the guard: how often it stepped in
+        metrics["guard"] = dict(policy.stats)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out / "rollout.npz", positions=ro.positions.astype(np.float32), kl=ro.kl,

@@ -66,19 +66,44 @@ def train_and_evaluate(spec: dict) -> dict:
                               figures=False)
     curve = RunLogger(run).read("eval/success_rate")
     return mark_done(folder, {"algorithm": spec["algorithm"], "seed": spec["seed"], "metrics": metrics,
-                              "curve": curve, **timing})
+                              "curve": curve, "eval_dir": str(folder / "eval"), **timing})
+
+
+def evaluate_guarded(spec: dict) -> dict:
+    """Evaluate a finished training stage's run inside the covert guard (a ``+guard`` row)."""
+    import torch
+
+    from covert_hunt.evaluation.evaluate import evaluate_run
+
+    folder = Path(spec["dir"])
+    if (done := read_done(folder)) is not None:
+        return done
+    trained = read_done(Path(spec["train_dir"]))
+    if trained is None:
+        raise RuntimeError(f"training stage {spec['train_dir']} has not finished; rerun reproduce")
+    torch.set_num_threads(spec.get("threads", 1))
+    metrics, _ = evaluate_run(Path(spec["train_dir"]) / "run", spec["episodes"], spec["eval_seed"], spec["target"],
+                              out=folder / "eval", figures=False, guard="covert",
+                              guard_options=spec["guard_options"])
+    return mark_done(folder, {"algorithm": spec["algorithm"], "seed": spec["seed"], "metrics": metrics,
+                              "curve": trained["curve"], "train_time_s": trained["train_time_s"],
+                              "eval_dir": str(folder / "eval")})
 
 
 def evaluate_reference(spec: dict) -> dict:
     """Score a scripted hunter controller (the dataset's behaviour policies) with the same evaluator."""
     from covert_hunt.config import EnvConfig
     from covert_hunt.evaluation.evaluate import evaluate_policy
+    from covert_hunt.learn.registry import split_guard
     from covert_hunt.policies import make_hunter_policy
+    from covert_hunt.policies.guard import guarded
 
     folder = Path(spec["dir"])
     if (done := read_done(folder)) is not None:
         return {**done, "eval_dir": str(folder / "eval")}
     cfg = EnvConfig.from_dict(spec["env"])
-    metrics, _ = evaluate_policy(make_hunter_policy(spec["hunters"], cfg), spec["episodes"], spec["eval_seed"],
-                                 spec["target"], folder / "eval", figures=False)
+    name, guard = split_guard(spec["hunters"])
+    policy = guarded(make_hunter_policy(name, cfg), "covert" if guard else None, **spec.get("guard_options", {}))
+    metrics, _ = evaluate_policy(policy, spec["episodes"], spec["eval_seed"], spec["target"], folder / "eval",
+                                 figures=False)
     return mark_done(folder, {"algorithm": spec["hunters"], "metrics": metrics, "eval_dir": str(folder / "eval")})

@@ -77,24 +77,27 @@ def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
     w = env_cfg.world
     curves: dict[str, list] = {}
     for job in trained:
-        curves.setdefault(job["algorithm"], []).append(job["curve"])
+        if "+guard" not in job["algorithm"]:  # a guarded row's curve is its unguarded run's
+            curves.setdefault(job["algorithm"], []).append(job["curve"])
     figures.success_curves_figure(curves, fig_dir / "fig3c_success_rate.png")
 
     dirs = {s["name"]: Path(s["dir"]) for s in specs}
     first_seed = {}  # each algorithm's lowest finished seed (seed 0 unless a report is partial)
     for job in sorted(trained, key=lambda j: j["seed"]):
-        first_seed.setdefault(job["algorithm"], dirs[f"{job['algorithm']}/seed{job['seed']}"])
+        where = Path(job["eval_dir"]) if "eval_dir" in job else dirs[f"{job['algorithm']}/seed{job['seed']}"] / "eval"
+        first_seed.setdefault(job["algorithm"], where)
     traces, bound = {}, None
     for algo, folder in first_seed.items():
-        data = np.load(folder / "eval" / "rollout.npz")
+        data = np.load(folder / "rollout.npz")
         traces[algo], bound = (data["kl"], data["active"]), float(data["bound"])
-    for ref in (r for r in references if r["algorithm"] in ("covert", "greedy")):  # the two extremes
+    extremes = ("covert", "greedy", "covert+guard", "greedy+guard")
+    for ref in (r for r in references if r["algorithm"] in extremes):  # the two extremes, guarded or not
         data = np.load(Path(ref["eval_dir"]) / "rollout.npz")
         traces[f"{ref['algorithm']} (scripted)"] = (data["kl"], data["active"])
     figures.kl_comparison_figure(traces, bound, w.decision_period, fig_dir / "fig3b_kl_per_step.png")
 
     shown_algo = "amadp" if "amadp" in first_seed else next(iter(first_seed))
-    data = np.load(first_seed[shown_algo] / "eval" / "rollout.npz")
+    data = np.load(first_seed[shown_algo] / "rollout.npz")
     captured = data["captured"]
     ep = int(captured.argmax()) if captured.any() else 0
     T = int(data["lengths"][ep])

@@ -18,29 +18,33 @@ from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.experiments import jobs
 from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
-from covert_hunt.learn.registry import ALGORITHMS, parse_variant
+from covert_hunt.learn.registry import ALGORITHMS, parse_variant, split_guard, with_guard
 
 PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
               "algo_overrides": {}, "episodes": 50,
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
-              "evader": {"steps": 100_000, "seed": 0}},
+              "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
     "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
              "algo_overrides": {}, "episodes": 10, "references": ["covert", "greedy"],
-             "evader": {"steps": 2_000, "seed": 0}},
+             "evader": {"steps": 2_000, "seed": 0}, "guard": "covert"},
     # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
               "algo_preset": "quick", "algo_overrides": {}, "episodes": 8, "references": ["covert", "greedy"],
-              "evader": {"steps": 2_000, "seed": 0}},
+              "evader": {"steps": 2_000, "seed": 0}, "guard": "none"},
 }
 
 
 def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = "ddpg",
               algo_overrides: dict | None = None, env_overrides: list[str] | None = None,
-              episodes: int | None = None, dataset_episodes: int | None = None) -> dict:
-    """The resolved experiment: everything that decides its results (and so its stage hashes)."""
+              episodes: int | None = None, dataset_episodes: int | None = None, guard: str | None = None,
+              guard_options: dict | None = None) -> dict:
+    """The resolved experiment: everything that decides its results (and so its stage hashes).
+
+    ``guard`` (default: the preset's; paper and demo ``covert``) adds a ``+guard`` row for every
+    learner and scripted reference: the same policy evaluated inside the covert guard."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown reproduce preset '{preset}'; choose one of {', '.join(PRESETS)}")
     if seeds < 1:
@@ -55,6 +59,16 @@ def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = 
         plan["episodes"] = episodes
     if dataset_episodes is not None:
         plan["dataset"]["episodes"] = dataset_episodes
+    if guard is not None:
+        if guard not in ("none", "covert"):
+            raise ConfigError(f"unknown guard '{guard}'; choose none or covert")
+        plan["guard"] = guard
+    if plan["guard"] == "covert":
+        plan["algorithms"] += [with_guard(a) for a in plan["algorithms"] if not split_guard(a)[1]]
+        plan["references"] += [with_guard(r) for r in plan["references"] if not split_guard(r)[1]]
+    plan["algorithms"] = list(dict.fromkeys(plan["algorithms"]))
+    plan["references"] = list(dict.fromkeys(plan["references"]))
+    plan["guard_options"] = dict(guard_options or {})
     return plan
 
 
@@ -87,9 +101,10 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     in_process = workers <= 1 and address is None
     if threads is None:
         threads = 2 if in_process else 1  # parallel workers get one core each
-    train_specs = []
+    train_specs, guard_specs = [], []
+    trained_names = list(dict.fromkeys(split_guard(a)[0] for a in plan["algorithms"]))
     # the slow diffusion learners first, so parallel workers finish together
-    for algorithm in sorted(plan["algorithms"], key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
+    for algorithm in sorted(trained_names, key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
         slug = algorithm.replace(":", "-").replace("=", "-").replace(",", "-")
         for seed in range(plan["seeds"]):
             overrides = _overrides(plan, algorithm)
@@ -99,9 +114,17 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
             train_specs.append({**cfg, "name": f"{algorithm}/seed{seed}", "dataset": dataset["path"],
                                 "dir": str(stage_dir(out, f"train-{slug}-s{seed}", cfg)), "threads": threads,
                                 "stop_after": stop_after, "progress": progress and in_process})
+            if with_guard(algorithm) in plan["algorithms"]:
+                gcfg = {"train": cfg, "guard": "covert", "guard_options": plan.get("guard_options", {})}
+                guard_specs.append({**gcfg, "algorithm": with_guard(algorithm), "seed": seed,
+                                    "name": f"{with_guard(algorithm)}/seed{seed}", "train_dir": train_specs[-1]["dir"],
+                                    "episodes": plan["episodes"], "eval_seed": 0, "target": target, "threads": threads,
+                                    "dir": str(stage_dir(out, f"guard-{slug}-s{seed}", gcfg))})
     ref_specs = []
     for hunters in plan["references"]:
         cfg = {"hunters": hunters, "env": env, **evader, "episodes": plan["episodes"], "eval_seed": 0}
+        if split_guard(hunters)[1]:
+            cfg["guard_options"] = plan.get("guard_options", {})
         ref_specs.append({**cfg, "name": hunters, "dir": str(stage_dir(out, f"reference-{hunters}", cfg))})
 
     if report_only:
@@ -116,6 +139,13 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
         missing = []
     if stop_after is not None:
         return {"interrupted": True}
+    finished = {spec["dir"] for spec in train_specs if read_done(Path(spec["dir"])) is not None}
+    guard_specs = [g for g in guard_specs if g["train_dir"] in finished]
+    if report_only:
+        trained += [done for g in guard_specs if (done := read_done(Path(g["dir"]))) is not None]
+    else:
+        trained += run_jobs(jobs.evaluate_guarded, guard_specs, workers, address, progress=progress,
+                            desc="evaluate + guard")
     references = run_jobs(jobs.evaluate_reference, ref_specs, workers=1, progress=progress, desc="references")
     session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers, "missing": missing}
     results = report.write_report(plan, dataset, trained, references, train_specs, out, session)

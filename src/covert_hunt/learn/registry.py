@@ -34,10 +34,30 @@ def parse_options(items, where: str, example: str) -> dict:
     return options
 
 
+GUARD_SUFFIX = "+guard"
+
+
+def split_guard(name: str) -> tuple[str, bool]:
+    """``amadp+guard:attention=off`` -> (``amadp:attention=off``, True): a ``+guard`` row is the
+    same trained run (or scripted controller) evaluated inside the covert guard."""
+    base, sep, opts = name.partition(":")
+    if base.endswith(GUARD_SUFFIX):
+        return base[: -len(GUARD_SUFFIX)] + sep + opts, True
+    return name, False
+
+
+def with_guard(name: str) -> str:
+    """The ``+guard`` row of ``name`` (``amadp:attention=off`` -> ``amadp+guard:attention=off``)."""
+    if split_guard(name)[1]:
+        return name
+    base, sep, opts = name.partition(":")
+    return base + GUARD_SUFFIX + sep + opts
+
+
 def parse_variant(name: str) -> tuple[str, dict]:
-    """Split an algorithm variant ``base:key=value,key=value`` (e.g. ``amadp:attention=off``, an
-    ablation) into its learner and its hyper-parameter overrides (typed later by the learner)."""
-    base, _, opts = name.partition(":")
+    """Split an algorithm variant ``base[+guard]:key=value,key=value`` (e.g. ``amadp:attention=off``,
+    an ablation) into its learner and its hyper-parameter overrides (typed later by the learner)."""
+    base, _, opts = split_guard(name)[0].partition(":")
     learner(base)
     return base, parse_options(filter(None, opts.split(",")), f"variant '{name}':", "amadp:attention=off")
 

@@ -45,7 +45,7 @@ import numpy as np
 
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.physics import covert
-from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, U, U_REF, V, VehicleDynamics, X, Y
+from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, U_REF, U, V, VehicleDynamics, X, Y
 from covert_hunt.policies.base import Policy, cap_norm, target_velocity_step
 from covert_hunt.policies.decode import decode_hunters
 from covert_hunt.world import scenario
@@ -271,10 +271,32 @@ class CovertGuard(Policy):
         return D.reshape(b, -1)
 
 
+#: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
+GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
+                 "target_uncertainty": float, "smoothing": float, "target_noise": float, "seed": int}
+
+GUARDS = ("none", "covert")
+
+
+def guard_options(items: dict[str, str] | None) -> dict:
+    """Typed guard options from ``{key: text}``; an unknown key or a bad value is a one-line error."""
+    out = {}
+    for key, text in (items or {}).items():
+        if key not in GUARD_OPTIONS:
+            raise ConfigError(f"unknown guard option '{key}'; choose from {', '.join(GUARD_OPTIONS)}")
+        try:
+            out[key] = GUARD_OPTIONS[key](text)
+        except (TypeError, ValueError):
+            raise ConfigError(f"guard option {key}={text!r} is not a {GUARD_OPTIONS[key].__name__}") from None
+    return out
+
+
 def guarded(policy: Policy, guard: str | None, **options) -> Policy:
     """``policy`` wrapped by the guard named ``guard`` (``none``/None: unchanged, ``covert``)."""
     if guard in (None, "none"):
+        if options:
+            raise ConfigError("guard options were given without a guard; add --guard covert")
         return policy
     if guard == "covert":
         return CovertGuard(policy, **options)
-    raise ConfigError(f"unknown guard '{guard}'; choose none or covert")
+    raise ConfigError(f"unknown guard '{guard}'; choose one of {', '.join(GUARDS)}")
