@@ -62,8 +62,10 @@ _CHANGE_COST = 10.0
 class CovertGuard(Policy):
     """Wraps ``policy`` so that every decision's predicted D stays under ``margin`` * 2 eps^2.
 
-    After :meth:`act`, ``predicted_divergence`` (B,) holds the predicted (worst-case) D of the
-    actions it returned (NaN where the target is unknown).
+    After :meth:`act`: ``proposed_divergence`` and ``predicted_divergence`` (B,), the predicted
+    worst-case D of the wrapped policy's actions and of the actions returned (NaN where the
+    target is unknown), and ``met`` (B,), whether the returned actions meet the budget (or were
+    not changed).
     """
 
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
@@ -92,7 +94,7 @@ class CovertGuard(Policy):
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
-        self.predicted_divergence = None
+        self.proposed_divergence = self.predicted_divergence = self.met = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
 
     # ------------------------------------------------------------------ memory
@@ -205,7 +207,9 @@ class CovertGuard(Policy):
             self._reached = np.zeros(len(proposed), bool)
         guard = np.flatnonzero(known & (d_next > self.budget))
         self.stats["guarded"] += len(guard)
-        self.predicted_divergence = np.where(known, d_next, np.nan)  # of the actions returned
+        self.proposed_divergence = np.where(known, d_next, np.nan)
+        self.predicted_divergence = self.proposed_divergence.copy()  # of the actions returned
+        self.met = np.ones(len(proposed), bool)
         if len(guard) == 0:
             return raw
         dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)
@@ -213,7 +217,7 @@ class CovertGuard(Policy):
         d_now = self.divergence(dist_now[guard])
         choice, met, d_choice = self._search(proposed[guard], states[guard], now[guard], vel[guard], d_now,
                                              view.obstacles[guard], self._reached[guard])
-        self.predicted_divergence[guard] = d_choice
+        self.predicted_divergence[guard], self.met[guard] = d_choice, met
         out = raw.copy()
         out[guard] = choice
         self.stats["changed"] += int(np.any(choice != proposed[guard], axis=(1, 2)).sum())
@@ -291,12 +295,12 @@ def guard_options(items: dict[str, str] | None) -> dict:
     return out
 
 
-def guarded(policy: Policy, guard: str | None, **options) -> Policy:
+def guarded(policy: Policy, guard: str | None, cfg: EnvConfig | None = None, **options) -> Policy:
     """``policy`` wrapped by the guard named ``guard`` (``none``/None: unchanged, ``covert``)."""
     if guard in (None, "none"):
         if options:
             raise ConfigError("guard options were given without a guard; add --guard covert")
         return policy
     if guard == "covert":
-        return CovertGuard(policy, **options)
+        return CovertGuard(policy, cfg, **options)
     raise ConfigError(f"unknown guard '{guard}'; choose one of {', '.join(GUARDS)}")

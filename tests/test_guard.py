@@ -1,0 +1,178 @@
+"""The covert guard: untouched when covert, covert when it steps in, blind to the world's state."""
+
+import numpy as np
+import pytest
+
+from covert_hunt.cli import main
+from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.experiments.reproduce import make_plan
+from covert_hunt.learn.registry import parse_variant, split_guard, with_guard
+from covert_hunt.physics.dynamics import PSI, PSI_REF, U_REF, U, X, Y
+from covert_hunt.policies import make_hunter_policy, make_target_policy
+from covert_hunt.policies.base import Policy
+from covert_hunt.policies.guard import CovertGuard, guard_options, guarded
+from covert_hunt.world import HuntWorld, scenario
+
+CFG = EnvConfig().override(["world.num_obstacles=0"])
+
+
+class Spy(Policy):
+    """Returns fixed actions (or another policy's) and remembers what it proposed."""
+
+    name = "spy"
+
+    def __init__(self, cfg, actions=None, base=None):
+        super().__init__(cfg)
+        self.actions, self.base, self.proposed = actions, base, None
+
+    def reset(self, batch_size, mask=None):
+        if self.base is not None:
+            self.base.reset(batch_size, mask)
+
+    def act(self, obs):
+        self.proposed = self.base.act(obs) if self.base is not None else np.array(self.actions, float)
+        return self.proposed
+
+
+def formation(transmitter_radius, speed, jammer=20.0, target=(600.0, 600.0), cfg=CFG):
+    """A one-episode world: target at rest, jammer ``jammer`` m east of it, two transmitters at
+    ``transmitter_radius`` heading straight in at ``speed`` m/s; the actions that keep them
+    coming at full speed and the jammer still."""
+    world = HuntWorld(cfg, batch_size=1)
+    world.reset(seed=0)
+    world.vehicles[0] = 0.0
+    world.vehicles[0, 3, X], world.vehicles[0, 3, Y] = target
+    bearings = np.deg2rad([0.0, 120.0, 240.0])
+    radii = [jammer, transmitter_radius, transmitter_radius]
+    for i, (b, r) in enumerate(zip(bearings, radii, strict=True)):
+        world.vehicles[0, i, X] = target[0] + r * np.cos(b)
+        world.vehicles[0, i, Y] = target[1] + r * np.sin(b)
+        inward = b + np.pi
+        world.vehicles[0, i, PSI] = world.vehicles[0, i, PSI_REF] = np.arctan2(np.sin(inward), np.cos(inward))
+        world.vehicles[0, i, U] = world.vehicles[0, i, U_REF] = speed if i else 0.0
+    heading = world.vehicles[0, :3, PSI]
+    inward_actions = scenario.commands_to_actions(heading, np.full(3, CFG.world.hunter_max_speed),
+                                                  CFG.world.hunter_max_speed)[None]
+    inward_actions[0, 0, 1] = -1.0  # the jammer holds still
+    return world, inward_actions
+
+
+def radius_where(guard, factor, jammer=20.0):
+    """The transmitter radius at which the guard's worst-case D is ``factor`` times its budget."""
+    radii = np.linspace(20.0, 400.0, 20000)
+    d = guard.divergence(np.stack([np.full_like(radii, jammer), radii, radii], -1))
+    return float(radii[np.argmin(np.abs(d - factor * guard.budget))])
+
+
+def test_covert_actions_pass_untouched_and_the_rest_are_predicted_covert():
+    """Over whole episodes of a noisy expert: wherever the proposal's predicted D is under the
+    budget the action is the proposal, bit for bit; wherever the guard stepped in and found a
+    covert action, the action's predicted D is under the budget."""
+    cfg = EnvConfig()
+    spy = Spy(cfg, base=make_hunter_policy("noisy-covert", cfg))
+    guard = CovertGuard(spy)
+    world = HuntWorld(cfg, batch_size=6)
+    world.reset(seed=2)
+    target = make_target_policy("ddpg", cfg)
+    guard.reset(6)
+    target.reset(6)
+    untouched = stepped_in = 0
+    for _ in range(200):
+        obs = world.hunter_observations()
+        out = guard.act(obs)
+        changed = np.any(out != spy.proposed, axis=(1, 2))
+        assert np.all(guard.proposed_divergence[changed] > guard.budget), "a covert action was changed"
+        assert np.all(guard.predicted_divergence[changed & guard.met] <= guard.budget)
+        np.testing.assert_array_equal(out[~changed], spy.proposed[~changed])
+        world.step(out, target.act(world.target_observation()))
+        untouched += int((~changed).sum())
+        stepped_in += int(changed.sum())
+    assert untouched > 0 and stepped_in > 0  # both branches were exercised
+
+
+def test_a_covert_proposal_is_returned_as_it_is():
+    world, inward = formation(transmitter_radius=300.0, speed=0.0)
+    guard = CovertGuard(Spy(CFG, actions=inward), target_uncertainty=0.0)
+    guard.reset(1)
+    obs = world.hunter_observations()
+    out = guard.act(obs)
+    assert guard.predicted_divergence[0] <= guard.budget
+    np.testing.assert_array_equal(out, inward)
+
+
+def test_a_violating_formation_is_made_covert_as_predicted_and_as_played():
+    probe = CovertGuard(Spy(CFG, actions=np.zeros((1, 3, 2))))
+    # transmitters just inside the budget, still closing at full speed: held, they would break it
+    radius = radius_where(probe, 0.9)
+    world, inward = formation(transmitter_radius=radius, speed=CFG.world.hunter_max_speed)
+    guard = CovertGuard(Spy(CFG, actions=inward))
+    guard.reset(1)
+    obs = world.hunter_observations()
+    from covert_hunt.policies.decode import decode_hunters
+
+    view = decode_hunters(obs, guard.hunter_layout, CFG.world.arena_size, CFG.world.hunter_max_speed)
+    target = world.target_position()
+    held = guard.predict(guard._rebuild_states(obs, view), inward)
+    assert guard.divergence(np.linalg.norm(held - target[:, None], axis=-1))[0] > guard.budget  # it violates
+    out = guard.act(obs)
+    assert not np.array_equal(out, inward)
+    assert guard.predicted_divergence[0] <= guard.budget
+    moved = guard.predict(guard._rebuild_states(obs, view), out)
+    assert guard.divergence(np.linalg.norm(moved - target[:, None], axis=-1))[0] <= guard.budget
+    _, _, _, info = world.step(out, np.zeros((1, 2)))
+    assert info.kl[0] <= world.kl_bound  # and the world agrees
+    # the fewest changes: one hunter (the jammer closing in mends both transmitters' terms)
+    assert np.any(out[0] != inward[0], axis=-1).sum() == 1
+
+
+def test_the_guard_reads_observations_only():
+    """Two worlds that differ only in what the hunters cannot observe (the target's heading and
+    speed, the autopilots' references) get the same guarded actions."""
+    worlds = []
+    for k in range(2):
+        world, inward = formation(transmitter_radius=radius_where(CovertGuard(Spy(CFG, [[0, 0]] * 3)), 0.8),
+                                  speed=CFG.world.hunter_max_speed)
+        world.vehicles[0, 3, PSI] = 1.0 + k
+        world.vehicles[0, 3, U] = 0.1 * k
+        world.vehicles[0, :3, PSI_REF] += 0.3 * k
+        world.vehicles[0, :3, U_REF] *= 1.0 - 0.5 * k
+        worlds.append((world, inward))
+    outs = []
+    for world, inward in worlds:
+        guard = CovertGuard(Spy(CFG, actions=inward))
+        guard.reset(1)
+        outs.append(guard.act(world.hunter_observations()))
+    np.testing.assert_array_equal(outs[0], outs[1])
+    assert not np.array_equal(worlds[0][0].vehicles, worlds[1][0].vehicles)
+
+
+def test_guard_options_and_errors_are_one_line():
+    assert guard_options({"margin": "0.3", "headings": "8"}) == {"margin": 0.3, "headings": 8}
+    with pytest.raises(ConfigError, match="unknown guard option 'margn'"):
+        guard_options({"margn": "0.3"})
+    with pytest.raises(ConfigError, match="not a float"):
+        guard_options({"margin": "lots"})
+    with pytest.raises(ConfigError, match=r"margin must be in \(0, 1\]"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), margin=1.5)
+    with pytest.raises(ConfigError, match="without a guard"):
+        guarded(Spy(CFG, [[0, 0]] * 3), "none", margin=0.3)
+    with pytest.raises(ConfigError, match="unknown guard 'shield'"):
+        guarded(Spy(CFG, [[0, 0]] * 3), "shield")
+
+
+def test_guard_rows_in_reproduce_plans():
+    assert split_guard("amadp+guard:attention=off") == ("amadp:attention=off", True)
+    assert with_guard("amadp:attention=off") == "amadp+guard:attention=off"
+    assert parse_variant("amadp+guard:attention=off") == ("amadp", {"attention": "off"})
+    plan = make_plan("paper", seeds=1)
+    assert "bc+guard" in plan["algorithms"] and "covert+guard" in plan["references"]
+    assert "bc+guard" not in make_plan("paper", seeds=1, guard="none")["algorithms"]
+    assert make_plan("quick", seeds=1, algorithms=["bc", "bc+guard"])["algorithms"] == ["bc", "bc+guard"]
+
+
+def test_simulate_with_the_guard(tmp_path, capsys):
+    rc = main(["simulate", "--hunters", "greedy", "--guard", "covert", "--episodes", "2", "--no-gif", "--quiet",
+               "--set", "world.max_steps=30", "--out", str(tmp_path / "sim")])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "greedy+guard hunters" in text and "guard: decisions changed" in text
