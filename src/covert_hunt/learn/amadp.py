@@ -91,6 +91,9 @@ class AMADPConfig:
     inverse_noise: float = 0.0
     """std of Gaussian noise (normalised units) on the s_{t+j} the inverse dynamics trains on, so it
     weighs a sampled plan against its own egocentric features"""
+    covert_guidance: float = 0.0
+    """D-guided sampling (beyond the paper): step [m^2 per unit ln D] down the gradient of a
+    penalty on the planned formations' D at every denoising step (learn/guidance.py); 0: off"""
     sampler: str = "ddim"
     """evaluation sampler: ddpm (all K steps) or ddim"""
     sampling_steps: int = 20
@@ -115,7 +118,7 @@ class AMADPConfig:
                             "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
                             "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
                             "guidance": (0.0, None), "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
-                            "target_covert": (0.0, 1.0), "inverse_hidden": (1, None),
+                            "target_covert": (0.0, 1.0), "inverse_hidden": (1, None), "covert_guidance": (0.0, None),
                             "inverse_lookahead": (1, None), "inverse_noise": (0.0, None), "sampling_steps": (1, None),
                             "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
                             "checkpoint_every": (1, None)})
@@ -251,7 +254,7 @@ def make_policy(env_cfg, net, inv, norm, plan_norm, cfg: AMADPConfig, target_ret
     """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
     opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
                 replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed,
-                lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame)
+                lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame, covert_guidance=cfg.covert_guidance)
     covert = overrides.pop("target_covert", cfg.target_covert)
     opts.update(overrides)
     target = [target_return] + ([covert] if cfg.covert_condition else [])

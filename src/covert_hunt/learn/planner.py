@@ -22,6 +22,7 @@ from covert_hunt.learn.features import (
     teammate_observations,
     to_plan_frame,
 )
+from covert_hunt.learn.guidance import CovertGuidance
 from covert_hunt.policies.base import Policy
 
 
@@ -36,10 +37,11 @@ def make_scheduler(kind: str, config: dict):
 
 @torch.no_grad()
 def sample_plans(net, scheduler, first, returns, episode_time, steps: int, guidance: float,
-                 temperature: float, generator: torch.Generator, state=None) -> torch.Tensor:
+                 temperature: float, generator: torch.Generator, state=None, guide=None) -> torch.Tensor:
     """Reverse diffusion of joint plans (B, M, H, F) with the first step fixed to ``first``
     (plan frame), toward the conditions ``returns`` (B, C), conditioned on ``state`` (the
-    denoiser's state input, (B, M, state_dim); ``first`` when None)."""
+    denoiser's state input, (B, M, state_dim); ``first`` when None). ``guide`` (x -> x), applied
+    after every denoising step, steers the samples (:class:`~covert_hunt.learn.guidance.CovertGuidance`)."""
     B, M, F = first.shape
     H = net.horizon
     scheduler.set_timesteps(steps)
@@ -52,6 +54,8 @@ def sample_plans(net, scheduler, first, returns, episode_time, steps: int, guida
         eps = net(x.repeat(2, 1, 1, 1), kk, returns.repeat(2, 1), episode_time.repeat(2), keep, state2)
         eps_c, eps_u = eps[:B], eps[B:]
         x = scheduler.step(eps_u + guidance * (eps_c - eps_u), k, x, generator=generator).prev_sample
+        if guide is not None:
+            x = guide(x)
     x[:, :, 0] = first
     return x
 
@@ -60,15 +64,17 @@ class DiffusionPlanner(Policy):
     """Acts through a trained planner (AMADP or MADiff), batched over episodes and hunters.
 
     ``target`` is the condition asked of every plan: [normalised return-to-go] or [return,
-    covert fraction]. Plans live in the frame of :func:`~covert_hunt.learn.features.to_plan_frame`;
-    the denoiser is conditioned on the planning hunter's (normalised) egocentric view of every
-    hunter, and each hunter's inverse dynamics reads its own egocentric features.
+    covert fraction]. ``covert_guidance`` > 0 steers every denoising step toward covert
+    formations (D-guided sampling, :mod:`~covert_hunt.learn.guidance`). Plans live in the frame
+    of :func:`~covert_hunt.learn.features.to_plan_frame`; the denoiser is conditioned on the
+    planning hunter's (normalised) egocentric view of every hunter, and each hunter's inverse
+    dynamics reads its own egocentric features.
     """
 
     def __init__(self, cfg, net, inverse_dynamics, norm, plan_norm, scheduler_config: dict, target,
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
                  replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",
-                 lookahead: int = 1, frame: str = "target"):
+                 lookahead: int = 1, frame: str = "target", covert_guidance: float = 0.0):
         super().__init__(cfg)
         self.net, self.inv, self.norm, self.plan_norm = net.eval(), inverse_dynamics.eval(), norm.eval(), plan_norm
         self.scheduler = make_scheduler(sampler, scheduler_config)
@@ -79,6 +85,7 @@ class DiffusionPlanner(Policy):
         self.decentralised, self.name = decentralised, name
         self.lookahead = lookahead  # act toward the planned state this many decisions ahead
         self.frame = frame
+        self.covert_guidance = covert_guidance  # D-guided sampling's weight (0: off)
         self.generator = torch.Generator().manual_seed(seed)
         self.M = cfg.world.num_hunters
         self.encoder = EgoFeatures(cfg)
@@ -113,8 +120,11 @@ class DiffusionPlanner(Policy):
         first = self.plan_norm(to_plan_frame(state, origin, self.frame))
         ego = self.norm(torch.as_tensor(self.encoder(joint, joint_est)))
         cond = self.target.expand(first.shape[0], -1)
+        guide = None
+        if self.covert_guidance > 0:
+            guide = CovertGuidance(self.cfg, self.covert_guidance, self.plan_norm, origin, self.frame)
         plans = sample_plans(self.net, self.scheduler, first, cond, tnow, self.steps, self.guidance,
-                             self.temperature, self.generator, state=ego).numpy()
+                             self.temperature, self.generator, state=ego, guide=guide).numpy()
         origin = origin.numpy()
         self.network_calls += self.steps
         if self.decentralised:  # keep hunter i's slice of the plan it made from its own view
