@@ -6,35 +6,36 @@ learned). Every decision it
 1. predicts where each hunter will be at the end of the decision under the proposed action, by
    running the vehicle model itself (:class:`~covert_hunt.physics.dynamics.VehicleDynamics`,
    the world's RK4 and autopilot) from a state rebuilt from the hunter's observation, and where
-   the target will be from the hunters' estimate of its motion (the filter the scripted hunters
-   use, :func:`~covert_hunt.policies.base.target_velocity_step`);
-2. computes the step's D with the game's own function (:func:`scenario.step_divergence`);
+   the target will be from its own filter of the target's sensed motion
+   (:func:`~covert_hunt.policies.base.target_velocity_step`);
+2. computes the step's D with the game's own function (:func:`scenario.step_divergence`), worst
+   case for a target ``target_uncertainty`` metres off its prediction (:meth:`CovertGuard.divergence`);
 3. if D <= ``margin`` * 2 eps^2, returns the proposal untouched. Otherwise it searches joint
    actions: for each hunter the proposal, "stop" and ``headings`` bearings at full and half
-   speed, each predicted with the vehicle model; it returns the combination with the fewest
-   changed hunters and, among those, the smallest change (heading difference / pi plus speed
-   difference / V_1) whose predicted D is under the budget. Candidates that end within
-   ``clearance`` of an obstacle or a wall are not offered, so a hunter that must back off moves
-   round the obstacle instead. The jammer's candidates move it toward or away from the target
-   like any other hunter's: the search finds "jam closer" and "transmit from further out" by
-   itself, because D falls with both.
-4. When no candidate meets the budget (the formation cannot be made covert in one decision: the
-   co-located start, a target that dashed toward a transmitter) it takes the cheapest combination
-   that does not make the step less covert than the present one (predicted D <= D now), and when
-   even that is impossible the one of least D. From the co-located start this lets the formation
-   open as fast as the vehicles allow while it keeps hunting: the jammer closing in lowers D, so
-   a proposal that moves the jammer in and keeps the transmitters back passes untouched.
+   speed, each predicted with the vehicle model for two decisions (held); it returns the
+   combination with the fewest changed hunters and, among those, the smallest change (heading
+   difference / pi plus speed difference / V_1) whose worst-case D stays under the budget at the
+   end of this decision and of the next. Candidates that end within ``clearance`` of an obstacle
+   or a wall (nearer than the hunter is now) are not offered, so a hunter that must back off
+   goes round the obstacle. "Jam closer" and "transmit from further out" come out of the search
+   by themselves, because D falls with both.
+4. When no candidate meets the budget (the formation cannot be mended in one decision): while
+   the formation has not yet been covert (the co-located start) the cheapest combination that
+   does not make the step less covert than it is now, so the formation opens as fast as the
+   proposal opens it and the hunt goes on; once it has been covert, the fastest way back (least D
+   over the two decisions; ``recovery="gentle"``: the cheapest combination whose D falls).
 
 It reads only the hunters' observations (eq. 14) — never the world — so it runs as the hunters
 could. While the target is unsensed it dead-reckons the last sensed position with the velocity
 estimate for ``memory`` decisions, then stops guarding (without a target position D is unknown;
-with R_1 = 800 m in a 1 km arena the target is nearly always sensed). ``target_noise`` adds
+with R_1 = 800 m in the 1.2 km arena the target is nearly always sensed). ``target_noise`` adds
 Gaussian noise of that many metres to every target position it uses (robustness studies).
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
 vehicle's internal reference filter and the current are not observed), the target's next
 position is an extrapolation, and a formation too far from covert cannot be mended in one
 decision; ``stats`` counts interventions and decisions where no candidate met the budget.
+docs/guard.md has the measurements.
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ class CovertGuard(Policy):
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
-                 target_noise: float = 0.0, seed: int = 0):
+                 target_noise: float = 0.0, seed: int = 0, recovery: str = "fastest"):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -82,7 +83,9 @@ class CovertGuard(Policy):
                               f"target_noise={target_noise}")
         if not 0.0 < smoothing <= 1.0:
             raise ConfigError(f"guard smoothing must be in (0, 1], got {smoothing}")
-        self.target_uncertainty, self.smoothing = target_uncertainty, smoothing
+        if recovery not in ("fastest", "gentle"):
+            raise ConfigError(f"guard recovery must be fastest or gentle, got '{recovery}'")
+        self.target_uncertainty, self.smoothing, self.recovery = target_uncertainty, smoothing, recovery
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -246,9 +249,13 @@ class CovertGuard(Policy):
         open_ = np.isfinite(total)
         met = (D1 <= self.budget) & (D2 <= self.budget) & open_
         # Nothing meets the budget. A formation that has been covert recovers as fast as it can
-        # (least D over the two decisions); one still forming keeps hunting, only never getting
+        # (least D over the two decisions; "gentle": the cheapest combination whose D falls from
+        # now over both decisions, if any); one still forming keeps hunting, only never getting
         # less covert than it is (the cheapest combination with D no higher than now).
-        calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
+        if self.recovery == "fastest":
+            calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
+        else:
+            calm = (D1 <= d_now[:, None]) & open_ & (~reached[:, None] | (D2 <= D1))
         fallback = np.where(reached[:, None], D1 + D2, D1) / self.budget
         score = np.where(met, total, np.where(calm, 1e6 + total, np.where(open_, 2e6, 3e6) + fallback))
         pick = np.argmin(score, axis=1)
@@ -277,7 +284,8 @@ class CovertGuard(Policy):
 
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
-                 "target_uncertainty": float, "smoothing": float, "target_noise": float, "seed": int}
+                 "target_uncertainty": float, "smoothing": float, "target_noise": float, "seed": int,
+                 "recovery": str}
 
 GUARDS = ("none", "covert")
 

@@ -1,0 +1,87 @@
+"""The covert guard's measurements (issue 12; docs/guard.md): every policy with and without the
+guard, 50 episodes against the shipped DDPG evader, then the robustness rows (sigma = 10 m on the
+target position the guard uses; the sequential detector) and D-guided sampling.
+
+    python benchmarks/guard_study.py --runs runs --out runs/guard_study   # resumable, row by row
+
+``--runs`` holds trained run folders named ALGO_sSEED (e.g. runs/bc_s0, runs/amadp_s2), trained on
+the seed-0 400-episode mixed dataset. Each finished row is a line of OUT/rows.jsonl; rerun to go on.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from covert_hunt.config import EnvConfig
+from covert_hunt.evaluation.rollout import rollout, summarise
+from covert_hunt.policies import make_hunter_policy, make_target_policy
+from covert_hunt.policies.guard import CovertGuard
+
+KEYS = ("success_rate", "violation_rate_after_first_covert", "violation_rate", "first_covert_step_median",
+        "never_covert_fraction", "detection_rate")
+
+
+def policy_for(name: str, runs: Path, cfg: EnvConfig, **overrides):
+    if name in ("covert", "noisy-covert", "late-covert", "greedy"):
+        return make_hunter_policy(name, cfg)
+    from covert_hunt.learn.registry import load_policy
+
+    return load_policy(runs / name, cfg, **overrides)
+
+
+def rows(runs: Path):
+    """(key, policy name, guard options or None, env overrides, loader overrides) of every row."""
+    learners = sorted(p.name for p in runs.glob("*_s[0-9]") if (p / "checkpoint.pt").exists())
+    for name in ["covert", "noisy-covert", "late-covert", "greedy", *learners]:
+        for guard in (None, {}):
+            yield name, guard, [], {}
+    for name in ["covert", *[n for n in learners if n.startswith(("bc", "amadp"))]]:
+        yield name, {"target_noise": 10.0}, [], {}
+        for guard in (None, {}):
+            yield name, guard, ["covert.detector=sequential"], {}
+    for name in [n for n in learners if n.startswith("amadp")]:
+        for guard in (None, {}):
+            yield name, guard, [], {"covert_guidance": 1000.0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default="runs")
+    ap.add_argument("--out", default="runs/guard_study")
+    ap.add_argument("--episodes", type=int, default=50)
+    ap.add_argument("--only", help="rows whose policy name starts with this")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    done = {json.loads(line)["key"] for line in (out / "rows.jsonl").open()} if (out / "rows.jsonl").exists() else set()
+    for name, guard, env, over in rows(Path(args.runs)):
+        key = json.dumps([name, guard, env, over])
+        if key in done or (args.only and not name.startswith(args.only)):
+            continue
+        cfg = EnvConfig().override(env)
+        policy = policy_for(name, Path(args.runs), cfg, **over)
+        if guard is not None:
+            policy = CovertGuard(policy, cfg, **guard)
+        start = time.perf_counter()
+        ro = rollout(cfg, policy, make_target_policy("ddpg", cfg), args.episodes, 0)
+        m = summarise(ro)
+        row = {"key": key, "policy": name, "guard": guard, "env": env, "overrides": over,
+               **{k: m[k] for k in KEYS}, "wall_s": time.perf_counter() - start,
+               "guard_stats": getattr(policy, "stats", None)}
+        with (out / "rows.jsonl").open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        print(f"{name:14s} guard={guard} env={env} {over} success {100 * m['success_rate']:5.1f} "
+              f"viol_after {100 * np.nan_to_num(m['violation_rate_after_first_covert'], nan=-1):5.2f} "
+              f"first {m['first_covert_step_median']} det {100 * m['detection_rate']:.1f} "
+              f"{row['wall_s']:.0f}s", flush=True)
+
+
+if __name__ == "__main__":
+    main()
