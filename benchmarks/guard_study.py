@@ -41,12 +41,13 @@ def rows(runs: Path):
     for name in ["covert", "noisy-covert", "late-covert", "greedy", *learners]:
         for guard in (None, {}):
             yield name, guard, [], {}
-    for name in ["covert", *[n for n in learners if n.startswith(("bc", "amadp"))]]:
+    # robustness: every BC seed, AMADP's first (its evaluations take minutes each on this machine)
+    for name in ["covert", *[n for n in learners if n.startswith("bc") or n == "amadp_s0"]]:
         yield name, {"target_noise": 10.0}, [], {}
         for guard in (None, {}):
             yield name, guard, ["covert.detector=sequential"], {}
     for name in [n for n in learners if n.startswith("amadp")]:
-        for guard in (None, {}):
+        for guard in (None, {}) if name == "amadp_s0" else (None,):
             yield name, guard, [], {"covert_guidance": 1000.0}
 
 

@@ -185,12 +185,46 @@ def test_simulate_writes_run_folder(tmp_path, capsys):
     assert "success rate" in printed
 
 
-def test_simulate_writes_gif(tmp_path):
+def test_simulate_writes_gif(tmp_path, capsys):
     out = tmp_path / "gif"
-    code = cli.main(["simulate", "--episodes", "2", "--out", str(out), "--quiet", "--hunters", "greedy",
-                     "--target", "stationary", "--set", "world.max_steps=40"])
-    assert code == 0
+    argv = ["simulate", "--episodes", "2", "--out", str(out), "--quiet", "--hunters", "greedy",
+            "--target", "stationary", "--set", "world.max_steps=40"]
+    assert cli.main(argv) == 0
     assert (out / "hunt.gif").read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+    # a second simulation into the same folder is refused, then replaces every file (no stale GIF)
+    assert cli.main(argv + ["--no-gif"]) == 2
+    err = capsys.readouterr().err
+    assert "holds an earlier simulation" in err and "--overwrite" in err and err.count("\n") == 1
+    assert cli.main(argv + ["--no-gif", "--overwrite"]) == 0
+    assert not (out / "hunt.gif").exists() and (out / "metrics.json").exists()
+
+
+def test_folders_given_for_files_are_named(tmp_path, capsys):
+    assert cli.main(["simulate", "--config", str(tmp_path), "--out", str(tmp_path / "x")]) == 2
+    assert "is a folder; pass a YAML file" in capsys.readouterr().err
+    assert cli.main(["dataset-info", str(tmp_path)]) == 2
+    assert "is a folder; pass the .h5 file" in capsys.readouterr().err
+
+
+def test_interrupt_is_one_line_naming_the_resume_command(monkeypatch, capsys):
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_func(parser(), interrupted))
+    assert cli.main(["train", "bc", "--dataset", "d.h5", "--out", "runs/x"]) == 130
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the last checkpoint is kept" in err
+    assert "rerun `covert-hunt train bc --dataset d.h5 --out runs/x` to resume" in err
+    assert cli.main(["simulate", "--out", "runs/x"]) == 130
+    assert "nothing was written" in capsys.readouterr().err
+
+
+def _with_func(parser, func):
+    for action in parser._subparsers._group_actions:
+        for sub in action.choices.values():
+            sub.set_defaults(func=func)
+    return parser
 
 
 @pytest.mark.parametrize("argv", [

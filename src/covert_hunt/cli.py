@@ -7,6 +7,7 @@ overrides; a bad key, type or value ends with one line on stderr naming it and e
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -75,6 +76,10 @@ def cmd_config(args) -> int:
     return 0
 
 
+_SIMULATE_FILES = ("metrics.json", "trajectory.png", "kl_per_step.png", "hunt.gif", "config.yaml",
+                   "provenance.json")
+
+
 def cmd_simulate(args) -> int:
     """Run scripted hunters against a target policy; print metrics, write figures."""
     from tqdm import tqdm
@@ -93,6 +98,12 @@ def cmd_simulate(args) -> int:
     label = hunters.name
     target = make_target_policy(args.target, cfg)
     out = Path(args.out)
+    earlier = [out / name for name in _SIMULATE_FILES if (out / name).exists()]
+    if earlier and not args.overwrite:
+        raise ConfigError(f"'{out}' holds an earlier simulation ({earlier[0].name}); pass --overwrite "
+                          "or another --out")
+    for path in earlier:  # no stale hunt.gif beside new metrics
+        path.unlink()
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     with tqdm(total=args.episodes, desc=f"simulate {label} vs {args.target}", unit="ep",
@@ -134,8 +145,8 @@ def cmd_train_evader(args) -> int:
         raise ConfigError(f"--steps must be >= 1, got {args.steps}")
     tcfg = EvaderTrainConfig(steps=args.steps, seed=args.seed)
     path = train_evader(cfg, tcfg, args.out, progress=not args.quiet)
-    print(f"wrote {path}; use it with --target ddpg --evader {path}, or copy it to "
-          "src/covert_hunt/assets/ to ship it")
+    print(f"wrote {path}; score it with `covert-hunt evaluate-evader --evader {path}`, or copy it over "
+          "src/covert_hunt/assets/ddpg_evader.npz to make it the target of every command")
     return 0
 
 
@@ -312,6 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed; episode b uses (seed, b)")
     p.add_argument("--out", default="runs/simulate", help="output folder")
     p.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
+    p.add_argument("--overwrite", action="store_true", help="replace an earlier simulation in --out")
     _add_guard_args(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
@@ -428,6 +440,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: what an interrupted command leaves behind to resume from (the others write only when done)
+_KEPT_ON_INTERRUPT = {
+    "train": "the last checkpoint is kept",
+    "train-evader": "the last checkpoint is kept",
+    "reproduce": "finished stages and the last checkpoint of each training job are kept",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
@@ -436,6 +456,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        again = "covert-hunt " + " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+        kept = _KEPT_ON_INTERRUPT.get(args.command)
+        print(f"covert-hunt: interrupted; {kept + f'; rerun `{again}` to resume' if kept else 'nothing was written'}",
+              file=sys.stderr)
+        return 130
     except (ConfigError, DatasetError) as exc:
         print(f"covert-hunt: error: {exc}", file=sys.stderr)
         return 2

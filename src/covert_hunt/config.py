@@ -168,6 +168,8 @@ class EnvConfig:
     @classmethod
     def from_yaml(cls, path: str | Path) -> EnvConfig:
         path = Path(path)
+        if path.is_dir():
+            raise ConfigError(f"config '{path}' is a folder; pass a YAML file (e.g. {path}/config.yaml)")
         if not path.is_file():
             raise ConfigError(f"config file '{path}' not found; pass an existing YAML file")
         try:

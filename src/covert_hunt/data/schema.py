@@ -134,6 +134,8 @@ def write_dataset(path: str | Path, arrays: dict, episodes: dict, attrs: dict,
 def read_dataset(path: str | Path, verify: bool = True) -> Dataset:
     """Load a dataset into memory, checking versions and (by default) the checksum."""
     path = Path(path)
+    if path.is_dir():
+        raise DatasetError(f"dataset '{path}' is a folder; pass the .h5 file written by `covert-hunt collect`")
     if not path.is_file():
         partial = path.with_name(path.name + ".partial")
         hint = " (an unfinished collection left a .partial file; collect again)" if partial.exists() else ""
