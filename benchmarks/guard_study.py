@@ -57,6 +57,7 @@ def main() -> None:
     ap.add_argument("--out", default="runs/guard_study")
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--only", help="rows whose policy name starts with this")
+    ap.add_argument("--skip", help="no rows whose policy name starts with this")
     args = ap.parse_args()
     torch.set_num_threads(1)
     out = Path(args.out)
@@ -64,7 +65,8 @@ def main() -> None:
     done = {json.loads(line)["key"] for line in (out / "rows.jsonl").open()} if (out / "rows.jsonl").exists() else set()
     for name, guard, env, over in rows(Path(args.runs)):
         key = json.dumps([name, guard, env, over])
-        if key in done or (args.only and not name.startswith(args.only)):
+        if key in done or (args.only and not name.startswith(args.only)) or \
+                (args.skip and name.startswith(args.skip)):
             continue
         cfg = EnvConfig().override(env)
         policy = policy_for(name, Path(args.runs), cfg, **over)

@@ -72,7 +72,7 @@ class CovertGuard(Policy):
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
-                 target_noise: float = 0.0, seed: int = 0, recovery: str = "fastest"):
+                 target_noise: float = 0.0, seed: int = 0, recovery: str = "fastest", opening: str = "hold"):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -85,7 +85,10 @@ class CovertGuard(Policy):
             raise ConfigError(f"guard smoothing must be in (0, 1], got {smoothing}")
         if recovery not in ("fastest", "gentle"):
             raise ConfigError(f"guard recovery must be fastest or gentle, got '{recovery}'")
+        if opening not in ("hold", "jammer"):
+            raise ConfigError(f"guard opening must be hold or jammer, got '{opening}'")
         self.target_uncertainty, self.smoothing, self.recovery = target_uncertainty, smoothing, recovery
+        self.opening = opening
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -257,7 +260,21 @@ class CovertGuard(Policy):
         else:
             calm = (D1 <= d_now[:, None]) & open_ & (~reached[:, None] | (D2 <= D1))
         fallback = np.where(reached[:, None], D1 + D2, D1) / self.budget
-        score = np.where(met, total, np.where(calm, 1e6 + total, np.where(open_, 2e6, 3e6) + fallback))
+        calm_cost = total
+        if self.opening == "jammer":
+            # while the formation opens, a guard that must step in sends the jammer in (the move
+            # that lets the transmitters come closer later), whatever the proposal did with it
+            jd = np.linalg.norm(one[:, 0, :, :2] - (now + step)[:, None], axis=-1)   # (b, C)
+            slack = (jd > jd.min(axis=1, keepdims=True) + 1.0) | blocked[:, 0]
+            slack = np.broadcast_to(slack.reshape((b, C) + (1,) * (M - 1)), (b,) + (C,) * M).reshape(b, -1)
+            calm_cost = total + _CHANGE_COST * slack
+        # Under the bound itself (worst case, both decisions) when the margin cannot be kept: the
+        # cheapest again. Without this tier a formation that sits between margin and bound was
+        # pulled to least D every decision and never closed (BC, sequential detector: 48 % vs 90 %).
+        bound = self.budget / self.margin
+        near = (D1 <= bound) & (D2 <= bound) & open_
+        score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + calm_cost,
+                                                                          np.where(open_, 2e6, 3e6) + fallback)))
         pick = np.argmin(score, axis=1)
         idx = np.stack(np.unravel_index(pick, (C,) * M), 1)                  # (b, M)
         choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
@@ -285,7 +302,7 @@ class CovertGuard(Policy):
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
                  "target_uncertainty": float, "smoothing": float, "target_noise": float, "seed": int,
-                 "recovery": str}
+                 "recovery": str, "opening": str}
 
 GUARDS = ("none", "covert")
 
