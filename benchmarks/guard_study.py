@@ -51,6 +51,37 @@ def rows(runs: Path):
             yield name, guard, [], {"covert_guidance": 1000.0}
 
 
+def table(lines: list[dict]) -> str:
+    """Markdown: one row per (policy, guard, condition), mean ± 95 % CI over training seeds."""
+    from covert_hunt.evaluation.rollout import format_metric
+    from covert_hunt.viz.figures import mean_ci95
+
+    groups: dict[tuple, list[dict]] = {}
+    for row in lines:
+        family = row["policy"].rsplit("_s", 1)[0]
+        guard = "—" if row["guard"] is None else ("guard" + "".join(f", {k}={v}" for k, v in row["guard"].items()))
+        cond = ", ".join(row["env"] + [f"{k}={v}" for k, v in row["overrides"].items()]) or "default"
+        groups.setdefault((family, cond, guard), []).append(row)
+    cols = [("success", "success_rate", "pct"),
+            ("violations after first covert", "violation_rate_after_first_covert", "pct"),
+            ("violations (all steps)", "violation_rate", "pct"),
+            ("first covert step (median)", "first_covert_step_median", "f0"),
+            ("never covert", "never_covert_fraction", "pct"), ("detections per step", "detection_rate", "pct"),
+            ("decisions changed", "changed", "pct")]
+    out = ["| policy | condition | guard | seeds | " + " | ".join(c for c, _, _ in cols) + " |",
+           "|" + "---|" * (len(cols) + 4)]
+    for (family, cond, guard), rows in groups.items():
+        for r in rows:
+            st = r.get("guard_stats")
+            r["changed"] = st["changed"] / max(st["decisions"], 1) if st else float("nan")
+        cells = []
+        for _, key, kind in cols:
+            mean, half = mean_ci95([r[key] for r in rows])
+            cells.append(format_metric(mean, kind, half))
+        out.append(f"| {family} | {cond} | {guard} | {len(rows)} | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", default="runs")
@@ -58,11 +89,16 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--only", help="rows whose policy name starts with this")
     ap.add_argument("--skip", help="no rows whose policy name starts with this")
+    ap.add_argument("--table", action="store_true", help="print the finished rows as a markdown table and stop")
     args = ap.parse_args()
     torch.set_num_threads(1)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    done = {json.loads(line)["key"] for line in (out / "rows.jsonl").open()} if (out / "rows.jsonl").exists() else set()
+    finished = [json.loads(line) for line in (out / "rows.jsonl").open()] if (out / "rows.jsonl").exists() else []
+    if args.table:
+        print(table(finished), end="")
+        return
+    done = {row["key"] for row in finished}
     for name, guard, env, over in rows(Path(args.runs)):
         key = json.dumps([name, guard, env, over])
         if key in done or (args.only and not name.startswith(args.only)) or \
