@@ -29,7 +29,7 @@ PRESETS = {
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
     "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
              "algo_overrides": {}, "episodes": 10, "references": ["covert", "greedy"],
-             "evader": {"steps": 2_000, "seed": 0}, "guard": "covert"},
+             "evader": {"steps": 2_000, "seed": 0}, "guard": "covert", "guard_rows": ["amadp", "bc", "covert"]},
     # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
               "algo_preset": "quick", "algo_overrides": {}, "episodes": 8, "references": ["covert", "greedy"],
@@ -63,9 +63,12 @@ def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = 
         if guard not in ("none", "covert"):
             raise ConfigError(f"unknown guard '{guard}'; choose none or covert")
         plan["guard"] = guard
-    if plan["guard"] == "covert":
-        plan["algorithms"] += [with_guard(a) for a in plan["algorithms"] if not split_guard(a)[1]]
-        plan["references"] += [with_guard(r) for r in plan["references"] if not split_guard(r)[1]]
+    if plan["guard"] == "covert":  # a +guard row beside each (the preset's guard_rows: those only)
+        rows = plan.pop("guard_rows", None) if guard is None else None
+        for key in ("algorithms", "references"):
+            plan[key] += [with_guard(a) for a in plan[key]
+                          if not split_guard(a)[1] and (rows is None or a.partition(":")[0] in rows)]
+    plan.pop("guard_rows", None)
     plan["algorithms"] = list(dict.fromkeys(plan["algorithms"]))
     plan["references"] = list(dict.fromkeys(plan["references"]))
     plan["guard_options"] = dict(guard_options or {})
