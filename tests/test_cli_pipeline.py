@@ -53,10 +53,20 @@ def test_train_missing_dataset_is_one_line(tmp_path, capsys):
 
 
 def test_train_evader_smoke_and_resume(tmp_path, capsys):
+    import json
+
+    import numpy as np
+
     out = tmp_path / "evader"
     args = ["train-evader", "--steps", "300", "--out", str(out), "--quiet", *SHORT]
     assert main(args) == 0
     assert (out / "ddpg_evader.npz").exists()
+    assert (out / "checkpoints" / "step_000000300.zip").exists()  # the end is a checkpoint
+    # a longer rerun goes on from step 300 instead of starting again
+    assert main(["train-evader", "--steps", "450", "--out", str(out), "--quiet", *SHORT]) == 0
+    meta = json.loads(str(np.load(out / "ddpg_evader.npz")["meta"]))
+    assert meta["resumed_from"] == 300 and meta["timesteps"] == 450
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.zip")) == ["step_000000450.zip"]
     assert main(["evaluate-evader", "--evader", str(out / "ddpg_evader.npz"), "--episodes", "2",
                  "--hunters", "greedy", *SHORT]) == 0
     capsys.readouterr()

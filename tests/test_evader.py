@@ -56,15 +56,29 @@ def test_behaviours_act_in_range(name, short_cfg, obs_sequence):
 
 
 def test_behaviours_drive_the_world(short_cfg):
-    """Closed loop: each behaviour's own actions keep the world running for a few steps."""
+    """Closed loop from the same start: every behaviour moves the hunters (each of them tens of
+    metres in 30 decisions), each its own way (no two end in the same place), and the wrong-roles
+    formation sends hunter 1, not the jammer, in first."""
+    ends = {}
     for name in BEHAVIOURS:
         world = HuntWorld(short_cfg, batch_size=2)
         world.reset(seed=1)
+        start = world.hunter_positions().copy()
         policy, target = make_hunter_policy(name, short_cfg), ScriptedEvader(short_cfg)
         policy.reset(2)
-        for _ in range(5):
+        for _ in range(30):
             world.step(policy.act(world.hunter_observations()), target.act(world.target_observation()))
-        assert np.all(np.isfinite(world.vehicles)), name
+        ends[name] = world.hunter_positions().copy()
+        travelled = np.linalg.norm(ends[name] - start, axis=-1)
+        assert np.all(travelled > 20.0), (name, travelled)
+        if name == "wrong-roles":
+            target_end = world.target_position().copy()
+    for a in BEHAVIOURS:
+        for b in BEHAVIOURS:
+            if a < b:
+                assert np.abs(ends[a] - ends[b]).max() > 1.0, (a, b)
+    dist = np.linalg.norm(ends["wrong-roles"] - target_end[:, None], axis=-1)
+    assert np.all(dist[:, 1] < dist[:, 0])
 
 
 def test_noisy_actions_are_seeded(short_cfg, obs_sequence):

@@ -85,23 +85,29 @@ def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progr
                      learning_starts=tcfg.learning_starts, action_noise=noise, seed=tcfg.seed,
                      policy_kwargs={"net_arch": tcfg.net_arch}, verbose=0, device="cpu")
 
+    def save(model) -> None:
+        path = ckpt_dir / f"step_{model.num_timesteps:09d}"
+        model.save(path)
+        model.save_replay_buffer(path.with_name(path.name + "_buffer.pkl"))
+        for old in sorted(ckpt_dir.glob("step_*.zip"))[:-1]:
+            old.unlink()
+            old.with_name(old.stem + "_buffer.pkl").unlink(missing_ok=True)
+
     class Checkpoint(BaseCallback):
         def _on_step(self) -> bool:
             if self.num_timesteps % tcfg.checkpoint_every == 0:
-                path = ckpt_dir / f"step_{self.num_timesteps:09d}"
-                self.model.save(path)
-                self.model.save_replay_buffer(path.with_name(path.name + "_buffer.pkl"))
-                for old in sorted(ckpt_dir.glob("step_*.zip"))[:-1]:
-                    old.unlink()
-                    old.with_name(old.stem + "_buffer.pkl").unlink(missing_ok=True)
+                save(self.model)
             return True
 
+    resumed_from = int(model.num_timesteps)
     remaining = tcfg.steps - model.num_timesteps
     start = time.perf_counter()
     if remaining > 0:
         model.learn(remaining, callback=Checkpoint(), progress_bar=progress, reset_num_timesteps=False)
+        if model.num_timesteps % tcfg.checkpoint_every:  # the end, so a longer rerun goes on from here
+            save(model)
     meta = {"train_config": asdict(tcfg), "env_config": json.loads(cfg.to_json()),
-            "timesteps": int(model.num_timesteps), "residual": tcfg.residual,
+            "timesteps": int(model.num_timesteps), "resumed_from": resumed_from, "residual": tcfg.residual,
             "residual_scale": tcfg.residual_scale, "wall_time_s": time.perf_counter() - start,
             "provenance": provenance()}
     return export_actor(model.actor.mu, out / "ddpg_evader.npz", meta)
