@@ -484,3 +484,35 @@ def test_reset_state_is_at_rest_with_matching_reference(cfg):
     np.testing.assert_array_equal(w.vehicles[..., [U, V]], 0.0)
     np.testing.assert_array_equal(w.vehicles[..., PSI], w.vehicles[..., PSI_REF])
     assert not w.done.any()
+
+
+@pytest.mark.parametrize("seed", [7, 11])
+def test_batch_equals_single_runs_bit_for_bit_with_the_ddpg_evader(seed):
+    """8 episodes in one batch and one at a time, the shipped DDPG evader against the covert
+    hunters (contacts included: obstacles and walls are hit in these episodes)."""
+    from covert_hunt.policies.ddpg_evader import DDPGEvader
+
+    cfg = EnvConfig()
+    B = 8
+    batch = HuntWorld(cfg, batch_size=B)
+    batch.reset(seed=seed)
+    hunters, target = CovertEncirclement(cfg), DDPGEvader(cfg)
+    hunters.reset(B)
+    target.reset(B)
+    singles = []
+    for b in range(B):
+        w = HuntWorld(cfg, batch_size=1)
+        w.reset(episode_seeds=[(seed, b, 0)])
+        h, t = CovertEncirclement(cfg), DDPGEvader(cfg)
+        h.reset(1)
+        t.reset(1)
+        singles.append((w, h, t))
+    contacts = 0
+    for _ in range(150):
+        _, _, _, info = batch.step(hunters.act(batch.hunter_observations()), target.act(batch.target_observation()))
+        contacts += int(info.collisions.sum())
+        for b, (w, h, t) in enumerate(singles):
+            w.step(h.act(w.hunter_observations()), t.act(w.target_observation()))
+            np.testing.assert_array_equal(w.vehicles[0], batch.vehicles[b])
+    np.testing.assert_array_equal(batch.t, [w.t[0] for w, _, _ in singles])
+    assert contacts > 0

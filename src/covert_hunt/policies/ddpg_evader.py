@@ -75,11 +75,13 @@ class DDPGEvader(Policy):
             self.base.reset(batch_size, mask)
 
     def act(self, obs):
-        x = np.asarray(obs, dtype=np.float32)
+        x = np.asarray(obs, dtype=np.float32)[:, None, :]
         for i, (w, b) in enumerate(self.layers):
+            # one (1, n) @ (n, m) product per episode: BLAS sums a batch matrix product in another
+            # order than a single row's (2e-7 apart in float32), and batches must equal single runs
             x = x @ w + b
             x = np.maximum(x, 0.0) if i < len(self.layers) - 1 else np.tanh(x)
-        x = x.astype(np.float64)
+        x = x[:, 0].astype(np.float64)
         if self.base is not None:
             x = apply_residual(self.base.act(obs), x, self.residual_scale, self.cfg.world.target_max_speed)
         return x

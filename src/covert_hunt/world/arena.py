@@ -48,8 +48,9 @@ def _remove_inward_velocity(states, normal, hit):
     cut = np.where(hit & (into < 0), into, 0.0)
     vx = vx - cut * normal[..., 0]
     vy = vy - cut * normal[..., 1]
-    states[..., U] = vx * c + vy * s
-    states[..., V] = -vx * s + vy * c
+    # only where there was a contact: a rotation there and back moves untouched vehicles by 1e-17
+    states[..., U] = np.where(hit, vx * c + vy * s, states[..., U])
+    states[..., V] = np.where(hit, -vx * s + vy * c, states[..., V])
 
 
 def resolve_walls(states, size):
