@@ -78,6 +78,7 @@ def test_every_field_has_its_shape_and_dtype(short):
         "terminations": ((N,), np.bool_), "truncations": ((N,), np.bool_), "kl": ((N,), np.float32),
         "covert_ok": ((N,), np.bool_), "detected": ((N,), np.bool_), "captured": ((N,), np.bool_),
         "collisions": ((N, M), np.bool_), "episode_ids": ((N,), np.int32), "timesteps": ((N,), np.int32),
+        "positions": ((N, M + 1, 2), np.float64), "next_positions": ((N, M + 1, 2), np.float64),
     }
     assert set(expected) == set(TRANSITION_FIELDS) == set(a)
     for name, (shape, dtype) in expected.items():
@@ -90,6 +91,26 @@ def test_every_field_has_its_shape_and_dtype(short):
     for name in ("observations", "next_observations", "states", "target_observations", "actions"):
         assert np.all(np.isfinite(a[name])), name
     assert np.all(np.abs(a["actions"]) <= 1.0)
+
+
+def test_step_divergence_is_recomputed_from_the_file(short):
+    """Positions in metres and the roles are in the dataset: D of every step follows from them,
+    and the normalised states hold the same positions (the documented layout)."""
+    from covert_hunt.data.schema import STATE_LAYOUT
+    from covert_hunt.world.scenario import normalise_position, step_divergence
+
+    cfg, a, _, attrs = short
+    M = cfg.world.num_hunters
+    assert attrs["roles"] == ["jammer"] + ["transmitter"] * (M - 1) + ["target"]
+    nxt = a["next_positions"]
+    dist = np.linalg.norm(nxt[:, :M] - nxt[:, M:], axis=-1)
+    np.testing.assert_allclose(step_divergence(dist, cfg), a["kl"], rtol=1e-5)
+    per_vehicle = a["states"][:, : (M + 1) * len(STATE_LAYOUT)].reshape(-1, M + 1, len(STATE_LAYOUT))
+    np.testing.assert_allclose(per_vehicle[..., 4:6], normalise_position(a["positions"], cfg.world.arena_size),
+                               atol=1e-6)
+    starts = np.flatnonzero(a["timesteps"] == 0)
+    later = np.setdiff1d(np.arange(len(a["kl"])), starts)
+    np.testing.assert_array_equal(a["positions"][later], a["next_positions"][later - 1])
 
 
 def test_episode_index_is_consistent(short):
@@ -245,7 +266,7 @@ def test_missing_file(tmp_path):
 
 
 @pytest.mark.parametrize("attr, value, needle", [
-    ("schema_version", SCHEMA_VERSION + 1, "schema version 2"),
+    ("schema_version", SCHEMA_VERSION + 1, f"schema version {SCHEMA_VERSION + 1}"),
     ("env_id", "covert_hunt_v9", "covert_hunt_v9"),
 ])
 def test_wrong_version_or_env(written, tmp_path, attr, value, needle):

@@ -45,19 +45,22 @@ def _run_batch(cfg, policy, target, n, seed):
     target.reset(n)
     steps = []
     obs, state, tobs = world.hunter_observations(), world.global_state(), world.target_observation()
+    pos = world.vehicles[..., :2].copy()
     while not world.done.all():
         act = np.clip(policy.act(obs), -1.0, 1.0)
         t_act = target.act(tobs)
         timestep = world.t.copy()
         reward, term, trunc, info = world.step(act, t_act)
         nobs, nstate, ntobs = world.hunter_observations(), world.global_state(), world.target_observation()
+        npos = world.vehicles[..., :2].copy()
         steps.append(dict(observations=obs, next_observations=nobs, states=state, next_states=nstate,
+                          positions=pos, next_positions=npos,
                           target_observations=tobs, actions=act.astype(np.float32),
                           rewards=np.repeat(reward[:, None], cfg.world.num_hunters, 1),
                           terminations=term, truncations=trunc, kl=info.kl, covert_ok=info.covert_ok,
                           detected=info.detected, captured=info.captured,
                           collisions=info.collisions[:, :-1], timesteps=timestep, active=info.active))
-        obs, state, tobs = nobs, nstate, ntobs
+        obs, state, tobs, pos = nobs, nstate, ntobs, npos
     return steps, world.t.copy(), world.captured.copy()
 
 
@@ -99,7 +102,8 @@ def collect(cfg: EnvConfig, tier: str, episodes: int, seed: int, target: str = "
            "success": np.asarray(success, dtype=bool), "returns": returns}
     attrs = {"tier": tier, "policies": [name for name, _ in plan],
              "policy_episodes": {name: n for name, n in plan}, "target_policy": target,
-             "seed": seed, "config": cfg.to_json(), "created_by": f"covert-hunt {__version__}"}
+             "seed": seed, "config": cfg.to_json(), "created_by": f"covert-hunt {__version__}",
+             "roles": ["jammer"] + ["transmitter"] * (cfg.world.num_hunters - 1) + ["target"]}
     return arrays, eps, attrs
 
 

@@ -20,14 +20,25 @@ from covert_hunt import __version__
 from covert_hunt.config import EnvConfig
 from covert_hunt.world.core import ENV_ID, ENV_VERSION
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+"""2: positions in metres (``positions``, ``next_positions``) and the ``roles`` attribute"""
+
+#: The per-vehicle block of ``states`` (HuntWorld.global_state): M hunters then the target, 7 values
+#: each, then 3 per obstacle. Normalised like the observations (eq. 14): velocity by the vehicle's
+#: speed limit, position by the arena (2 x / size - 1), time by the horizon.
+STATE_LAYOUT = ("velocity_x / v_max", "velocity_y / v_max", "cos heading", "sin heading",
+                "x (normalised)", "y (normalised)", "t / max_steps")
+OBSTACLE_LAYOUT = ("x (normalised)", "y (normalised)", "radius / arena size")
 
 #: Per-transition arrays (leading axis N = transitions): name -> description.
 TRANSITION_FIELDS = {
     "observations": "(N, M, obs_dim) float32 hunters' observations o_t (eq. 14 layout)",
     "next_observations": "(N, M, obs_dim) float32 o_{t+1}",
-    "states": "(N, state_dim) float32 global state s_t (HuntWorld.global_state)",
+    "states": "(N, state_dim) float32 global state s_t (HuntWorld.global_state; STATE_LAYOUT per vehicle, "
+              "hunters then target, then OBSTACLE_LAYOUT per obstacle)",
     "next_states": "(N, state_dim) float32 s_{t+1}",
+    "positions": "(N, M+1, 2) float64 every vehicle's position [m] at s_t, hunters then the target",
+    "next_positions": "(N, M+1, 2) float64 positions [m] at s_{t+1} (D of the step is computed from these)",
     "target_observations": "(N, target_obs_dim) float32 the target's observation",
     "actions": "(N, M, 2) float32 normalised actions in [-1, 1]",
     "actions_physical": "(N, M, 2) float32 (heading theta [rad], speed v [m/s]) of eq. 15",
