@@ -11,6 +11,7 @@ the seed-0 400-episode mixed dataset. Each finished row is a line of OUT/rows.js
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -99,10 +100,17 @@ def main() -> None:
         print(table(finished), end="")
         return
     done = {row["key"] for row in finished}
+    claims = out / "claims"  # several processes may share OUT: each row is claimed by one
+    claims.mkdir(exist_ok=True)
     for name, guard, env, over in rows(Path(args.runs)):
         key = json.dumps([name, guard, env, over])
         if key in done or (args.only and not name.startswith(args.only)) or \
                 (args.skip and name.startswith(args.skip)):
+            continue
+        claim = claims / hashlib.sha256(key.encode()).hexdigest()[:16]
+        try:
+            claim.open("x").close()
+        except FileExistsError:
             continue
         cfg = EnvConfig().override(env)
         policy = policy_for(name, Path(args.runs), cfg, **over)
