@@ -147,6 +147,10 @@ def cmd_train_evader(args) -> int:
     path = train_evader(cfg, tcfg, args.out, progress=not args.quiet)
     print(f"wrote {path}; score it with `covert-hunt evaluate-evader --evader {path}`, or copy it over "
           "src/covert_hunt/assets/ddpg_evader.npz to make it the target of every command")
+    buffers = sum(p.stat().st_size for p in (Path(args.out) / "checkpoints").glob("*_buffer.pkl"))
+    if buffers:
+        print(f"{Path(args.out) / 'checkpoints'} keeps the replay buffer ({buffers / 1e6:.0f} MB) to resume "
+              "with more --steps; delete it when you are done")
     return 0
 
 

@@ -10,6 +10,7 @@ command continues from the last one.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -93,17 +94,23 @@ def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progr
             old.unlink()
             old.with_name(old.stem + "_buffer.pkl").unlink(missing_ok=True)
 
+    # a progress bar on a terminal; a line every 5 % of the steps when the output is a log file
+    bar = progress and sys.stdout.isatty()
+    every = max(1, tcfg.steps // 20) if progress and not bar else 0
+
     class Checkpoint(BaseCallback):
         def _on_step(self) -> bool:
             if self.num_timesteps % tcfg.checkpoint_every == 0:
                 save(self.model)
+            if every and self.num_timesteps % every == 0:
+                print(f"train-evader: {self.num_timesteps}/{tcfg.steps} steps", flush=True)
             return True
 
     resumed_from = int(model.num_timesteps)
     remaining = tcfg.steps - model.num_timesteps
     start = time.perf_counter()
     if remaining > 0:
-        model.learn(remaining, callback=Checkpoint(), progress_bar=progress, reset_num_timesteps=False)
+        model.learn(remaining, callback=Checkpoint(), progress_bar=bar, reset_num_timesteps=False)
         if model.num_timesteps % tcfg.checkpoint_every:  # the end, so a longer rerun goes on from here
             save(model)
     meta = {"train_config": asdict(tcfg), "env_config": json.loads(cfg.to_json()),
