@@ -1,7 +1,7 @@
 """Simulator benchmarks: integration error vs step size, and decision-steps per second.
 
 Run with ``make bench`` (nothing else should be running: the figures are wall-clock). Prints
-medians over repeats, and the ratio to mpe2's ``simple_tag_v3`` parallel env (3 adversaries,
+medians over repeats, and the ratio to mpe2's ``simple_tag`` (newest version) parallel env (3 adversaries,
 1 prey, 2 obstacles, continuous actions, random actions) measured in the same run.
 """
 
@@ -65,13 +65,22 @@ def covert_hunt_rate(batch: int, steps: int, cfg: EnvConfig, repeats: int = 3) -
     return statistics.median(rates)
 
 
-def mpe2_rate(steps: int, repeats: int = 3) -> float | None:
-    """Median steps/s of mpe2 simple_tag_v3 (parallel API, continuous, random actions)."""
-    try:
-        from mpe2 import simple_tag_v3
-    except ImportError:
-        return None
-    env = simple_tag_v3.parallel_env(num_good=1, num_adversaries=3, num_obstacles=2,
+def simple_tag():
+    """mpe2's newest simple_tag module (mpe2 1.2 ships v4; earlier releases v3)."""
+    import importlib
+    import pkgutil
+
+    import mpe2  # a dev dependency: a missing one is an error, not an n/a column
+
+    versions = sorted(m.name for m in pkgutil.iter_modules(mpe2.__path__) if m.name.startswith("simple_tag_v"))
+    if not versions:
+        raise ImportError(f"mpe2 {getattr(mpe2, '__version__', '?')} has no simple_tag_v* module")
+    return importlib.import_module(f"mpe2.{versions[-1]}")
+
+
+def mpe2_rate(steps: int, repeats: int = 3) -> float:
+    """Median steps/s of mpe2 simple_tag (parallel API, continuous, random actions)."""
+    env = simple_tag().parallel_env(num_good=1, num_adversaries=3, num_obstacles=2,
                                      continuous_actions=True, max_cycles=500)
     env.reset(seed=0)
     for a in env.possible_agents:
@@ -102,13 +111,12 @@ def main() -> None:
           f"({int(cfg.world.decision_period / cfg.dynamics.dt)} RK4 substeps per decision)\n")
 
     base = mpe2_rate(int(20000 * scale))
+    tag = simple_tag().__name__.split(".")[-1]
     print(f"{'simulator':32s} {'B':>6} {'decision-steps/s':>18} {'x mpe2':>8}")
-    if base is not None:
-        print(f"{'mpe2 simple_tag_v3 (parallel)':32s} {1:6d} {base:18,.0f} {1.0:8.2f}")
+    print(f"{f'mpe2 {tag} (parallel)':32s} {1:6d} {base:18,.0f} {1.0:8.2f}")
     for batch, steps in ((1, 2000), (64, 400), (1024, 60)):
         rate = covert_hunt_rate(batch, max(5, int(steps * scale)), cfg)
-        ratio = f"{rate / base:8.2f}" if base else "     n/a"
-        print(f"{'covert_hunt_v0 core':32s} {batch:6d} {rate:18,.0f} {ratio}")
+        print(f"{'covert_hunt_v0 core':32s} {batch:6d} {rate:18,.0f} {rate / base:8.2f}")
 
 
 if __name__ == "__main__":
