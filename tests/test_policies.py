@@ -145,3 +145,20 @@ def test_rollout_records_and_summary_are_consistent(covert_vs_evader):
     assert m["success_rate"] == pytest.approx(ro.captured.mean())
     assert m["steps_to_capture_median"] == pytest.approx(np.median(ro.lengths[ro.captured]))
     assert m["mean_kl"] == pytest.approx(ro.kl[ro.active].mean())
+
+
+def test_strict_success_needs_the_hunters_alone_round_the_target():
+    """A capture that counts a wall as a blocker (hunters at 0 and +-60 degrees) is not strict;
+    hunters at 0/120/240 degrees are."""
+    from covert_hunt.evaluation.rollout import Rollout, strict_captures
+
+    target = np.array([600.0, 600.0])
+    ring = lambda degs: np.stack([target + 100 * np.array([np.cos(a), np.sin(a)]) for a in np.radians(degs)])  # noqa: E731
+    pos = np.zeros((2, 2, 4, 2))
+    pos[1, 0, :3], pos[1, 1, :3] = ring([0, 120, 240]), ring([0, 60, -60])
+    pos[1, :, 3] = target
+    ro = Rollout(positions=pos, kl=np.zeros((1, 2)), covert_ok=np.ones((1, 2), bool), detected=np.zeros((1, 2), bool),
+                 collisions=np.zeros((1, 2, 4), bool), rewards=np.zeros((1, 2)), active=np.ones((1, 2), bool),
+                 captured=np.array([True, True]), lengths=np.array([1, 1]), obstacles=np.zeros((2, 0, 3)),
+                 kl_bound=0.0032, max_gap=np.radians(EnvConfig().world.encirclement_max_gap_deg))
+    np.testing.assert_array_equal(strict_captures(ro), [True, False])

@@ -26,6 +26,7 @@ class Rollout:
     lengths: np.ndarray      # (B,) decisions played
     obstacles: np.ndarray    # (B, K, 3)
     kl_bound: float
+    max_gap: float = float("nan")  # the encirclement threshold [rad] (world.encirclement_max_gap_deg)
 
 
 def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed: int,
@@ -48,7 +49,19 @@ def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed
             progress(int(world.done.sum()))
     return Rollout(positions=np.stack(pos), **{k: np.stack(v) for k, v in rec.items()},
                    captured=world.captured.copy(), lengths=world.t.copy(),
-                   obstacles=world.obstacles.copy(), kl_bound=world.kl_bound)
+                   obstacles=world.obstacles.copy(), kl_bound=world.kl_bound,
+                   max_gap=float(np.radians(cfg.world.encirclement_max_gap_deg)))
+
+
+def strict_captures(ro: Rollout) -> np.ndarray:
+    """Captured episodes (B,) whose hunters alone surround the target at the capture step (its
+    largest angular gap, walls not counted, under the threshold): the target inside their hull."""
+    from covert_hunt.world.scenario import max_angular_gap
+
+    B = ro.captured.shape[0]
+    final = ro.positions[ro.lengths, np.arange(B)]                       # (B, M+1, 2)
+    gap = max_angular_gap(final[:, :-1], final[:, -1])
+    return ro.captured & (gap < ro.max_gap)
 
 
 def first_covert_step(ro: Rollout) -> np.ndarray:
@@ -61,6 +74,7 @@ def first_covert_step(ro: Rollout) -> np.ndarray:
 # (label, key of summarise(), format): what every table of results shows, CLI and report alike
 METRIC_COLUMNS = [
     ("success rate", "success_rate", "pct"),
+    ("success, target inside the hunters' hull", "strict_success_rate", "pct"),
     ("steps to capture", "steps_to_capture_mean", "f1"),
     ("covert violations (all steps)", "violation_rate", "pct"),
     ("violations after first covert step", "violation_rate_after_first_covert", "pct"),
@@ -102,6 +116,9 @@ def summarise(ro: Rollout) -> dict:
     return {
         "episodes": int(act.shape[1]),
         "success_rate": float(ro.captured.mean()),
+        # the capture rule lets a wall within R_2 stand in for a hunter; strictly, the hunters alone
+        # must surround the target (max gap without walls) at the capture step
+        "strict_success_rate": float(strict_captures(ro).mean()),
         "steps_to_capture_mean": float(ro.lengths[ro.captured].mean()) if ro.captured.any() else float("nan"),
         "steps_to_capture_median": median_or_nan(ro.lengths[ro.captured]),
         "violation_rate": float(viol.sum() / max(steps, 1)),
