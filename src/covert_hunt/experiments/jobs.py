@@ -47,6 +47,8 @@ def train_and_evaluate(spec: dict) -> dict:
 
     folder = Path(spec["dir"])
     if (done := read_done(folder)) is not None:
+        if spec.get("guard_stage"):
+            evaluate_guarded(spec["guard_stage"])
         return done
     torch.set_num_threads(spec.get("threads", 1))
     algo = learner(parse_variant(spec["algorithm"])[0])  # the variant's options are in spec["overrides"]
@@ -65,8 +67,11 @@ def train_and_evaluate(spec: dict) -> dict:
     metrics, _ = evaluate_run(run, spec["episodes"], spec["eval_seed"], spec["target"], out=folder / "eval",
                               figures=False)
     curve = RunLogger(run).read("eval/success_rate")
-    return mark_done(folder, {"algorithm": spec["algorithm"], "seed": spec["seed"], "metrics": metrics,
+    done = mark_done(folder, {"algorithm": spec["algorithm"], "seed": spec["seed"], "metrics": metrics,
                               "curve": curve, "eval_dir": str(folder / "eval"), **timing})
+    if spec.get("guard_stage"):  # its +guard row, while this worker holds the run
+        evaluate_guarded(spec["guard_stage"])
+    return done
 
 
 def evaluate_guarded(spec: dict) -> dict:

@@ -123,6 +123,7 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
                                     "name": f"{with_guard(algorithm)}/seed{seed}", "train_dir": train_specs[-1]["dir"],
                                     "episodes": plan["episodes"], "eval_seed": 0, "target": target, "threads": threads,
                                     "dir": str(stage_dir(out, f"guard-{slug}-s{seed}", gcfg))})
+                train_specs[-1]["guard_stage"] = guard_specs[-1]  # evaluated by the same worker, next
     ref_specs = []
     for hunters in plan["references"]:
         cfg = {"hunters": hunters, "env": env, **evader, "episodes": plan["episodes"], "eval_seed": 0}
@@ -144,11 +145,12 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
         return {"interrupted": True}
     finished = {spec["dir"] for spec in train_specs if read_done(Path(spec["dir"])) is not None}
     guard_specs = [g for g in guard_specs if g["train_dir"] in finished]
-    if report_only:
-        trained += [done for g in guard_specs if (done := read_done(Path(g["dir"]))) is not None]
-    else:
-        trained += run_jobs(jobs.evaluate_guarded, guard_specs, workers, address, progress=progress,
-                            desc="evaluate + guard")
+    # the training jobs evaluated their +guard rows; only a stage trained before its +guard row was
+    # asked for is left to do here
+    pending = [g for g in guard_specs if read_done(Path(g["dir"])) is None]
+    if pending and not report_only:
+        run_jobs(jobs.evaluate_guarded, pending, workers, address, progress=progress, desc="evaluate + guard")
+    trained += [done for g in guard_specs if (done := read_done(Path(g["dir"]))) is not None]
     references = run_jobs(jobs.evaluate_reference, ref_specs, workers=1, progress=progress, desc="references")
     session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers, "missing": missing}
     results = report.write_report(plan, dataset, trained, references, train_specs, out, session)
