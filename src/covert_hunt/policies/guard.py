@@ -216,10 +216,10 @@ class CovertGuard(Policy):
         self.proposed_divergence = np.where(known, d_next, np.nan)
         self.predicted_divergence = self.proposed_divergence.copy()  # of the actions returned
         self.met = np.ones(len(proposed), bool)
+        dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)  # "covert once" is the guard's own estimate
+        self._reached |= known & (scenario.step_divergence(dist_now, self.cfg) <= self.budget / self.margin)
         if len(guard) == 0:
             return raw
-        dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)
-        self._reached |= known & (scenario.step_divergence(dist_now, self.cfg) <= self.budget / self.margin)
         d_now = self.divergence(dist_now[guard])
         choice, met, d_choice = self._search(proposed[guard], states[guard], now[guard], vel[guard], d_now,
                                              view.obstacles[guard], self._reached[guard])
@@ -231,9 +231,10 @@ class CovertGuard(Policy):
         return out
 
     def _search(self, proposed, states, now, vel, d_now, obstacles, reached):
-        """The cheapest joint candidate whose D stays under the budget this decision and, held,
-        the next (else one no worse than now, else the least D) for b guarded episodes: actions
-        (b, M, 2), whether the budget was met (b,), and the chosen combination's D (b,)."""
+        """The joint candidate for b guarded episodes, in tiers: the cheapest whose worst-case D
+        stays under the budget this decision and (held) the next; else the cheapest under the
+        bound itself for both; else, forming, the cheapest no less covert than now, once covert,
+        the least D. Returns actions (b, M, 2), whether the budget was met (b,), the choice's D (b,)."""
         b, M = proposed.shape[:2]
         cand = self._candidates(proposed)                                    # (b, M, C, 2)
         C = cand.shape[2]
