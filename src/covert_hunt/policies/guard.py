@@ -19,11 +19,12 @@ learned). Every decision it
    or a wall (nearer than the hunter is now) are not offered, so a hunter that must back off
    goes round the obstacle. "Jam closer" and "transmit from further out" come out of the search
    by themselves, because D falls with both.
-4. When no candidate meets the budget (the formation cannot be mended in one decision): while
+4. When no candidate meets the budget, the cheapest whose worst-case D stays under the bound
+   itself for both decisions. When none does (the formation cannot be mended in one decision): while
    the formation has not yet been covert (the co-located start) the cheapest combination that
    does not make the step less covert than it is now, so the formation opens as fast as the
    proposal opens it and the hunt goes on; once it has been covert, the fastest way back (least D
-   over the two decisions; ``recovery="gentle"``: the cheapest combination whose D falls).
+   over the two decisions).
 
 It reads only the hunters' observations (eq. 14) — never the world — so it runs as the hunters
 could. While the target is unsensed it dead-reckons the last sensed position with the velocity
@@ -72,7 +73,7 @@ class CovertGuard(Policy):
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
-                 target_noise: float = 0.0, seed: int = 0, recovery: str = "fastest", opening: str = "hold"):
+                 target_noise: float = 0.0, seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -83,12 +84,7 @@ class CovertGuard(Policy):
                               f"target_noise={target_noise}")
         if not 0.0 < smoothing <= 1.0:
             raise ConfigError(f"guard smoothing must be in (0, 1], got {smoothing}")
-        if recovery not in ("fastest", "gentle"):
-            raise ConfigError(f"guard recovery must be fastest or gentle, got '{recovery}'")
-        if opening not in ("hold", "jammer"):
-            raise ConfigError(f"guard opening must be hold or jammer, got '{opening}'")
-        self.target_uncertainty, self.smoothing, self.recovery = target_uncertainty, smoothing, recovery
-        self.opening = opening
+        self.target_uncertainty, self.smoothing = target_uncertainty, smoothing
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -252,29 +248,17 @@ class CovertGuard(Policy):
         total = np.broadcast_to(total, D1.shape[:1] + (C,) * M).reshape(b, -1)
         open_ = np.isfinite(total)
         met = (D1 <= self.budget) & (D2 <= self.budget) & open_
-        # Nothing meets the budget. A formation that has been covert recovers as fast as it can
-        # (least D over the two decisions; "gentle": the cheapest combination whose D falls from
-        # now over both decisions, if any); one still forming keeps hunting, only never getting
-        # less covert than it is (the cheapest combination with D no higher than now).
-        if self.recovery == "fastest":
-            calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
-        else:
-            calm = (D1 <= d_now[:, None]) & open_ & (~reached[:, None] | (D2 <= D1))
-        fallback = np.where(reached[:, None], D1 + D2, D1) / self.budget
-        calm_cost = total
-        if self.opening == "jammer":
-            # while the formation opens, a guard that must step in sends the jammer in (the move
-            # that lets the transmitters come closer later), whatever the proposal did with it
-            jd = np.linalg.norm(one[:, 0, :, :2] - (now + step)[:, None], axis=-1)   # (b, C)
-            slack = (jd > jd.min(axis=1, keepdims=True) + 1.0) | blocked[:, 0]
-            slack = np.broadcast_to(slack.reshape((b, C) + (1,) * (M - 1)), (b,) + (C,) * M).reshape(b, -1)
-            calm_cost = total + _CHANGE_COST * slack
         # Under the bound itself (worst case, both decisions) when the margin cannot be kept: the
         # cheapest again. Without this tier a formation that sits between margin and bound was
         # pulled to least D every decision and never closed (BC, sequential detector: 48 % vs 90 %).
         bound = self.budget / self.margin
         near = (D1 <= bound) & (D2 <= bound) & open_
-        score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + calm_cost,
+        # Nothing meets the bound either. A formation that has been covert recovers as fast as it
+        # can (least D over the two decisions); one still forming keeps hunting, only never
+        # getting less covert than it is (the cheapest combination with D no higher than now).
+        calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
+        fallback = np.where(reached[:, None], D1 + D2, D1) / self.budget
+        score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
                                                                           np.where(open_, 2e6, 3e6) + fallback)))
         pick = np.argmin(score, axis=1)
         idx = np.stack(np.unravel_index(pick, (C,) * M), 1)                  # (b, M)
@@ -302,8 +286,7 @@ class CovertGuard(Policy):
 
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
-                 "target_uncertainty": float, "smoothing": float, "target_noise": float, "seed": int,
-                 "recovery": str, "opening": str}
+                 "target_uncertainty": float, "smoothing": float, "target_noise": float, "seed": int}
 
 GUARDS = ("none", "covert")
 
