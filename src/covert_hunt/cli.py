@@ -56,11 +56,15 @@ def _add_guard_args(p: argparse.ArgumentParser) -> None:
                    help="guard option, e.g. --guard-opt margin=0.3 (repeatable; see docs/guard.md)")
 
 
-def _guard(args) -> tuple[str, dict]:
+def _guard_options(args) -> dict:
     from covert_hunt.learn.registry import parse_options
     from covert_hunt.policies.guard import guard_options
 
-    return args.guard, guard_options(parse_options(args.guard_opt, "--guard-opt", "--guard-opt margin=0.3"))
+    return guard_options(parse_options(args.guard_opt, "--guard-opt", "--guard-opt margin=0.3"))
+
+
+def _guard(args) -> tuple[str, dict]:
+    return args.guard, _guard_options(args)
 
 
 def cmd_config(args) -> int:
@@ -208,10 +212,7 @@ def cmd_reproduce(args) -> int:
 
     if args.workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {args.workers}")
-    from covert_hunt.learn.registry import parse_options
-    from covert_hunt.policies.guard import guard_options
-
-    options = guard_options(parse_options(args.guard_opt, "--guard-opt", "--guard-opt margin=0.3"))
+    options = _guard_options(args)
     plan = make_plan(args.preset, args.seeds, args.algorithms, args.target, _algo_overrides(args.opt),
                      args.set, args.episodes, args.dataset_episodes, guard=args.guard, guard_options=options)
     results = reproduce(plan, args.out, workers=args.workers, address=args.ray_address,
