@@ -50,8 +50,8 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
 
 
 def _add_guard_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--guard", default="none", choices=["none", "covert"],
-                   help="covert: wrap the hunters in the covert guard (docs/guard.md)")
+    p.add_argument("--guard", default="none",
+                   help="none or covert: wrap the hunters in the covert guard (docs/guard.md)")
     p.add_argument("--guard-opt", action="append", metavar="KEY=VALUE",
                    help="guard option, e.g. --guard-opt margin=0.3 (repeatable; see docs/guard.md)")
 
@@ -64,6 +64,10 @@ def _guard_options(args) -> dict:
 
 
 def _guard(args) -> tuple[str, dict]:
+    from covert_hunt.policies.guard import GUARDS  # here, not at start-up: it loads the vehicle model
+
+    if args.guard not in GUARDS:
+        raise ConfigError(f"unknown --guard '{args.guard}'; choose one of {', '.join(GUARDS)}")
     return args.guard, _guard_options(args)
 
 
@@ -393,8 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override an environment config key")
     p.add_argument("--episodes", type=_int_at_least(1), help="final evaluation episodes (default: the preset's)")
     p.add_argument("--dataset-episodes", type=_int_at_least(1), help="dataset episodes (default: the preset's)")
-    p.add_argument("--guard", choices=["none", "covert"],
-                   help="covert: a +guard row beside every learner and reference (default: the preset's; "
+    p.add_argument("--guard",
+                   help="none or covert: a +guard row beside every learner and reference (default: the preset's; "
                         "paper and demo: covert)")
     p.add_argument("--guard-opt", action="append", metavar="KEY=VALUE", help="guard option (docs/guard.md)")
     p.add_argument("--publish", metavar="DIR", help="also copy results.md and figures into DIR (e.g. docs)")

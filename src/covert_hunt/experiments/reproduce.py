@@ -60,8 +60,10 @@ def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = 
     if dataset_episodes is not None:
         plan["dataset"]["episodes"] = dataset_episodes
     if guard is not None:
-        if guard not in ("none", "covert"):
-            raise ConfigError(f"unknown guard '{guard}'; choose none or covert")
+        from covert_hunt.policies.guard import GUARDS
+
+        if guard not in GUARDS:
+            raise ConfigError(f"unknown guard '{guard}'; choose one of {', '.join(GUARDS)}")
         plan["guard"] = guard
     if plan["guard"] == "covert":  # a +guard row beside each (the preset's guard_rows: those only)
         rows = plan.pop("guard_rows", None) if guard is None else None

@@ -23,11 +23,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from covert_hunt.learn.features import PLAN_UNIT
+from covert_hunt.learn.features import _POS, _SENSED, _TGT, PLAN_UNIT
 from covert_hunt.physics import covert
 from covert_hunt.world import scenario
-
-_POS, _TGT, _SENSED = slice(4, 6), slice(6, 8), 8
 
 
 class CovertGuidance:
