@@ -170,14 +170,13 @@ def _algo_overrides(items) -> dict:
 
 def cmd_train(args) -> int:
     """Train an offline learner on a dataset (resumable: rerun the same command to continue)."""
-    import torch
-
     from covert_hunt.data.schema import read_dataset
     from covert_hunt.learn.registry import learner
+    from covert_hunt.threads import set_threads
 
     algo = learner(args.algorithm)
     cfg = algo.make_config(args.preset, **_algo_overrides(args.opt))
-    torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     ds = read_dataset(args.dataset)
     ckpt = algo.train(ds, cfg, args.out, target=args.target, progress=not args.quiet, device=args.device)
     print(f"wrote {ckpt}; evaluate with `covert-hunt evaluate {args.out}`")
@@ -186,12 +185,11 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     """Evaluate a trained run: metrics, per-step D trace (Fig. 3b data), trajectory figure."""
-    import torch
-
     from covert_hunt.evaluation.evaluate import evaluate_run
     from covert_hunt.learn.registry import run_algorithm
+    from covert_hunt.threads import set_threads
 
-    torch.set_num_threads(args.threads)
+    set_threads(args.threads)
     overrides = {k: v for k, v in (("sampler", args.sampler), ("steps", args.steps),
                                    ("replan_every", args.replan_every)) if v is not None}
     if overrides and run_algorithm(args.run) not in ("amadp", "madiff"):
@@ -357,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="run folder (checkpoints, metrics.csv, tensorboard)")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
                    help="target policy of the periodic evaluations")
-    p.add_argument("--threads", type=_int_at_least(1), default=2, help="torch threads")
+    p.add_argument("--threads", type=_int_at_least(1), default=2, help="threads for torch and the simulator")
     p.add_argument("--device", default="auto", help="auto (a GPU when one is present), cpu or cuda")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train)
@@ -371,7 +369,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, help="DDIM steps")
     p.add_argument("--replan-every", type=int, help="decisions between replans")
     p.add_argument("--out", help="output folder (default RUN/eval, RUN/eval-guard when guarded)")
-    p.add_argument("--threads", type=_int_at_least(1), default=2, help="torch threads")
+    p.add_argument("--threads", type=_int_at_least(1), default=2, help="threads for torch and the simulator")
     _add_guard_args(p)
     p.set_defaults(func=cmd_evaluate)
 

@@ -38,19 +38,18 @@ def train_and_evaluate(spec: dict) -> dict:
 
     ``train_time_s`` adds up the wall time of every session that trained this stage (time spent
     in a session that was killed before its next checkpoint is lost with the work)."""
-    import torch
-
     from covert_hunt.data.schema import read_dataset
     from covert_hunt.evaluation.evaluate import evaluate_run
     from covert_hunt.learn.common import RunLogger
     from covert_hunt.learn.registry import learner, parse_variant
+    from covert_hunt.threads import set_threads
 
     folder = Path(spec["dir"])
     if (done := read_done(folder)) is not None:
         if spec.get("guard_stage"):
             evaluate_guarded(spec["guard_stage"])
         return done
-    torch.set_num_threads(spec.get("threads", 1))
+    set_threads(spec.get("threads", 1))
     algo = learner(parse_variant(spec["algorithm"])[0])  # the variant's options are in spec["overrides"]
     cfg = algo.make_config(spec["preset"], **{**spec["overrides"], "seed": spec["seed"]})
     ds = read_dataset(spec["dataset"])
@@ -76,9 +75,8 @@ def train_and_evaluate(spec: dict) -> dict:
 
 def evaluate_guarded(spec: dict) -> dict:
     """Evaluate a finished training stage's run inside the covert guard (a ``+guard`` row)."""
-    import torch
-
     from covert_hunt.evaluation.evaluate import evaluate_run
+    from covert_hunt.threads import set_threads
 
     folder = Path(spec["dir"])
     if (done := read_done(folder)) is not None:
@@ -86,7 +84,7 @@ def evaluate_guarded(spec: dict) -> dict:
     trained = read_done(Path(spec["train_dir"]))
     if trained is None:
         raise RuntimeError(f"training stage {spec['train_dir']} has not finished; rerun reproduce")
-    torch.set_num_threads(spec.get("threads", 1))
+    set_threads(spec.get("threads", 1))
     metrics, _ = evaluate_run(Path(spec["train_dir"]) / "run", spec["episodes"], spec["eval_seed"], spec["target"],
                               out=folder / "eval", figures=False, guard="covert",
                               guard_options=spec["guard_options"])

@@ -54,8 +54,8 @@ def _finished(bar, spec) -> None:
 def _run_on_ray(fn, specs, workers, address, retries, bar):
     ray, started = _connect(workers, address)
     try:
-        task = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=True)(fn)
-        refs = {task.remote(spec): i for i, spec in enumerate(specs)}
+        task = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=True)(_on_one_core)
+        refs = {task.remote(fn, spec): i for i, spec in enumerate(specs)}
         results, pending = [None] * len(specs), list(refs)
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
@@ -65,6 +65,14 @@ def _run_on_ray(fn, specs, workers, address, retries, bar):
     finally:
         if started:
             ray.shutdown()
+
+
+def _on_one_core(fn, spec):
+    """A Ray task holds one CPU: the simulator kernel gets one thread (the job sets torch's)."""
+    from covert_hunt.threads import set_threads
+
+    set_threads(1, torch=False)
+    return fn(spec)
 
 
 def _connect(workers: int, address: str | None):

@@ -56,19 +56,57 @@ def mass_matrix(cfg: DynamicsConfig) -> np.ndarray:
     return np.array([[p[0], 0.0, 0.0], [0.0, p[1], p[2]], [0.0, p[2], p[3]]])
 
 
-@numba.njit(cache=True)
+# The kernel's floating-point contract: LLVM may fuse multiply-adds, use reciprocals, ignore
+# NaN/inf and signed zeros, but never reassociate. Every vehicle gets the same arithmetic
+# whatever lane of whatever batch it sits in, so a batch reproduces single runs bit for bit.
+_FASTMATH = {"nnan", "ninf", "nsz", "contract", "arcp", "afn"}
+_TWO_PI = 2.0 * math.pi
+# Vehicles integrated side by side: one SIMD chunk. With a constant trip count LLVM turns the
+# lane loop into whole vector instructions (4 doubles on AVX2), with no scalar remainder whose
+# rounding could differ from the vector body's.
+LANES = 64
+
+# Taylor coefficients of sin and cos to order 17/16: on |r| <= pi/4 the truncation error is
+# below 1e-17, under one rounding.
+_SIN = (-1.0 / 6, 1.0 / 120, -1.0 / 5040, 1.0 / 362880, -1.0 / 39916800, 1.0 / 6227020800,
+        -1.0 / 1307674368000, 1.0 / 355687428096000)
+_COS = (-1.0 / 2, 1.0 / 24, -1.0 / 720, 1.0 / 40320, -1.0 / 3628800, 1.0 / 479001600,
+        -1.0 / 87178291200, 1.0 / 20922789888000)
+# pi/2 split so that k * _PIO2_HI is exact for the quadrant counts k a heading ever reaches.
+_PIO2_HI = 1.5707963267341256
+_PIO2_LO = 6.077100506506192e-11
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _wrap(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    """Angle wrapped to [-pi, pi)."""
+    return a - _TWO_PI * math.floor((a + math.pi) * (1.0 / _TWO_PI))
 
 
-@numba.njit(cache=True, inline="always")
-def _rates(s, theta_c, v_c, vmax, amax, cx, cy, p):
-    """Time derivative of one vehicle's closed-loop state (an 8-tuple in, an 8-tuple out)."""
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _sincos(a):
+    """(sin a, cos a) to within a couple of ulps of libm, in arithmetic LLVM can vectorise
+    (numba has no vector libm without Intel's SVML)."""
+    k = math.floor(a * (2.0 / math.pi) + 0.5)
+    r = (a - k * _PIO2_HI) - k * _PIO2_LO
+    r2 = r * r
+    s0, s1, s2, s3, s4, s5, s6, s7 = _SIN
+    c0, c1, c2, c3, c4, c5, c6, c7 = _COS
+    sr = r + r * r2 * (s0 + r2 * (s1 + r2 * (s2 + r2 * (s3 + r2 * (s4 + r2 * (s5 + r2 * (s6 + r2 * s7)))))))
+    cr = 1.0 + r2 * (c0 + r2 * (c1 + r2 * (c2 + r2 * (c3 + r2 * (c4 + r2 * (c5 + r2 * (c6 + r2 * c7)))))))
+    q = k - 4.0 * math.floor(0.25 * k)          # quadrant 0..3
+    sn = sr if q == 0.0 else (cr if q == 1.0 else (-sr if q == 2.0 else -cr))
+    cs = cr if q == 0.0 else (-sr if q == 1.0 else (-cr if q == 2.0 else sr))
+    return sn, cs
+
+
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _rates(psi, u, v, r, psir, ur, theta_c, v_c, vmax, amax, cx, cy, p):
+    """Time derivative of one vehicle's closed-loop state (position does not enter it)."""
     m11, m22, m23, m33 = p[0], p[1], p[2], p[3]
     d11, d22, d33 = p[4], p[5], p[6]
     xuu, yvv, nrr, yuv = p[7], p[8], p[9], p[10]
     xmax, nmax, rmax, margin, kp, kd, ku = p[11], p[12], p[13], p[14], p[15], p[16], p[17]
-    psi, u, v, r, psir, ur = s[2], s[3], s[4], s[5], s[6], s[7]
 
     # Reference model: turn and speed up as fast as the acceleration budget allows. The
     # centripetal term uses the larger of the reference's and the vehicle's speed, so a vehicle
@@ -76,10 +114,11 @@ def _rates(s, theta_c, v_c, vmax, amax, cx, cy, p):
     rd = min(max(_REF_GAIN * _wrap(theta_c - psir), -rmax), rmax)
     at = _REF_GAIN * (min(v_c, vmax) - ur)
     budget = margin * amax
-    norm = math.sqrt(at * at + (max(ur, u) * rd) ** 2)
-    if norm > budget:
-        at *= budget / norm
-        rd *= budget / norm
+    turn = max(ur, u) * rd
+    norm = math.sqrt(at * at + turn * turn)
+    scale = budget / norm if norm > budget else 1.0
+    at *= scale
+    rd *= scale
 
     # Coriolis-centripetal plus damping forces f = C(nu) nu + D(nu) nu.
     f1 = -(m22 * v + m23 * r) * r + d11 * u - xuu * abs(u) * u
@@ -90,7 +129,8 @@ def _rates(s, theta_c, v_c, vmax, amax, cx, cy, p):
     du = at + ku * (ur - u)
     # What the vehicle's own turn (u r) leaves of the acceleration limit bounds its surge
     # acceleration: tracking errors must never be corrected faster than a_max allows.
-    du_max = math.sqrt(max(amax * amax - (u * r) ** 2, 0.0))
+    centripetal = u * r
+    du_max = math.sqrt(max(amax * amax - centripetal * centripetal, 0.0))
     du = min(max(du, -du_max), du_max)
     dr = kp * _wrap(psir - psi) + kd * (rd - r)
     thrust = min(max(m11 * du + f1, -xmax), xmax)
@@ -100,52 +140,69 @@ def _rates(s, theta_c, v_c, vmax, amax, cx, cy, p):
     # M nu' = tau - f, with the sway-yaw block inverted in closed form.
     det = m22 * m33 - m23 * m23
     g3 = moment - f3
-    c, sn = math.cos(psi), math.sin(psi)
+    sn, c = _sincos(psi)
     return (u * c - v * sn + cx, u * sn + v * c + cy, r, (thrust - f1) / m11,
             (-m33 * f2 - m23 * g3) / det, (m22 * g3 + m23 * f2) / det, rd, at)
 
 
-@numba.njit(cache=True, inline="always")
-def _axpy(s, k, h):
-    return (s[0] + h * k[0], s[1] + h * k[1], s[2] + h * k[2], s[3] + h * k[3],
-            s[4] + h * k[4], s[5] + h * k[5], s[6] + h * k[6], s[7] + h * k[7])
-
-
+@numba.njit(cache=True, parallel=True, fastmath=_FASTMATH)
 def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
-    for i in range(states.shape[0]):
-        if not active[i]:
-            continue
-        th, vc, vm, am = commands[i, 0], commands[i, 1], vmax[i], amax[i]
-        cx, cy = current[i, 0], current[i, 1]
-        s = (states[i, 0], states[i, 1], states[i, 2], states[i, 3],
-             states[i, 4], states[i, 5], states[i, 6], states[i, 7])
+    """RK4 of every active vehicle, LANES at a time (one chunk per task, both cores)."""
+    n = states.shape[0]
+    h2, h6 = 0.5 * dt, dt / 6.0
+    for chunk in numba.prange((n + LANES - 1) // LANES):
+        base = chunk * LANES
+        s = np.zeros((8, LANES))
+        t = np.zeros((8, LANES))
+        acc = np.zeros((8, LANES))
+        # idle lanes (past the end, or finished episodes) integrate a vehicle at rest
+        th, vc, cx, cy = np.zeros(LANES), np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)
+        vm, am = np.ones(LANES), np.ones(LANES)
+        for j in range(LANES):
+            i = base + j
+            if i < n and active[i]:
+                for q in range(8):
+                    s[q, j] = states[i, q]
+                th[j], vc[j], vm[j], am[j] = commands[i, 0], commands[i, 1], vmax[i], amax[i]
+                cx[j], cy[j] = current[i, 0], current[i, 1]
+        # Each stage on every lane before the next (t: the next stage's point, acc: the sum
+        # k1 + 2 k2 + 2 k3 + k4), so that a stage's lane loop is one stretch of vector code.
         for _ in range(substeps):
-            k1 = _rates(s, th, vc, vm, am, cx, cy, p)
-            k2 = _rates(_axpy(s, k1, 0.5 * dt), th, vc, vm, am, cx, cy, p)
-            k3 = _rates(_axpy(s, k2, 0.5 * dt), th, vc, vm, am, cx, cy, p)
-            k4 = _rates(_axpy(s, k3, dt), th, vc, vm, am, cx, cy, p)
-            s = (s[0] + dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-                 s[1] + dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-                 s[2] + dt / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-                 s[3] + dt / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-                 s[4] + dt / 6.0 * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-                 s[5] + dt / 6.0 * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-                 s[6] + dt / 6.0 * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-                 s[7] + dt / 6.0 * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]))
-        states[i, 0], states[i, 1], states[i, 2] = s[0], s[1], _wrap(s[2])
-        states[i, 3], states[i, 4], states[i, 5] = s[3], s[4], s[5]
-        states[i, 6], states[i, 7] = _wrap(s[6]), s[7]
-
-
-# One thread: on this 2-vCPU machine a prange build measured slower (40 ms vs 29 ms for 4096
-# vehicles x 40 substeps). fastmath lets LLVM reassociate: 20 % faster, same results to 1e-12 m.
-_integrate_kernel = numba.njit(cache=True, fastmath=True)(_integrate)
+            for j in range(LANES):
+                k = _rates(s[2, j], s[3, j], s[4, j], s[5, j], s[6, j], s[7, j],
+                           th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
+                for q in range(8):
+                    acc[q, j] = k[q]
+                    t[q, j] = s[q, j] + h2 * k[q]
+            for j in range(LANES):
+                k = _rates(t[2, j], t[3, j], t[4, j], t[5, j], t[6, j], t[7, j],
+                           th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
+                for q in range(8):
+                    acc[q, j] += 2.0 * k[q]
+                    t[q, j] = s[q, j] + h2 * k[q]
+            for j in range(LANES):
+                k = _rates(t[2, j], t[3, j], t[4, j], t[5, j], t[6, j], t[7, j],
+                           th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
+                for q in range(8):
+                    acc[q, j] += 2.0 * k[q]
+                    t[q, j] = s[q, j] + dt * k[q]
+            for j in range(LANES):
+                k = _rates(t[2, j], t[3, j], t[4, j], t[5, j], t[6, j], t[7, j],
+                           th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
+                for q in range(8):
+                    s[q, j] += h6 * (acc[q, j] + k[q])
+        for j in range(LANES):
+            i = base + j
+            if i < n and active[i]:
+                states[i, X], states[i, Y], states[i, PSI] = s[0, j], s[1, j], _wrap(s[2, j])
+                states[i, U], states[i, V], states[i, R] = s[3, j], s[4, j], s[5, j]
+                states[i, PSI_REF], states[i, U_REF] = _wrap(s[6, j]), s[7, j]
 
 
 @numba.njit(cache=True)
 def _rates_array(state, theta_c, v_c, vmax, amax, cx, cy, p):
-    s = (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7])
-    return np.array(_rates(s, theta_c, v_c, vmax, amax, cx, cy, p))
+    return np.array(_rates(state[2], state[3], state[4], state[5], state[6], state[7],
+                           theta_c, v_c, vmax, amax, cx, cy, p))
 
 
 class VehicleDynamics:
@@ -167,7 +224,7 @@ class VehicleDynamics:
         substeps = int(round(duration / self.cfg.dt))
         if active is None:
             active = np.ones(lead, dtype=bool)
-        _integrate_kernel(flat,
+        _integrate(flat,
                    np.ascontiguousarray(np.broadcast_to(commands, lead + (2,)).reshape(-1, 2)),
                    np.ascontiguousarray(np.broadcast_to(vmax, lead).reshape(-1), dtype=float),
                    np.ascontiguousarray(np.broadcast_to(amax, lead).reshape(-1), dtype=float),
