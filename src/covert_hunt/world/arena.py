@@ -1,7 +1,10 @@
-"""Arena geometry: random circular obstacles and physical contact resolution."""
+"""Arena geometry: random circular obstacles and physical contact resolution (numba kernels)."""
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 from covert_hunt.config import ConfigError, WorldConfig
@@ -38,74 +41,91 @@ def sample_obstacles(rng: np.random.Generator, cfg: WorldConfig, keep_clear: np.
     return out
 
 
-def _remove_inward_velocity(states, normal, hit):
-    """Inelastic contact: drop the body velocity component along the inward normal."""
-    psi = states[..., PSI]
-    c, s = np.cos(psi), np.sin(psi)
-    vx = states[..., U] * c - states[..., V] * s
-    vy = states[..., U] * s + states[..., V] * c
-    into = vx * normal[..., 0] + vy * normal[..., 1]
-    cut = np.where(hit & (into < 0), into, 0.0)
-    vx = vx - cut * normal[..., 0]
-    vy = vy - cut * normal[..., 1]
-    # only where there was a contact: a rotation there and back moves untouched vehicles by 1e-17
-    states[..., U] = np.where(hit, vx * c + vy * s, states[..., U])
-    states[..., V] = np.where(hit, -vx * s + vy * c, states[..., V])
+@numba.njit(cache=True, inline="always")
+def _remove_inward_velocity(veh, n, nx, ny):
+    """Inelastic contact: drop vehicle n's body velocity component along the inward normal."""
+    c, s = math.cos(veh[n, PSI]), math.sin(veh[n, PSI])
+    vx = veh[n, U] * c - veh[n, V] * s
+    vy = veh[n, U] * s + veh[n, V] * c
+    into = vx * nx + vy * ny
+    if into < 0.0:
+        vx -= into * nx
+        vy -= into * ny
+    veh[n, U] = vx * c + vy * s
+    veh[n, V] = -vx * s + vy * c
 
 
-def resolve_walls(states, size):
-    """Project vehicles (B, N, 8) back inside [0, size]^2; return the (B, N) contact mask."""
-    pos = states[..., [X, Y]]
-    clipped = np.clip(pos, 0.0, size)
-    hit = np.any(clipped != pos, axis=-1)
-    if hit.any():
-        normal = np.sign(clipped - pos)
-        norm = np.linalg.norm(normal, axis=-1, keepdims=True)
-        normal = np.divide(normal, norm, out=np.zeros_like(normal), where=norm > 0)
-        states[..., X], states[..., Y] = clipped[..., 0], clipped[..., 1]
-        _remove_inward_velocity(states, normal, hit)
-    return hit
+@numba.njit(cache=True)
+def _separate(veh, min_separation, count, hit):
+    """Push apart the first ``count`` vehicles closer than ``min_separation`` (one episode).
 
-
-def resolve_obstacles(states, obstacles):
-    """Push vehicles (B, N, 8) out of obstacles (B, K, 3); return the (B, N) contact mask."""
-    if obstacles.shape[1] == 0:
-        return np.zeros(states.shape[:2], dtype=bool)
-    rel = states[:, :, None, [X, Y]] - obstacles[:, None, :, :2]
-    dist = np.linalg.norm(rel, axis=-1)
-    inside = dist < obstacles[:, None, :, 2]
-    hit = inside.any(-1)
-    if hit.any():
-        b, n, k = np.nonzero(inside)
-        d = np.maximum(dist[b, n, k], 1e-9)[:, None]
-        normal = rel[b, n, k] / d
-        edge = obstacles[b, k, :2] + normal * obstacles[b, k, 2:3]
-        states[b, n, X], states[b, n, Y] = edge[:, 0], edge[:, 1]
-        full = np.zeros(states.shape[:2] + (2,))
-        full[b, n] = normal
-        _remove_inward_velocity(states, full, hit)
-    return hit
-
-
-def resolve_separation(states, min_separation, count: int):
-    """Push apart the first ``count`` vehicles closer than ``min_separation``; return contacts.
-
-    Each pair too close is moved apart symmetrically along its line of centres to exactly the
-    minimum separation (one pass; at these speeds overlaps are centimetres deep).
+    Each pair too close moves apart symmetrically along its line of centres to exactly the
+    minimum separation, every push computed from the positions before the pass (at these speeds
+    overlaps are centimetres deep). Coincident vehicles part along x, by index.
     """
-    pos = states[:, :count, [X, Y]]
-    rel = pos[:, :, None, :] - pos[:, None, :, :]
-    dist = np.linalg.norm(rel, axis=-1)
-    close = (dist < min_separation) & ~np.eye(count, dtype=bool)
-    hit = close.any(-1)
-    if hit.any():
-        safe = np.where(dist > 1e-9, dist, 1.0)
-        unit = rel / safe[..., None]
-        # Coincident vehicles have no line of centres: part them along a fixed direction, by index.
-        i, j = np.meshgrid(np.arange(count), np.arange(count), indexing="ij")
-        fixed = np.sign(i - j)[..., None] * np.array([1.0, 0.0])
-        unit = np.where((dist <= 1e-9)[..., None], fixed, unit)
-        push = np.where(close, 0.5 * (min_separation - dist), 0.0)[..., None] * unit
-        pos = pos + push.sum(axis=2)
-        states[:, :count, X], states[:, :count, Y] = pos[..., 0], pos[..., 1]
+    push = np.zeros((count, 2))
+    for i in range(count):
+        for j in range(count):
+            if i == j:
+                continue
+            rx, ry = veh[i, X] - veh[j, X], veh[i, Y] - veh[j, Y]
+            d = math.sqrt(rx * rx + ry * ry)
+            if d < min_separation:
+                hit[i] = True
+                if d > 1e-9:
+                    ux, uy = rx / d, ry / d
+                else:
+                    ux, uy = (1.0 if i > j else -1.0), 0.0
+                push[i, 0] += 0.5 * (min_separation - d) * ux
+                push[i, 1] += 0.5 * (min_separation - d) * uy
+    for i in range(count):
+        veh[i, X] += push[i, 0]
+        veh[i, Y] += push[i, 1]
+
+
+@numba.njit(cache=True)
+def _leave_obstacles(veh, obstacles, hit):
+    """Move vehicles inside an obstacle to its edge along the line from its centre (one episode)."""
+    for n in range(veh.shape[0]):
+        for k in range(obstacles.shape[0]):
+            rx, ry = veh[n, X] - obstacles[k, 0], veh[n, Y] - obstacles[k, 1]
+            d = math.sqrt(rx * rx + ry * ry)
+            if d < obstacles[k, 2]:
+                d = max(d, 1e-9)
+                nx, ny = rx / d, ry / d
+                veh[n, X] = obstacles[k, 0] + nx * obstacles[k, 2]
+                veh[n, Y] = obstacles[k, 1] + ny * obstacles[k, 2]
+                _remove_inward_velocity(veh, n, nx, ny)
+                hit[n] = True
+
+
+@numba.njit(cache=True)
+def _stay_inside(veh, size, hit):
+    """Project vehicles back inside [0, size]^2 (one episode)."""
+    for n in range(veh.shape[0]):
+        x, y = min(max(veh[n, X], 0.0), size), min(max(veh[n, Y], 0.0), size)
+        nx, ny = np.sign(x - veh[n, X]), np.sign(y - veh[n, Y])
+        if nx != 0.0 or ny != 0.0:
+            norm = math.sqrt(nx * nx + ny * ny)
+            veh[n, X], veh[n, Y] = x, y
+            _remove_inward_velocity(veh, n, nx / norm, ny / norm)
+            hit[n] = True
+
+
+@numba.njit(cache=True)
+def resolve_contacts(vehicles, obstacles, active, min_separation, hunters, size, passes=2):
+    """Resolve the contacts of every active episode; return the (B, N) contact mask.
+
+    Per pass: hunters apart first, then obstacles, then walls (last, so nobody leaves the
+    arena); a second pass settles what one push caused against another surface.
+    ``vehicles`` (B, N, 8) is changed in place, ``obstacles`` (B, K, 3) = (x, y, radius).
+    """
+    hit = np.zeros(vehicles.shape[:2], dtype=np.bool_)
+    for b in range(vehicles.shape[0]):
+        if not active[b]:
+            continue
+        for _ in range(passes):
+            _separate(vehicles[b], min_separation, hunters, hit[b])
+            _leave_obstacles(vehicles[b], obstacles[b], hit[b])
+            _stay_inside(vehicles[b], size, hit[b])
     return hit

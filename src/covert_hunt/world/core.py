@@ -157,7 +157,8 @@ class HuntWorld:
             raise ConfigError(f"the vehicle dynamics diverged with dynamics.dt = {self.cfg.dynamics.dt} s "
                               "for these speed/acceleration limits; lower dynamics.dt (e.g. 0.1)")
 
-        collisions = self._resolve_contacts() & active[:, None]
+        collisions = arena.resolve_contacts(self.vehicles, self.obstacles, active, w.min_separation,
+                                            self.M, w.arena_size)
 
         hunters, target = self.hunter_positions(), self.target_position()
         dist = np.linalg.norm(hunters - target[:, None], axis=-1)
@@ -191,17 +192,6 @@ class HuntWorld:
         if self.cfg.world.current:
             self._normals[b] = rng.standard_normal(self._normals.shape[1:])
         self._cursor[b] = 0
-
-    def _resolve_contacts(self, passes: int = 2) -> np.ndarray:
-        """Hunters apart first, then obstacles, then walls (last, so nobody leaves the arena);
-        a second pass settles what one push caused against another surface."""
-        w = self.cfg.world
-        hit = np.zeros((self.B, self.N), dtype=bool)
-        for _ in range(passes):
-            hit[:, :self.M] |= arena.resolve_separation(self.vehicles, w.min_separation, self.M)
-            hit |= arena.resolve_obstacles(self.vehicles, self.obstacles)
-            hit |= arena.resolve_walls(self.vehicles, w.arena_size)
-        return hit
 
     def _radiometer(self, jam_dist, beta, active):
         """The target listens to each transmitter's slot and draws Y (eq. 7).

@@ -8,8 +8,10 @@ so scripted controllers and learners decode them the same way. Positions are nor
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from covert_hunt.config import EnvConfig
@@ -102,6 +104,19 @@ def step_divergence(distances: np.ndarray, cfg: EnvConfig) -> np.ndarray:
     return covert.kl_divergence(transmitter_snr(distances, cfg), cfg.covert.channel_uses).sum(axis=-1)
 
 
+@numba.njit(cache=True)
+def _wall_arcs(x, y, arena_size, reach, samples, out):
+    """Fill ``out`` (4 * samples,) with the bearings the walls within ``reach`` of (x, y) block
+    (NaN for a wall farther away): see :func:`wall_bearings`."""
+    dist = (x, arena_size - x, y, arena_size - y)
+    normal = (math.pi, 0.0, -math.pi / 2, math.pi / 2)
+    for w in range(4):
+        half = math.acos(min(max(dist[w] / reach, 0.0), 1.0))
+        for i in range(samples):
+            frac = -1.0 + 2.0 * i / (samples - 1) if samples > 1 else 0.0
+            out[w * samples + i] = normal[w] + half * frac if dist[w] < reach else np.nan
+
+
 def wall_bearings(target: np.ndarray, arena_size: float, reach: float, samples: int = 9) -> np.ndarray:
     """Bearings (B, 4 * samples) of escape directions that an arena wall within ``reach`` blocks.
 
@@ -109,13 +124,42 @@ def wall_bearings(target: np.ndarray, arena_size: float, reach: float, samples: 
     (where the target would hit the wall before getting ``reach`` away); they are sampled at
     ``samples`` points across that arc. Walls farther than ``reach`` contribute NaN.
     """
-    x, y = target[:, 0], target[:, 1]
-    dist = np.stack([x, arena_size - x, y, arena_size - y], -1)               # (B, 4)
-    normal = np.array([np.pi, 0.0, -np.pi / 2, np.pi / 2])
-    half = np.arccos(np.clip(dist / reach, 0.0, 1.0))
-    arc = normal[:, None] + half[..., None] * np.linspace(-1.0, 1.0, samples)
-    arc = np.where((dist < reach)[..., None], arc, np.nan)
-    return arc.reshape(target.shape[0], -1)
+    target = np.asarray(target, dtype=float)
+    out = np.empty((target.shape[0], 4 * samples))
+    for b in range(target.shape[0]):
+        _wall_arcs(target[b, 0], target[b, 1], float(arena_size), float(reach), samples, out[b])
+    return out
+
+
+@numba.njit(cache=True)
+def _max_gaps(hunters, target, arena_size, reach, walls, samples):
+    m = hunters.shape[1]
+    gaps = np.empty(hunters.shape[0])
+    arcs = np.empty(4 * samples)
+    bearing = np.empty(m + 4 * samples)
+    for b in range(hunters.shape[0]):
+        for i in range(m):
+            bearing[i] = math.atan2(hunters[b, i, 1] - target[b, 1], hunters[b, i, 0] - target[b, 0])
+        n = m
+        x, y = target[b, 0], target[b, 1]
+        if walls and min(x, y, arena_size - x, arena_size - y) < reach:
+            _wall_arcs(x, y, arena_size, reach, samples, arcs)
+            for a in arcs:
+                if not np.isnan(a):  # a wall farther than reach blocks nothing
+                    bearing[n] = (a + math.pi) % (2 * math.pi) - math.pi
+                    n += 1
+        # insertion sort: a few dozen bearings at most
+        for i in range(1, n):
+            a, j = bearing[i], i - 1
+            while j >= 0 and bearing[j] > a:
+                bearing[j + 1] = bearing[j]
+                j -= 1
+            bearing[j + 1] = a
+        widest = bearing[0] + 2 * math.pi - bearing[n - 1]
+        for i in range(n - 1):
+            widest = max(widest, bearing[i + 1] - bearing[i])
+        gaps[b] = widest
+    return gaps
 
 
 def max_angular_gap(hunters: np.ndarray, target: np.ndarray, arena_size: float | None = None,
@@ -129,16 +173,9 @@ def max_angular_gap(hunters: np.ndarray, target: np.ndarray, arena_size: float |
     target lies strictly inside the hunters' convex hull. (Counting walls keeps a target pressed
     against the boundary capturable: no hunter can get behind it.)
     """
-    rel = hunters - target[:, None, :]
-    bearing = np.arctan2(rel[..., 1], rel[..., 0])
-    if arena_size is not None and reach is not None:
-        walls = wall_bearings(target, arena_size, reach)
-        walls = np.where(np.isnan(walls), bearing[:, :1], walls)   # duplicates change no gap
-        bearing = np.concatenate([bearing, (walls + np.pi) % (2 * np.pi) - np.pi], -1)
-    bearing = np.sort(bearing, axis=-1)
-    gaps = np.diff(bearing, axis=-1)
-    wrap = bearing[:, :1] + 2 * np.pi - bearing[:, -1:]
-    return np.concatenate([gaps, wrap], axis=-1).max(axis=-1)
+    walls = arena_size is not None and reach is not None
+    return _max_gaps(np.ascontiguousarray(hunters, dtype=float), np.ascontiguousarray(target, dtype=float),
+                     float(arena_size or 0.0), float(reach or 0.0), walls, 9)
 
 
 def is_captured(distances: np.ndarray, gap: np.ndarray, cfg: EnvConfig) -> np.ndarray:
