@@ -64,7 +64,7 @@ _TWO_PI = 2.0 * math.pi
 # Vehicles integrated side by side: one SIMD chunk. With a constant trip count LLVM turns the
 # lane loop into whole vector instructions (4 doubles on AVX2), with no scalar remainder whose
 # rounding could differ from the vector body's.
-LANES = 64
+LANES = 16
 
 # Taylor coefficients of sin and cos to order 17/16: on |r| <= pi/4 the truncation error is
 # below 1e-17, under one rounding.
@@ -145,7 +145,6 @@ def _rates(psi, u, v, r, psir, ur, theta_c, v_c, vmax, amax, cx, cy, p):
             (-m33 * f2 - m23 * g3) / det, (m22 * g3 + m23 * f2) / det, rd, at)
 
 
-@numba.njit(cache=True, parallel=True, fastmath=_FASTMATH)
 def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
     """RK4 of every active vehicle, LANES at a time (one chunk per task, both cores)."""
     n = states.shape[0]
@@ -199,6 +198,11 @@ def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
                 states[i, PSI_REF], states[i, U_REF] = _wrap(s[6, j]), s[7, j]
 
 
+# One build for every batch size: each vehicle's arithmetic is then the same whatever its lane
+# and batch. (Waking the pool costs little: 4 vehicles take ~18 us, as many as a scalar loop.)
+_integrate_kernel = numba.njit(cache=True, parallel=True, fastmath=_FASTMATH)(_integrate)
+
+
 @numba.njit(cache=True)
 def _rates_array(state, theta_c, v_c, vmax, amax, cx, cy, p):
     return np.array(_rates(state[2], state[3], state[4], state[5], state[6], state[7],
@@ -224,7 +228,7 @@ class VehicleDynamics:
         substeps = int(round(duration / self.cfg.dt))
         if active is None:
             active = np.ones(lead, dtype=bool)
-        _integrate(flat,
+        _integrate_kernel(flat,
                    np.ascontiguousarray(np.broadcast_to(commands, lead + (2,)).reshape(-1, 2)),
                    np.ascontiguousarray(np.broadcast_to(vmax, lead).reshape(-1), dtype=float),
                    np.ascontiguousarray(np.broadcast_to(amax, lead).reshape(-1), dtype=float),
