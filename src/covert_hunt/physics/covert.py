@@ -11,6 +11,8 @@ Gaussian source attenuated by the same path loss, so in linear uPa^2
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import optimize, special
 
@@ -22,10 +24,18 @@ def ambient_noise_power(f_khz, bandwidth_hz, shipping=0.5, wind_mps=0.0):
     return db_to_power(noise_psd_db(f_khz, shipping, wind_mps) + 10.0 * np.log10(bandwidth_hz))
 
 
+@functools.lru_cache(maxsize=256)
+def _ambient_noise_power_of(f_khz: float, bandwidth_hz: float, shipping: float, wind_mps: float) -> float:
+    return float(ambient_noise_power(f_khz, bandwidth_hz, shipping, wind_mps))
+
+
 def noise_at_target(jammer_distance_m, *, f_khz=25.0, spreading=1.5, bandwidth_hz=5000.0,
                     shipping=0.5, wind_mps=0.0, jammer_power_w=0.2):
     """Total Gaussian noise power N_T at the target in uPa^2: ambient plus received jamming."""
-    ambient = ambient_noise_power(f_khz, bandwidth_hz, shipping, wind_mps)
+    try:  # the simulator asks every step with the same scalar channel: compute its noise once
+        ambient = _ambient_noise_power_of(f_khz, bandwidth_hz, shipping, wind_mps)
+    except TypeError:  # arrays (unhashable)
+        ambient = ambient_noise_power(f_khz, bandwidth_hz, shipping, wind_mps)
     if jammer_power_w <= 0:
         return ambient + np.zeros_like(np.asarray(jammer_distance_m, dtype=float))
     jam = db_to_power(source_level_db(jammer_power_w)

@@ -222,27 +222,36 @@ class VehicleDynamics:
         ``commands`` (..., 2) hold (heading theta [rad], through-water speed v [m/s]), held
         constant; ``vmax``/``amax`` (...) are per-vehicle limits; ``current`` (..., 2) the water
         velocity [m/s]; ``active`` (...) masks vehicles that do not move (finished episodes).
+        Inputs broadcast against the states' leading shape.
         """
         lead = states.shape[:-1]
-        flat = states.reshape(-1, STATE_DIM)
-        substeps = int(round(duration / self.cfg.dt))
         if active is None:
             active = np.ones(lead, dtype=bool)
-        _integrate_kernel(flat,
-                   np.ascontiguousarray(np.broadcast_to(commands, lead + (2,)).reshape(-1, 2)),
-                   np.ascontiguousarray(np.broadcast_to(vmax, lead).reshape(-1), dtype=float),
-                   np.ascontiguousarray(np.broadcast_to(amax, lead).reshape(-1), dtype=float),
-                   np.ascontiguousarray(np.broadcast_to(current, lead + (2,)).reshape(-1, 2)),
-                   np.ascontiguousarray(np.broadcast_to(active, lead).reshape(-1)),
-                   self.params, duration / substeps, substeps)
+        flat = states.reshape(-1, STATE_DIM)
+        self.advance_flat(flat, _flat(commands, lead, 2), _flat(vmax, lead), _flat(amax, lead),
+                          _flat(current, lead, 2), _flat(active, lead, dtype=bool), duration)
         if flat.base is not states and flat is not states:
             states[...] = flat.reshape(states.shape)
         return states
+
+    def advance_flat(self, states, commands, vmax, amax, current, active, duration):
+        """:meth:`advance` for C-contiguous (n, 8) states and per-vehicle inputs (n, 2) / (n,),
+        without broadcasting: the simulator core's per-step path."""
+        substeps = int(round(duration / self.cfg.dt))
+        _integrate_kernel(states, commands, vmax, amax, current, active, self.params,
+                          duration / substeps, substeps)
 
     def rates(self, state, command, vmax, amax, current=(0.0, 0.0)):
         """Closed-loop state derivative of one vehicle (for tests and analysis)."""
         return _rates_array(np.asarray(state, dtype=float), float(command[0]), float(command[1]),
                             float(vmax), float(amax), float(current[0]), float(current[1]), self.params)
+
+
+def _flat(a, lead, width=None, dtype=float):
+    """``a`` broadcast to ``lead`` (+ ``width``), flattened over ``lead``, C-contiguous."""
+    shape = lead if width is None else lead + (width,)
+    out = np.broadcast_to(np.asarray(a, dtype=dtype), shape)
+    return np.ascontiguousarray(out.reshape(-1) if width is None else out.reshape(-1, width))
 
 
 def ground_velocity(states, current=None):

@@ -19,7 +19,7 @@ import numpy as np
 from covert_hunt.config import ConfigError, EnvConfig, validate
 from covert_hunt.physics import covert
 from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, VehicleDynamics, X, Y, ground_velocity
-from covert_hunt.world import arena, scenario
+from covert_hunt.world import arena, observe, scenario
 from covert_hunt.world.current import current_velocity, initial_current, step_current
 
 #: Version of the environment's dynamics, observations and rewards. Bump on any change.
@@ -61,6 +61,8 @@ class HuntWorld:
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self.vmax = np.array([w.hunter_max_speed] * self.M + [w.target_max_speed])
         self.amax = np.array([w.hunter_max_accel] * self.M + [w.target_max_accel])
+        self._vmax_flat = np.tile(self.vmax, self.B)
+        self._amax_flat = np.tile(self.amax, self.B)
         self.hunter_layout = scenario.hunter_layout(self.M, self.K)
         self.target_layout = scenario.target_layout(self.M, self.K)
         self.kl_bound = covert.covert_bound(self.cfg.covert.epsilon)
@@ -149,10 +151,10 @@ class HuntWorld:
         if not np.all(np.isfinite(actions)):
             raise ValueError("actions contain NaN or inf; policies must output finite values")
         active = ~self.done
-        commands = scenario.actions_to_commands(actions, self.vmax)
-        water = current_velocity(self.current_state)[:, None, :]
-        self.dynamics.advance(self.vehicles, commands, self.vmax, self.amax, water,
-                              w.decision_period, np.broadcast_to(active[:, None], (self.B, self.N)))
+        commands = scenario.actions_to_commands(actions, self.vmax).reshape(-1, 2)
+        water = np.repeat(self._water(), self.N, axis=0)
+        self.dynamics.advance_flat(self.vehicles.reshape(-1, STATE_DIM), commands, self._vmax_flat, self._amax_flat,
+                                   water, np.repeat(active, self.N), w.decision_period)
         if not np.all(np.isfinite(self.vehicles)):
             raise ConfigError(f"the vehicle dynamics diverged with dynamics.dt = {self.cfg.dynamics.dt} s "
                               "for these speed/acceleration limits; lower dynamics.dt (e.g. 0.1)")
@@ -161,7 +163,7 @@ class HuntWorld:
                                             self.M, w.arena_size)
 
         hunters, target = self.hunter_positions(), self.target_position()
-        dist = np.linalg.norm(hunters - target[:, None], axis=-1)
+        dist = self._distances()
         beta = scenario.transmitter_snr(dist, self.cfg)
         kl = covert.kl_divergence(beta, self.cfg.covert.channel_uses).sum(axis=-1)
         covert_ok = kl <= self.kl_bound
@@ -214,22 +216,18 @@ class HuntWorld:
 
     def _update_knowledge(self, detected_slots, active):
         """A detection reveals the transmitter's position to the target and raises its alert."""
-        self.known_age[active] += 1
-        self.alert_age[active] += 1
-        pos = self.hunter_positions()
+        self.known_age += active[:, None]
+        self.alert_age += active
         revealed = np.zeros_like(self.known_age, dtype=bool)
         revealed[:, 1:] = detected_slots
-        self.known_pos[revealed] = pos[revealed]
+        self.known_pos[revealed] = self.vehicles[:, :self.M, X:Y + 1][revealed]
         self.known_age[revealed] = 0
         self.alert_age[detected_slots.any(-1)] = 0
         self._update_passive_sonar(active)
 
     def _update_passive_sonar(self, mask):
-        pos = self.hunter_positions()
-        near = np.linalg.norm(pos - self.target_position()[:, None], axis=-1) \
-            <= self.cfg.world.target_sensing_radius
-        near &= mask[:, None]
-        self.known_pos[near] = pos[near]
+        near = (self._distances() <= self.cfg.world.target_sensing_radius) & mask[:, None]
+        self.known_pos[near] = self.vehicles[:, :self.M, X:Y + 1][near]
         self.known_age[near] = 0
 
     def _advance_randomness(self, active):
@@ -244,61 +242,64 @@ class HuntWorld:
 
     # ------------------------------------------------------------ observations
     def hunter_positions(self) -> np.ndarray:
-        return self.vehicles[:, :self.M, [X, Y]]
+        """(B, M, 2) [m], a copy."""
+        return self.vehicles[:, :self.M, X:Y + 1].copy()
 
     def target_position(self) -> np.ndarray:
-        return self.vehicles[:, self.M, [X, Y]]
+        """(B, 2) [m], a copy."""
+        return self.vehicles[:, self.M, X:Y + 1].copy()
+
+    def _distances(self) -> np.ndarray:
+        """Hunter-target distances (B, M) [m]."""
+        rel = self.vehicles[:, :self.M, X:Y + 1] - self.vehicles[:, self.M:, X:Y + 1]
+        return np.hypot(rel[..., 0], rel[..., 1])
 
     def target_sensed(self) -> np.ndarray:
         """Some hunter is within R_1 of the target: the hunters share its position (section II-D)."""
-        d = np.linalg.norm(self.hunter_positions() - self.target_position()[:, None], axis=-1)
-        return np.any(d < self.cfg.world.sensing_radius, axis=-1)
+        return np.any(self._distances() < self.cfg.world.sensing_radius, axis=-1)
+
+    def _water(self) -> np.ndarray:
+        """Water velocity (B, 2) [m/s]."""
+        if not self.cfg.world.current:
+            return np.zeros((self.B, 2))
+        return current_velocity(self.current_state)
 
     def alerted(self) -> np.ndarray:
         return self.alert_age < self.cfg.world.alert_memory
 
-    def _common(self, idx):
-        """Own velocity, heading, position and time of vehicles ``idx``: (B, n, 7)."""
+    def _common(self, vehicles: slice):
+        """Own velocity, heading, position and time of a slice of the vehicles: (B, n, 7)."""
         w = self.cfg.world
-        veh = self.vehicles[:, idx]
-        vel = ground_velocity(veh, current_velocity(self.current_state)[:, None]) / self.vmax[idx, None]
-        heading = np.stack([np.cos(veh[..., PSI]), np.sin(veh[..., PSI])], -1)
-        pos = scenario.normalise_position(veh[..., [X, Y]], w.arena_size)
+        veh = self.vehicles[:, vehicles]
+        vel = ground_velocity(veh, self._water()[:, None]) / self.vmax[vehicles, None]
+        pos = scenario.normalise_position(veh[..., X:Y + 1], w.arena_size)
         time = np.broadcast_to((self.t / w.max_steps)[:, None, None], veh.shape[:2] + (1,))
-        return np.concatenate([vel, heading, pos, time], -1)
+        return np.concatenate([vel, np.cos(veh[..., PSI:PSI + 1]), np.sin(veh[..., PSI:PSI + 1]), pos, time], -1)
 
     def _obstacle_features(self):
         size = self.cfg.world.arena_size
-        obs = self.obstacles.copy()
-        obs[..., :2] = scenario.normalise_position(obs[..., :2], size)
-        obs[..., 2] /= size
+        obs = self.obstacles / size
+        obs[..., :2] = 2.0 * obs[..., :2] - 1.0   # normalise_position, as a fraction of the arena
         return obs.reshape(self.B, 3 * self.K)
 
     def hunter_observations(self) -> np.ndarray:
         """(B, M, obs_dim) float32, laid out by :attr:`hunter_layout` (eq. 14)."""
-        size, M = self.cfg.world.arena_size, self.M
-        own = self._common(np.arange(M))
-        rocks = np.broadcast_to(self._obstacle_features()[:, None], (self.B, M, 3 * self.K))
-        pos = scenario.normalise_position(self.hunter_positions(), size)
-        others = np.stack([np.delete(pos, i, axis=1).reshape(self.B, -1) for i in range(M)], 1)
-        sensed = self.target_sensed()
-        tgt = np.concatenate([scenario.normalise_position(self.target_position(), size)
-                              * sensed[:, None], sensed[:, None]], -1)
-        tgt = np.broadcast_to(tgt[:, None], (self.B, M, 3))
-        ids = np.broadcast_to(np.eye(M), (self.B, M, M))
-        return np.concatenate([own, rocks, others, tgt, ids], -1).astype(np.float32)
+        w = self.cfg.world
+        out = np.empty((self.B, self.M, self.hunter_layout.dim), dtype=np.float32)
+        observe.hunter_observations(self.vehicles, self.obstacles, self.t / w.max_steps, self._water(),
+                                    self.vmax, float(w.arena_size), float(w.sensing_radius), out)
+        return out
 
     def target_observation(self) -> np.ndarray:
         """(B, obs_dim) float32, laid out by :attr:`target_layout`."""
-        size = self.cfg.world.arena_size
-        own = self._common(np.array([self.M]))[:, 0]
-        known = self.known_age <= self.cfg.world.alert_memory
-        hunters = np.concatenate([scenario.normalise_position(self.known_pos, size) * known[..., None],
-                                  known[..., None]], -1).reshape(self.B, -1)
-        return np.concatenate([own, self._obstacle_features(), hunters,
-                               self.alerted()[:, None]], -1).astype(np.float32)
+        w = self.cfg.world
+        out = np.empty((self.B, self.target_layout.dim), dtype=np.float32)
+        observe.target_observation(self.vehicles, self.obstacles, self.t / w.max_steps, self._water(),
+                                   self.vmax, float(w.arena_size), self.known_pos,
+                                   self.known_age <= w.alert_memory, self.alerted(), out)
+        return out
 
     def global_state(self) -> np.ndarray:
         """(B, state_dim) float32: every vehicle's own features and the obstacles (for CTDE)."""
-        own = self._common(np.arange(self.N)).reshape(self.B, -1)
+        own = self._common(slice(0, self.N)).reshape(self.B, -1)
         return np.concatenate([own, self._obstacle_features()], -1).astype(np.float32)

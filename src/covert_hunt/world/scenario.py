@@ -197,8 +197,14 @@ def hunter_reward(hunters, target, collided, covert_ok, cfg: EnvConfig):
     """
     rc = cfg.reward
     unit = rc.distance_unit
-    d_g = np.linalg.norm(hunters.mean(axis=1) - target, axis=-1) / unit
-    sigma_s = np.linalg.norm(hunters - target[:, None], axis=-1).std(axis=-1) / unit
+    # np.mean and np.std by their own formulas (sum / n), without their per-call overhead
+    m = hunters.shape[1]
+    centre = hunters.sum(axis=1) / m - target
+    d_g = np.hypot(centre[..., 0], centre[..., 1]) / unit
+    rel = hunters - target[:, None]
+    dist = np.hypot(rel[..., 0], rel[..., 1])
+    spread = dist - dist.sum(axis=-1, keepdims=True) / m
+    sigma_s = np.sqrt((spread * spread).sum(axis=-1) / m) / unit
     d_star = rc.desired_distance / unit
     r_e = -rc.lam * sigma_s + np.where(d_g <= d_star, rc.zeta * (d_star - d_g), 0.0)
     r_c = np.where(np.any(collided, axis=-1), -rc.nu, 0.0)
