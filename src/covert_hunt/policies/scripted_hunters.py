@@ -49,15 +49,21 @@ class _Pursuer(Policy):
     def _inside_bearing(self, target, radius, angle):
         """The bearing nearest ``angle`` whose point at ``radius`` from ``target`` lies inside
         the arena: a slot behind a wall is moved round the circle, never pulled closer."""
-        size = self.cfg.world.arena_size
-        cand = angle[:, None] + np.linspace(-np.pi, np.pi, 73)[None, :-1]
+        size, m = self.cfg.world.arena_size, self.wall_margin
+        point = target + radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], -1)
+        blocked = ~np.all((point >= m) & (point <= size - m), axis=-1)
+        if not blocked.any():  # the usual case: the slot itself is free (offset 0 wins below)
+            return angle
+        angle, out = angle[blocked], angle.copy()
+        target, radius = target[blocked], radius[blocked]
+        offsets = np.linspace(-np.pi, np.pi, 73)[:-1]   # offsets[36] == 0.0 exactly
+        cand = angle[:, None] + offsets[None, :]
         pts = target[:, None] + radius[:, None, None] * np.stack([np.cos(cand), np.sin(cand)], -1)
-        m = self.wall_margin
         inside = np.all((pts >= m) & (pts <= size - m), axis=-1)
-        off = np.abs(np.linspace(-np.pi, np.pi, 73)[:-1])
-        score = np.where(inside, off[None], np.inf)
+        score = np.where(inside, np.abs(offsets)[None], np.inf)
         best = np.argmin(score, axis=1)
-        return np.where(inside.any(1), cand[np.arange(len(best)), best], angle)
+        out[blocked] = np.where(inside.any(1), cand[np.arange(len(best)), best], angle)
+        return out
 
     def _search_point(self, view):
         """Blind hunters head for the arena centre (from there R_1 covers almost everything)."""
