@@ -24,7 +24,6 @@ from covert_hunt.config import DynamicsConfig, EnvConfig
 from covert_hunt.physics.dynamics import VehicleDynamics
 from covert_hunt.world import HuntWorld
 
-
 DTS = (0.05, 0.1, 0.25, 0.5, 1.0)
 
 
