@@ -189,3 +189,34 @@ def test_batched_leading_shape_matches_flat():
     dyn.advance(flat, cmd.reshape(-1, 2), np.tile(VMAX, 3), np.tile(AMAX, 3), np.zeros((6, 2)), 40.0)
     np.testing.assert_allclose(s.reshape(-1, STATE_DIM), flat, rtol=0, atol=1e-12)
     assert np.any(s[..., X] != 0)
+
+
+def test_kernel_lanes_do_not_change_a_vehicles_arithmetic():
+    """37 vehicles (three SIMD chunks, the last partly idle) integrated together end bit for bit
+    where each one integrated alone ends: the batch-equals-single guarantee at its root."""
+    rng = np.random.default_rng(4)
+    n = 37
+    dyn = VehicleDynamics(DynamicsConfig())
+    states = _rest_states(n=n)
+    states[:, X:Y + 1] = rng.uniform(0, 1000, (n, 2))
+    states[:, PSI] = states[:, PSI_REF] = rng.uniform(-np.pi, np.pi, n)
+    vmax, amax = np.where(np.arange(n) % 4 == 3, 0.2, 0.3), np.where(np.arange(n) % 4 == 3, 0.02, 0.01)
+    current = rng.normal(0.0, 0.03, (n, 2))
+    alone = states.copy()
+    for _ in range(5):
+        commands = np.stack([rng.uniform(-4, 4, n), rng.uniform(0, 0.35, n)], -1)
+        dyn.advance(states, commands, vmax, amax, current, DECISION)
+        for i in range(n):
+            dyn.advance(alone[i:i + 1], commands[i:i + 1], vmax[i:i + 1], amax[i:i + 1], current[i:i + 1], DECISION)
+    np.testing.assert_array_equal(states, alone)
+
+
+def test_vectorisable_sincos_matches_libm():
+    import numba
+
+    from covert_hunt.physics.dynamics import _sincos
+
+    sincos = numba.njit(lambda a: _sincos(a))
+    for a in np.linspace(-40.0, 40.0, 4001):
+        s, c = sincos(a)
+        assert abs(s - math.sin(a)) <= 2.3e-16 and abs(c - math.cos(a)) <= 2.3e-16
