@@ -6,10 +6,10 @@ import gymnasium
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test
 
 import covert_hunt.env  # noqa: F401  (registers CovertHuntTarget-v0)
-from covert_hunt.config import EnvConfig
+from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.env import CovertHuntTargetEnv, covert_hunt_v0
 
 
@@ -152,7 +152,34 @@ def test_render_rgb_array():
 
 
 def test_bad_render_mode_rejected():
-    with pytest.raises(ValueError):
-        covert_hunt_v0.parallel_env(_cfg(), render_mode="human")
+    with pytest.raises(ValueError, match="'ansi' is not supported"):
+        covert_hunt_v0.parallel_env(_cfg(), render_mode="ansi")
     with pytest.raises(ValueError):
         CovertHuntTargetEnv(_cfg(), render_mode="human")
+
+
+def test_aec_env_passes_pettingzoo_api_and_render_tests():
+    """PettingZoo's conventions: env()/raw_env() beside parallel_env(), max_cycles, render modes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    short = _cfg(extra=["world.max_steps=30"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        api_test(covert_hunt_v0.env(short), num_cycles=60)
+        render_test(lambda render_mode=None: covert_hunt_v0.env(short, render_mode=render_mode))
+        max_cycles_test(covert_hunt_v0)
+    aec = covert_hunt_v0.raw_env(short)
+    aec.reset(seed=0)
+    assert aec.agents == ["hunter_0", "hunter_1", "hunter_2"]
+
+
+def test_max_cycles_truncates_and_bad_values_are_one_line():
+    env = covert_hunt_v0.parallel_env(_cfg(), max_cycles=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        _, _, terms, truncs, _ = env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
+    assert all(truncs.values()) and not env.agents
+    for bad in (0, -1, 2.5):
+        with pytest.raises(ConfigError, match="max_cycles"):
+            covert_hunt_v0.parallel_env(_cfg(), max_cycles=bad)

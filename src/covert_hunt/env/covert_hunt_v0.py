@@ -1,7 +1,10 @@
-"""``covert_hunt_v0``: M hunter AUVs encircle an eavesdropping target (PettingZoo ParallelEnv).
+"""``covert_hunt_v0``: M hunter AUVs encircle an eavesdropping target (PettingZoo).
 
 A thin adapter over one episode of :class:`covert_hunt.world.HuntWorld`; the physics lives
-there and only there.
+there and only there. ``parallel_env()`` is the parallel API; ``env()`` / ``raw_env()`` the AEC
+API over it (PettingZoo's ``parallel_to_aec``: hunters act in turn, the world steps once every
+hunter has). ``max_cycles`` overrides ``world.max_steps``. Render modes: ``rgb_array`` (a frame)
+and ``human`` (a matplotlib window, shown by the interactive backend; none on a headless one).
 
 Agents
     ``hunter_0`` (carries the jammer, never transmits), ``hunter_1`` ... ``hunter_{M-1}``
@@ -48,7 +51,7 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from covert_hunt.config import EnvConfig
+from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.policies import Policy, make_target_policy
 from covert_hunt.world import HuntWorld
 from covert_hunt.world.core import ENV_ID
@@ -68,15 +71,24 @@ def speed_bound(cfg: EnvConfig, vmax: float) -> float:
     return 1.1 + (cfg.world.current_max / vmax if cfg.world.current else 0.0)
 
 
+RENDER_MODES = ("rgb_array", "human")
+
+
 class CovertHuntParallelEnv(ParallelEnv):
-    metadata = {"name": ENV_ID, "render_modes": ["rgb_array"], "is_parallelizable": True}
+    metadata = {"name": ENV_ID, "render_modes": list(RENDER_MODES), "is_parallelizable": True,
+                "render_fps": 10}
 
     def __init__(self, config: EnvConfig | None = None, target_policy: str | Policy = "ddpg",
-                 target_as_agent: bool = False, render_mode: str | None = None):
+                 target_as_agent: bool = False, render_mode: str | None = None, max_cycles: int | None = None):
         self.cfg = config or EnvConfig()
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode '{render_mode}' is not supported; use None or 'rgb_array'")
+        if render_mode not in (None, *RENDER_MODES):
+            raise ValueError(f"render_mode '{render_mode}' is not supported; use None, 'rgb_array' or 'human'")
+        if max_cycles is not None:
+            if not isinstance(max_cycles, (int, np.integer)) or isinstance(max_cycles, bool) or max_cycles < 1:
+                raise ConfigError(f"max_cycles must be an integer >= 1, got {max_cycles!r}")
+            self.cfg = self.cfg.override([f"world.max_steps={int(max_cycles)}"])
         self.render_mode = render_mode
+        self._window = None
         self.world = HuntWorld(self.cfg, batch_size=1)
         M = self.world.M
         self.hunters = [f"hunter_{i}" for i in range(M)]
@@ -155,13 +167,47 @@ class CovertHuntParallelEnv(ParallelEnv):
             return None
         from covert_hunt.viz.plots import render_frame
         w = self.world
-        pos = w.vehicles[0, :, :2]
-        return render_frame(pos, w.obstacles[0], self.cfg.world.arena_size, self.cfg.world.attack_radius)
+        frame = render_frame(w.vehicles[0, :, :2], w.obstacles[0], self.cfg.world.arena_size,
+                             self.cfg.world.attack_radius)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def _show(self, frame) -> None:
+        """Draw ``frame`` in a window that lives as long as the env (``human`` mode)."""
+        import matplotlib.pyplot as plt
+
+        if self._window is None:
+            fig, ax = plt.subplots()
+            ax.set_axis_off()
+            self._window = (fig, ax.imshow(frame))
+        else:
+            self._window[1].set_data(frame)
+        self._window[0].canvas.draw_idle()
+        if plt.get_backend().lower() != "agg":  # a headless backend has no window to refresh
+            plt.pause(1.0 / self.metadata["render_fps"])
 
     def close(self):
-        pass
+        if self._window is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._window[0])
+            self._window = None
 
 
 def parallel_env(config: EnvConfig | None = None, **kwargs) -> CovertHuntParallelEnv:
     """The PettingZoo parallel environment ``covert_hunt_v0`` (see this module's docstring)."""
     return CovertHuntParallelEnv(config, **kwargs)
+
+
+def raw_env(config: EnvConfig | None = None, **kwargs):
+    """The AEC environment (PettingZoo's ``parallel_to_aec`` of :func:`parallel_env`)."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(config, **kwargs))
+
+
+def env(config: EnvConfig | None = None, **kwargs):
+    """The AEC environment, as PettingZoo's ``env()`` convention names it (order-enforcing)."""
+    return raw_env(config, **kwargs)
