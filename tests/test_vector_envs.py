@@ -7,10 +7,10 @@ import pytest
 import covert_hunt.env  # noqa: F401  (registers CovertHuntTarget-v0)
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.env.sb3 import SB3VecEnv
-from covert_hunt.env.target_env import evader_reward
 from covert_hunt.env.vector import HunterVectorEnv, TargetVectorEnv
 from covert_hunt.policies import make_hunter_policy
 from covert_hunt.world import HuntWorld
+from covert_hunt.world.scenario import evader_reward
 
 _SHORT = EnvConfig().override(["world.max_steps=40"])
 

@@ -185,8 +185,7 @@ def cmd_train(args) -> int:
 
 def cmd_evaluate(args) -> int:
     """Evaluate a trained run: metrics, per-step D trace (Fig. 3b data), trajectory figure."""
-    from covert_hunt.evaluation.evaluate import evaluate_run
-    from covert_hunt.learn.registry import run_algorithm
+    from covert_hunt.learn.registry import evaluate_run, run_algorithm
     from covert_hunt.threads import set_threads
 
     set_threads(args.threads)

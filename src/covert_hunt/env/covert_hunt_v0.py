@@ -52,24 +52,11 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.env.spaces import action_box, observation_box, speed_bound
 from covert_hunt.policies import Policy, make_target_policy
 from covert_hunt.world import HuntWorld
 from covert_hunt.world.core import ENV_ID
-from covert_hunt.world.scenario import ObsLayout
-
-
-def observation_box(layout: ObsLayout, speed_bound: float) -> gymnasium.spaces.Box:
-    """Bounds of an observation: [-1, 1] everywhere except velocities (over-ground, so a
-    following current can push them past the through-water limit)."""
-    low = -np.ones(layout.dim, dtype=np.float32)
-    low[layout["velocity"]] = -speed_bound
-    return gymnasium.spaces.Box(low, -low, dtype=np.float32)
-
-
-def speed_bound(cfg: EnvConfig, vmax: float) -> float:
-    """Largest |velocity| / V_max an observation can hold, with room for autopilot overshoot."""
-    return 1.1 + (cfg.world.current_max / vmax if cfg.world.current else 0.0)
-
+from covert_hunt.world.scenario import evader_reward
 
 RENDER_MODES = ("rgb_array", "human")
 
@@ -100,7 +87,7 @@ class CovertHuntParallelEnv(ParallelEnv):
         w = self.cfg.world
         hunter_box = observation_box(self.world.hunter_layout, speed_bound(self.cfg, w.hunter_max_speed))
         target_box = observation_box(self.world.target_layout, speed_bound(self.cfg, w.target_max_speed))
-        act = gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        act = action_box()
         self.observation_spaces = {a: hunter_box for a in self.hunters}
         self.action_spaces = {a: act for a in self.hunters}
         if target_as_agent:
@@ -149,7 +136,6 @@ class CovertHuntParallelEnv(ParallelEnv):
                      "target_sensed": bool(info.target_sensed[0])}
         rewards = {a: float(reward[0]) for a in self.hunters}
         if self.target_as_agent:
-            from covert_hunt.env.target_env import evader_reward
             rewards["target"] = float(evader_reward(info, terminated, truncated, self.cfg)[0])
         terms = {a: bool(terminated[0]) for a in self.agents}
         truncs = {a: bool(truncated[0]) for a in self.agents}

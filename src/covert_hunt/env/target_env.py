@@ -6,7 +6,7 @@ physics is the batched world with B = 1.
 
 Observation: the target's vector (``covert_hunt.world.scenario.target_layout``).
 Action: Box[-1, 1]^2, heading theta = pi a_0 and speed v = V_2 (a_1 + 1)/2.
-Reward (:func:`evader_reward`): ``ALIVE_BONUS`` per decision survived, half the mean hunter
+Reward (:func:`covert_hunt.world.scenario.evader_reward`): ``ALIVE_BONUS`` per decision survived, half the mean hunter
 distance in km, ``GAP_WEIGHT`` * (largest gap in blocked escape directions / pi - 1) (negative
 once the ring closes: the capture rule's own measure, privileged training-time information the
 policy never observes), ``-CAPTURE_PENALTY`` on capture, ``+ESCAPE_BONUS`` on reaching the
@@ -24,25 +24,11 @@ import gymnasium
 import numpy as np
 
 from covert_hunt.config import EnvConfig
-from covert_hunt.env.covert_hunt_v0 import observation_box, speed_bound
+from covert_hunt.env.spaces import action_box, observation_box, speed_bound
 from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.policies.ddpg_evader import apply_residual
 from covert_hunt.world import HuntWorld
-
-ALIVE_BONUS = 0.1
-GAP_WEIGHT = 0.2
-CAPTURE_PENALTY = 20.0
-ESCAPE_BONUS = 10.0
-COLLISION_PENALTY = 0.5
-
-
-def evader_reward(info, terminated, truncated, cfg: EnvConfig):
-    """The target's reward per episode (B,), see the module docstring."""
-    spread = info.distances.mean(axis=-1) / 1000.0
-    openness = GAP_WEIGHT * (np.minimum(info.max_gap, 2 * np.pi) / np.pi - 1.0)
-    reward = ALIVE_BONUS + 0.5 * spread + openness - CAPTURE_PENALTY * terminated + ESCAPE_BONUS * truncated
-    reward = reward - COLLISION_PENALTY * info.collisions[:, -1]
-    return np.where(info.active, reward, 0.0)
+from covert_hunt.world.scenario import evader_reward
 
 
 class CovertHuntTargetEnv(gymnasium.Env):
@@ -62,7 +48,7 @@ class CovertHuntTargetEnv(gymnasium.Env):
         self.residual_scale = residual_scale
         self.observation_space = observation_box(self.world.target_layout,
                                                  speed_bound(self.cfg, self.cfg.world.target_max_speed))
-        self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self.action_space = action_box()
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)

@@ -25,13 +25,11 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.env.covert_hunt_v0 import observation_box, speed_bound
-from covert_hunt.env.target_env import evader_reward
+from covert_hunt.env.spaces import action_box, observation_box, speed_bound
 from covert_hunt.policies import Policy, make_hunter_policy, make_target_policy
 from covert_hunt.policies.ddpg_evader import apply_residual
 from covert_hunt.world import HuntWorld
-
-_ACTION = gymnasium.spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+from covert_hunt.world.scenario import evader_reward
 
 
 def _check_num_envs(num_envs) -> int:
@@ -95,7 +93,7 @@ class TargetVectorEnv(_Batched, gymnasium.vector.VectorEnv):
         self.residual_scale = residual_scale
         self.single_observation_space = observation_box(
             self.world.target_layout, speed_bound(self.cfg, self.cfg.world.target_max_speed))
-        self.single_action_space = _ACTION
+        self.single_action_space = action_box()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._choice = np.zeros(self.num_envs, dtype=np.int64)
@@ -158,12 +156,13 @@ class HunterVectorEnv(_Batched):
             else target_policy
         self._obs_space = observation_box(self.world.hunter_layout,
                                           speed_bound(self.cfg, self.cfg.world.hunter_max_speed))
+        self._act_spaces = {a: action_box() for a in self.possible_agents}
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         return self._obs_space
 
     def action_space(self, agent: str) -> gymnasium.spaces.Box:
-        return _ACTION
+        return self._act_spaces[agent]
 
     def _split(self, obs: np.ndarray) -> dict:
         return {a: obs[:, i] for i, a in enumerate(self.possible_agents)}

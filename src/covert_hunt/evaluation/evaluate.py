@@ -1,4 +1,5 @@
-"""Evaluate a trained run: the one evaluator every learner is scored by (CLI and reproduce)."""
+"""The one evaluator every hunter policy is scored by (CLI and reproduce); a trained run is
+loaded and evaluated by :func:`covert_hunt.learn.registry.evaluate_run`."""
 
 from __future__ import annotations
 
@@ -9,22 +10,6 @@ import numpy as np
 
 from covert_hunt.evaluation.rollout import Rollout, rollout, summarise
 from covert_hunt.jsonio import write_json
-
-
-def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
-                 out: str | Path | None = None, figures: bool = True, guard: str | None = None,
-                 guard_options: dict | None = None, **overrides) -> tuple[dict, Rollout]:
-    """Load a trained run's policy (``overrides`` go to its loader), wrap it in ``guard``
-    (:func:`~covert_hunt.policies.guard.guarded`) and :func:`evaluate_policy` it; ``out``
-    defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded)."""
-    from covert_hunt.learn.registry import load_policy
-    from covert_hunt.policies.guard import guarded
-
-    run = Path(run)
-    default = "eval" if guard in (None, "none") else "eval-guard"
-    out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / default
-    policy = guarded(load_policy(run, **overrides), guard, **(guard_options or {}))
-    return evaluate_policy(policy, episodes, seed, target, out, figures)
 
 
 def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Path,

@@ -39,9 +39,8 @@ def train_and_evaluate(spec: dict) -> dict:
     ``train_time_s`` adds up the wall time of every session that trained this stage (time spent
     in a session that was killed before its next checkpoint is lost with the work)."""
     from covert_hunt.data.schema import read_dataset
-    from covert_hunt.evaluation.evaluate import evaluate_run
     from covert_hunt.learn.common import RunLogger
-    from covert_hunt.learn.registry import learner, parse_variant
+    from covert_hunt.learn.registry import evaluate_run, learner, parse_variant
     from covert_hunt.threads import set_threads
 
     folder = Path(spec["dir"])
@@ -75,7 +74,7 @@ def train_and_evaluate(spec: dict) -> dict:
 
 def evaluate_guarded(spec: dict) -> dict:
     """Evaluate a finished training stage's run inside the covert guard (a ``+guard`` row)."""
-    from covert_hunt.evaluation.evaluate import evaluate_run
+    from covert_hunt.learn.registry import evaluate_run
     from covert_hunt.threads import set_threads
 
     folder = Path(spec["dir"])

@@ -9,8 +9,12 @@ import importlib
 import json
 from pathlib import Path
 from types import ModuleType
+from typing import TYPE_CHECKING
 
 from covert_hunt.config import ConfigError
+
+if TYPE_CHECKING:
+    from covert_hunt.evaluation.rollout import Rollout
 
 ALGORITHMS = ("amadp", "madiff", "omar", "macql", "bc")
 
@@ -79,3 +83,19 @@ def load_policy(run: str | Path, env_cfg=None, **overrides):
     from covert_hunt.learn.loop import load_run
 
     return load_run(run, env_cfg).policy(**overrides)
+
+
+def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
+                 out: str | Path | None = None, figures: bool = True, guard: str | None = None,
+                 guard_options: dict | None = None, **overrides) -> tuple[dict, Rollout]:
+    """Load a trained run's policy (``overrides`` go to its loader), wrap it in ``guard``
+    (:func:`~covert_hunt.policies.guard.guarded`) and :func:`evaluate_policy` it; ``out``
+    defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded)."""
+    from covert_hunt.evaluation.evaluate import evaluate_policy
+    from covert_hunt.policies.guard import guarded
+
+    run = Path(run)
+    default = "eval" if guard in (None, "none") else "eval-guard"
+    out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / default
+    policy = guarded(load_policy(run, **overrides), guard, **(guard_options or {}))
+    return evaluate_policy(policy, episodes, seed, target, out, figures)

@@ -19,7 +19,11 @@ import numpy as np
 
 from covert_hunt.config import ConfigError
 from covert_hunt.policies.base import Policy, velocity_to_action
+from covert_hunt.policies.scripted_evader import ScriptedEvader, StationaryTarget
 from covert_hunt.world.scenario import actions_to_commands
+
+#: The scripted target policies a DDPG evader can be a residual on (its weights' ``residual``).
+RESIDUAL_BASES = {"scripted": ScriptedEvader, "stationary": StationaryTarget}
 
 ASSET = "ddpg_evader.npz"
 
@@ -66,8 +70,10 @@ class DDPGEvader(Policy):
         base = meta.get("residual")
         self.base = None
         if base:
-            from covert_hunt.policies.registry import make_target_policy
-            self.base = make_target_policy(base, cfg)
+            if base not in RESIDUAL_BASES:
+                raise ConfigError(f"DDPG evader '{path}' is a residual on '{base}', not one of "
+                                  f"{', '.join(RESIDUAL_BASES)}; retrain it")
+            self.base = RESIDUAL_BASES[base](cfg)
         self.residual_scale = float(meta.get("residual_scale", 1.0))
 
     def reset(self, batch_size, mask=None):

@@ -210,3 +210,21 @@ def hunter_reward(hunters, target, collided, covert_ok, cfg: EnvConfig):
     r_c = np.where(np.any(collided, axis=-1), -rc.nu, 0.0)
     r_p = np.where(covert_ok, rc.nu, -rc.nu)
     return r_e + r_c + r_p, {"formation": r_e, "collision": r_c, "covert": r_p}
+
+
+# The target's reward (the evader's side of the game): per-decision weights.
+ALIVE_BONUS = 0.1
+GAP_WEIGHT = 0.2
+CAPTURE_PENALTY = 20.0
+ESCAPE_BONUS = 10.0
+COLLISION_PENALTY = 0.5
+
+
+def evader_reward(info, terminated, truncated, cfg: EnvConfig):
+    """The target's reward per episode (B,) (the evader's game, beyond the paper; the terms are
+    described in :mod:`covert_hunt.env.target_env`). ``info`` is the world's ``StepInfo``."""
+    spread = info.distances.mean(axis=-1) / 1000.0
+    openness = GAP_WEIGHT * (np.minimum(info.max_gap, 2 * np.pi) / np.pi - 1.0)
+    reward = ALIVE_BONUS + 0.5 * spread + openness - CAPTURE_PENALTY * terminated + ESCAPE_BONUS * truncated
+    reward = reward - COLLISION_PENALTY * info.collisions[:, -1]
+    return np.where(info.active, reward, 0.0)
