@@ -145,6 +145,17 @@ def _rates(psi, u, v, r, psir, ur, theta_c, v_c, vmax, amax, cx, cy, p):
             (-m33 * f2 - m23 * g3) / det, (m22 * g3 + m23 * f2) / det, rd, at)
 
 
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _stage(at, s, t, acc, weight, step, th, vc, vm, am, cx, cy, p):
+    """One RK4 stage on every lane: k = f(at), acc += weight k, t = s + step k."""
+    for j in range(LANES):
+        k = _rates(at[2, j], at[3, j], at[4, j], at[5, j], at[6, j], at[7, j],
+                   th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
+        for q in range(8):
+            acc[q, j] += weight * k[q]
+            t[q, j] = s[q, j] + step * k[q]
+
+
 def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
     """RK4 of every active vehicle, LANES at a time (one chunk per task, both cores)."""
     n = states.shape[0]
@@ -167,25 +178,11 @@ def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
         # Each stage on every lane before the next (t: the next stage's point, acc: the sum
         # k1 + 2 k2 + 2 k3 + k4), so that a stage's lane loop is one stretch of vector code.
         for _ in range(substeps):
-            for j in range(LANES):
-                k = _rates(s[2, j], s[3, j], s[4, j], s[5, j], s[6, j], s[7, j],
-                           th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
-                for q in range(8):
-                    acc[q, j] = k[q]
-                    t[q, j] = s[q, j] + h2 * k[q]
-            for j in range(LANES):
-                k = _rates(t[2, j], t[3, j], t[4, j], t[5, j], t[6, j], t[7, j],
-                           th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
-                for q in range(8):
-                    acc[q, j] += 2.0 * k[q]
-                    t[q, j] = s[q, j] + h2 * k[q]
-            for j in range(LANES):
-                k = _rates(t[2, j], t[3, j], t[4, j], t[5, j], t[6, j], t[7, j],
-                           th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
-                for q in range(8):
-                    acc[q, j] += 2.0 * k[q]
-                    t[q, j] = s[q, j] + dt * k[q]
-            for j in range(LANES):
+            acc[:] = 0.0
+            _stage(s, s, t, acc, 1.0, h2, th, vc, vm, am, cx, cy, p)   # k1 at s
+            _stage(t, s, t, acc, 2.0, h2, th, vc, vm, am, cx, cy, p)   # k2 at s + h/2 k1
+            _stage(t, s, t, acc, 2.0, dt, th, vc, vm, am, cx, cy, p)   # k3 at s + h/2 k2
+            for j in range(LANES):                                     # k4 at s + h k3
                 k = _rates(t[2, j], t[3, j], t[4, j], t[5, j], t[6, j], t[7, j],
                            th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
                 for q in range(8):
