@@ -125,19 +125,10 @@ def cmd_simulate(args) -> int:
         metrics["guard"] = dict(hunters.stats)
     _print_table(metrics, f"{label} hunters vs {args.target} target, seed {args.seed}")
 
-    shown = int(ro.captured.argmax()) if ro.captured.any() else 0
-    T = int(ro.lengths[shown])
     w = cfg.world
-    plots.trajectory_figure(ro.positions[:T + 1, shown], ro.obstacles[shown], ro.kl[:T, shown],
-                            ro.kl_bound, w.arena_size, w.attack_radius, bool(ro.captured[shown]),
-                            out / "trajectory.png",
-                            title=f"episode {shown}: {'captured' if ro.captured[shown] else 'escaped'} "
-                                  f"after {T} decisions ({label})")
-    plots.kl_figure(ro.kl, ro.active, ro.kl_bound, w.decision_period, out / "kl_per_step.png",
-                    title=f"Per-step D over {args.episodes} episodes ({label})")
-    if not args.no_gif:
-        plots.animate(ro.positions[:T + 1, shown], ro.obstacles[shown], ro.kl[:T, shown], ro.kl_bound,
-                      w.arena_size, w.attack_radius, out / "hunt.gif")
+    plots.episode_figures(ro.positions, ro.obstacles, ro.kl, ro.active, ro.captured, ro.lengths, ro.kl_bound,
+                          w.decision_period, w.arena_size, w.attack_radius, out,
+                          gif=None if args.no_gif else "hunt.gif", label=label)
     write_run_files(out, cfg, vars(args), metrics)
     print(f"wrote {out}/trajectory.png, kl_per_step.png{'' if args.no_gif else ', hunt.gif'}, "
           "metrics.json, config.yaml, provenance.json")
@@ -256,24 +247,21 @@ def cmd_collect(args) -> int:
     """Collect an offline dataset tier against the target policy; write FILE.h5 and its card."""
     from tqdm import tqdm
 
-    from covert_hunt.data.card import dataset_card, format_card
-    from covert_hunt.data.collect import collect, fit_normalisers
-    from covert_hunt.data.schema import DatasetError, read_dataset, write_dataset
+    from covert_hunt.data.card import format_card
+    from covert_hunt.data.collect import collect_to_file
+    from covert_hunt.data.schema import DatasetError
 
     cfg = _load_config(args)
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise DatasetError(f"'{out}' exists; pass --overwrite to replace it or choose another --out")
-    start = time.perf_counter()
     with tqdm(total=args.episodes, desc=f"collect {args.tier}", unit="ep", disable=args.quiet) as bar:
-        arrays, episodes, attrs = collect(cfg, args.tier, args.episodes, args.seed, target=args.target,
-                                          batch_size=args.batch_size, progress=bar.update)
-    attrs["collection_wall_time_s"] = time.perf_counter() - start
-    write_dataset(out, arrays, episodes, attrs, fit_normalisers(arrays), overwrite=args.overwrite)
-    card = dataset_card(read_dataset(out))
+        card = collect_to_file(cfg, args.tier, args.episodes, args.seed, out, target=args.target,
+                               batch_size=args.batch_size, progress=bar.update, overwrite=args.overwrite)
+    wall = card.pop("collection_wall_time_s")
     _write_card(out, card)
     print(format_card(card), end="")
-    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in {attrs['collection_wall_time_s']:.1f} s")
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB) in {wall:.1f} s")
     return 0
 
 

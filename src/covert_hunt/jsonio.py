@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
+
+from covert_hunt.files import write_text
 
 
 def strict(obj):
@@ -33,8 +34,4 @@ def dumps(obj, **kw) -> str:
 
 def write_json(path: str | Path, obj, indent: int = 2) -> Path:
     """Write ``obj`` as strict JSON through ``PATH.partial`` and a rename: never half a file."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
-    tmp.write_text(dumps(obj, indent=indent))
-    os.replace(tmp, path)
-    return path
+    return write_text(path, dumps(obj, indent=indent))

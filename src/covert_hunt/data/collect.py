@@ -7,6 +7,9 @@ measured statistics.
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
+
 import numpy as np
 
 from covert_hunt import __version__
@@ -114,3 +117,18 @@ def fit_normalisers(arrays: dict) -> dict:
         x = arrays[name].reshape(-1, arrays[name].shape[-1]).astype(np.float64)
         out[name] = {"mean": x.mean(0), "std": x.std(0), "min": x.min(0), "max": x.max(0)}
     return out
+
+
+def collect_to_file(cfg: EnvConfig, tier: str, episodes: int, seed: int, path: str | Path, target: str = "ddpg",
+                    batch_size: int = 256, progress=None, overwrite: bool = False) -> dict:
+    """Collect a tier and write it to ``path`` (atomically, with its normalisers); return its
+    dataset card, read back from the file, with ``collection_wall_time_s``. The one collection
+    path of ``covert-hunt collect`` and the reproduction's dataset stage."""
+    from covert_hunt.data.card import dataset_card
+    from covert_hunt.data.schema import read_dataset, write_dataset
+
+    start = time.perf_counter()
+    arrays, eps, attrs = collect(cfg, tier, episodes, seed, target=target, batch_size=batch_size, progress=progress)
+    attrs["collection_wall_time_s"] = time.perf_counter() - start
+    write_dataset(path, arrays, eps, attrs, normalisers=fit_normalisers(arrays), overwrite=overwrite)
+    return {**dataset_card(read_dataset(path)), "collection_wall_time_s": attrs["collection_wall_time_s"]}

@@ -16,6 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from covert_hunt.files import atomic_path
 from covert_hunt import __version__
 from covert_hunt.config import EnvConfig
 from covert_hunt.world.core import ENV_ID, ENV_VERSION
@@ -114,10 +115,9 @@ def write_dataset(path: str | Path, arrays: dict, episodes: dict, attrs: dict,
     if missing:
         raise DatasetError(f"dataset is missing fields {missing}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".partial")
     n = int(arrays["actions"].shape[0])
     chunk = max(1, min(n, 4096))
-    with h5py.File(tmp, "w") as f:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
         for name, value in arrays.items():
             value = np.asarray(value)
             f.create_dataset(name, data=value, chunks=(chunk,) + value.shape[1:] if n else None,
@@ -138,7 +138,6 @@ def write_dataset(path: str | Path, arrays: dict, episodes: dict, attrs: dict,
                                       {k: np.asarray(v) for k, v in episodes.items()})}
         for k, v in {**attrs, **meta}.items():
             f.attrs[k] = v if not isinstance(v, (dict, list)) else json.dumps(v)
-    os.replace(tmp, path)
     return path
 
 

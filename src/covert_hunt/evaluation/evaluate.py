@@ -45,11 +45,8 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
     if figures:
         from covert_hunt.viz import plots
 
-        shown = int(ro.captured.argmax()) if ro.captured.any() else 0
-        T = int(ro.lengths[shown])
         w = cfg.world
-        plots.trajectory_figure(ro.positions[:T + 1, shown], ro.obstacles[shown], ro.kl[:T, shown], ro.kl_bound,
-                                w.arena_size, w.attack_radius, bool(ro.captured[shown]), out / "trajectory.png")
-        plots.kl_figure(ro.kl, ro.active, ro.kl_bound, w.decision_period, out / "kl_per_step.png")
+        plots.episode_figures(ro.positions, ro.obstacles, ro.kl, ro.active, ro.captured, ro.lengths, ro.kl_bound,
+                              w.decision_period, w.arena_size, w.attack_radius, out)
     write_json(out / "metrics.json", metrics)
     return metrics, ro

@@ -14,22 +14,18 @@ from covert_hunt.experiments.stages import mark_done, read_done
 def collect_dataset(spec: dict) -> dict:
     """Collect the offline dataset (written atomically, so an interrupted one is simply redone)."""
     from covert_hunt.config import EnvConfig
-    from covert_hunt.data.card import dataset_card
-    from covert_hunt.data.collect import collect, fit_normalisers
-    from covert_hunt.data.schema import read_dataset, write_dataset
+    from covert_hunt.data.collect import collect_to_file
 
     folder = Path(spec["dir"])
     if (done := read_done(folder)) is not None:
         return {**done, "path": str(folder / "dataset.h5")}  # the folder may have moved since
-    cfg = EnvConfig.from_dict(spec["env"])
     start = time.perf_counter()
-    arrays, episodes, attrs = collect(cfg, spec["tier"], spec["episodes"], seed=spec["seed"], target=spec["target"])
-    attrs["collection_wall_time_s"] = time.perf_counter() - start
     path = folder / "dataset.h5"
     folder.mkdir(parents=True, exist_ok=True)
     # a file without done.json is from a session killed after the rename: rewrite it
-    write_dataset(path, arrays, episodes, attrs, normalisers=fit_normalisers(arrays), overwrite=True)
-    card = dataset_card(read_dataset(path))
+    card = collect_to_file(EnvConfig.from_dict(spec["env"]), spec["tier"], spec["episodes"], spec["seed"], path,
+                           target=spec["target"], overwrite=True)
+    card.pop("collection_wall_time_s")
     return mark_done(folder, {"path": str(path), "card": card, "wall_time_s": time.perf_counter() - start})
 
 

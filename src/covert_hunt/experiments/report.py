@@ -98,15 +98,10 @@ def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
 
     shown_algo = "amadp" if "amadp" in first_seed else next(iter(first_seed))
     data = np.load(first_seed[shown_algo] / "rollout.npz")
-    captured = data["captured"]
-    ep = int(captured.argmax()) if captured.any() else 0
-    T = int(data["lengths"][ep])
-    outcome = "captured" if captured[ep] else "not captured (no episode was)"
-    args = (data["positions"][:T + 1, ep], data["obstacles"][ep], data["kl"][:T, ep], float(data["bound"]),
-            w.arena_size, w.attack_radius)
-    plots.trajectory_figure(*args, bool(captured[ep]), fig_dir / "fig3a_hunt.png",
-                            title=f"{shown_algo.upper()} episode {ep}: {outcome} after {T} decisions")
-    plots.animate(*args, fig_dir / "hunt.gif")
+    plots.episode_figures(data["positions"], data["obstacles"], data["kl"], data["active"], data["captured"],
+                          data["lengths"], float(data["bound"]), w.decision_period, w.arena_size, w.attack_radius,
+                          fig_dir, trajectory="fig3a_hunt.png", kl_name=None, gif="hunt.gif",
+                          label=shown_algo.upper())
 
 
 def results_markdown(plan: dict, dataset: dict, rows: list[dict], session: dict) -> str:

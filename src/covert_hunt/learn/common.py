@@ -10,6 +10,7 @@ import torch
 
 from covert_hunt import jsonio
 from covert_hunt.config import ConfigError
+from covert_hunt.files import atomic_path
 
 
 class RunLogger:
@@ -61,12 +62,10 @@ class RunLogger:
 
 def save_checkpoint(path: Path, step: int, modules: dict, rng: np.random.Generator, extra: dict) -> None:
     """Atomically save module/optimizer states, the step and every RNG state (exact resume)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".partial")
-    torch.save({"step": step, "modules": {k: m.state_dict() for k, m in modules.items()},
-                "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
-                "extra": extra}, tmp)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        torch.save({"step": step, "modules": {k: m.state_dict() for k, m in modules.items()},
+                    "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state(),
+                    "extra": extra}, tmp)
 
 
 def load_checkpoint(path: Path, modules: dict, rng: np.random.Generator) -> dict:

@@ -9,7 +9,6 @@ config, seed, steps and measured quality that made them).
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 import zlib
 from importlib import resources
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from covert_hunt.config import ConfigError
+from covert_hunt.files import atomic_path
 from covert_hunt.policies.base import Policy, velocity_to_action
 from covert_hunt.policies.scripted_evader import ScriptedEvader, StationaryTarget
 from covert_hunt.world.scenario import actions_to_commands
@@ -104,7 +104,6 @@ def export_actor(mu, path: str | Path, meta: dict) -> Path:
         arrays[f"b{i}"] = layer.bias.detach().cpu().numpy().astype(np.float32)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".partial.npz")  # a killed export leaves no half file
-    np.savez_compressed(tmp, num_layers=len(linear), meta=json.dumps(meta), **arrays)
-    os.replace(tmp, path)
+    with atomic_path(path, suffix=".partial.npz") as tmp:  # a killed export leaves no half file
+        np.savez_compressed(tmp, num_layers=len(linear), meta=json.dumps(meta), **arrays)
     return path

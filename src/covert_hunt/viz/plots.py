@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import matplotlib
 
-matplotlib.use("Agg")
+# Figures are written to files: pick the file-only backend, unless the user chose one already
+# (MPLBACKEND, as Jupyter sets it, or pyplot imported first: then a `human` render can show).
+if not os.environ.get("MPLBACKEND") and "matplotlib.pyplot" not in sys.modules:
+    matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import animation  # noqa: E402
@@ -129,3 +134,30 @@ def animate(positions, obstacles, kl, kl_bound, arena_size, attack_radius, path,
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
     anim.save(str(path), writer=animation.PillowWriter(fps=fps))
     plt.close(fig)
+
+
+def shown_episode(captured) -> int:
+    """The episode an episode figure shows: the first captured one, else the first."""
+    captured = np.asarray(captured)
+    return int(captured.argmax()) if captured.any() else 0
+
+
+def episode_figures(positions, obstacles, kl, active, captured, lengths, kl_bound, decision_period,
+                    arena_size, attack_radius, out: Path, trajectory: str = "trajectory.png",
+                    kl_name: str | None = "kl_per_step.png", gif: str | None = None, label: str = "") -> int:
+    """The figures of a batch of episodes (a rollout's arrays, or a saved ``rollout.npz``'s):
+    the shown episode's tracks (``trajectory``) and, optionally, its animation (``gif``), and
+    every episode's per-step D (``kl_name``). Returns the episode shown."""
+    out = Path(out)
+    ep = shown_episode(captured)
+    T = int(lengths[ep])
+    outcome = "captured" if captured[ep] else "escaped"
+    args = (positions[:T + 1, ep], obstacles[ep], kl[:T, ep], float(kl_bound), arena_size, attack_radius)
+    trajectory_figure(*args, bool(captured[ep]), out / trajectory,
+                      title=f"{label + ' ' if label else ''}episode {ep}: {outcome} after {T} decisions")
+    if kl_name is not None:
+        kl_figure(kl, active, kl_bound, decision_period, out / kl_name,
+                  title=f"Per-step D over {kl.shape[1]} episodes{f' ({label})' if label else ''}")
+    if gif is not None:
+        animate(*args, out / gif)
+    return ep
