@@ -52,6 +52,7 @@ def test_every_learner_trains_through_the_loop_and_resumes_exactly(name, tiny_da
     meta = json.loads((tmp_path / "a" / "config.json").read_text())
     assert meta["algorithm"] == name and meta["hyperparameters"]["train_steps"] == 8   # one key, every learner
     assert sb["extra"]["train_time_s"] > 0                                            # kept across sessions
+    assert json.loads((tmp_path / "b" / "progress.json").read_text()) == {"step": 8, "train_steps": 8}
     run = load_run(tmp_path / "a")
     assert run.algorithm == name and run.cfg == cfg
     policy = run.policy()

@@ -145,3 +145,27 @@ def test_stages_depend_on_the_evader_weights_and_resolved_defaults(tmp_path):
     plan = make_plan("paper")
     resolved = _resolved_config(plan, "macql", {}, seed=1)
     assert resolved["seed"] == 1 and "cql_alpha" in resolved  # defaults, not just overrides, are hashed
+
+
+def test_ray_runner_reports_the_progress_of_running_jobs(tmp_path):
+    """While no job finishes, the runner prints each running job's last checkpointed step."""
+    from covert_hunt.experiments.runner import _report_progress
+    from covert_hunt.jsonio import write_json
+
+    lines = []
+
+    class Bar:
+        def write(self, text):
+            lines.append(text)
+
+    prog = tmp_path / "run" / "progress.json"
+    prog.parent.mkdir()
+    specs = [{"name": "amadp/seed0", "progress_file": str(prog)}, {"name": "bc/seed0"},
+             {"name": "omar/seed0", "progress_file": str(tmp_path / "missing.json")}]
+    seen = {}
+    _report_progress(Bar(), specs, seen)
+    assert lines == []                                   # nothing checkpointed yet
+    write_json(prog, {"step": 2000, "train_steps": 20000})
+    _report_progress(Bar(), specs, seen)
+    _report_progress(Bar(), specs, seen)                 # unchanged: said once
+    assert lines == ["  amadp/seed0: step 2000 of 20000"]

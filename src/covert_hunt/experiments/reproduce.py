@@ -116,9 +116,11 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
             cfg = {"algorithm": algorithm, "preset": plan["algo_preset"], "overrides": overrides,
                    "config": _resolved_config(plan, algorithm, overrides, seed), "seed": seed,
                    "dataset_hash": config_hash(ds_cfg), **evader, "episodes": plan["episodes"], "eval_seed": 0}
+            folder = stage_dir(out, f"train-{slug}-s{seed}", cfg)
             train_specs.append({**cfg, "name": f"{algorithm}/seed{seed}", "dataset": dataset["path"],
-                                "dir": str(stage_dir(out, f"train-{slug}-s{seed}", cfg)), "threads": threads,
-                                "stop_after": stop_after, "progress": progress and in_process})
+                                "dir": str(folder), "threads": threads, "stop_after": stop_after,
+                                "progress": progress and in_process,
+                                "progress_file": str(folder / "run" / "progress.json")})  # loop.PROGRESS_FILE
             if with_guard(algorithm) in plan["algorithms"]:
                 gcfg = {"train": cfg, "guard": "covert", "guard_options": plan.get("guard_options", {})}
                 guard_specs.append({**gcfg, "algorithm": with_guard(algorithm), "seed": seed,

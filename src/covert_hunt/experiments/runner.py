@@ -51,14 +51,37 @@ def _finished(bar, spec) -> None:
         bar.write(f"done: {spec['name']}")
 
 
-def _run_on_ray(fn, specs, workers, address, retries, bar):
+def _report_progress(bar, specs, seen: dict) -> None:
+    """One line per job whose ``progress_file`` (written by the training loop at each checkpoint)
+    moved since the last report."""
+    import json
+    from pathlib import Path
+
+    for spec in specs:
+        path = spec.get("progress_file")
+        if not path or not Path(path).exists():
+            continue
+        try:
+            prog = json.loads(Path(path).read_text())
+        except (OSError, ValueError):  # being replaced right now: next time
+            continue
+        if seen.get(spec["name"]) != prog["step"]:
+            seen[spec["name"]] = prog["step"]
+            bar.write(f"  {spec['name']}: step {prog['step']} of {prog['train_steps']}")
+
+
+def _run_on_ray(fn, specs, workers, address, retries, bar, report_every: float = 30.0):
     ray, started = _connect(workers, address)
     try:
         task = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=True)(_on_one_core)
         refs = {task.remote(fn, spec): i for i, spec in enumerate(specs)}
         results, pending = [None] * len(specs), list(refs)
+        seen: dict[str, int] = {}
         while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
+            ready, pending = ray.wait(pending, num_returns=1, timeout=report_every)
+            if not ready:  # nothing finished for a while: say how far the running jobs are
+                _report_progress(bar, [specs[refs[r]] for r in pending], seen)
+                continue
             results[refs[ready[0]]] = ray.get(ready[0])
             _finished(bar, specs[refs[ready[0]]])
         return results

@@ -101,6 +101,10 @@ def _check_resume(meta_path: Path, meta: dict) -> None:
                           "train into a new --out")
 
 
+#: A run folder's latest checkpointed step, rewritten at every checkpoint.
+PROGRESS_FILE = "progress.json"
+
+
 def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str = "ddpg", progress: bool = True,
                   stop_after: int | None = None, device: str = "cpu") -> Path:
     """Train (or resume) ``make_learner(cfg, env_cfg)`` on ``ds`` in ``out``; returns the
@@ -163,6 +167,8 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
                 save_checkpoint(ckpt, step, learner.modules, rng,
                                 {**learner.extra, "train_time_s": trained_s + time.perf_counter() - start})
                 _move(learner, dev)
+                # what a parallel runner reports while it waits (experiments/runner.py)
+                write_json(out / PROGRESS_FILE, {"step": step, "train_steps": cfg.train_steps})
         bar.close()
         _move(learner, "cpu")
         write_json(out / "train_time.json", {"steps": step, "wall_time_s_this_session": time.perf_counter() - start,
