@@ -137,3 +137,15 @@ def test_filtered_bc_and_the_covert_weight_change_the_data_as_documented(tiny_da
     shaped.attach(tiny_dataset)
     sign = np.where(tiny_dataset["covert_ok"], 1.0, -1.0)[:, None]
     np.testing.assert_allclose((shaped.data.rew - plain.data.rew).numpy(), 50.0 * sign.repeat(3, 1), atol=1e-3)
+
+
+def test_atomic_writes_leave_the_old_file_on_failure(tmp_path):
+    from covert_hunt.files import atomic_path, write_text
+
+    path = write_text(tmp_path / "a.txt", "old")
+    with pytest.raises(RuntimeError), atomic_path(path) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("killed mid-write")
+    assert path.read_text() == "old" and list(tmp_path.iterdir()) == [path]   # no partial left
+    write_text(path, "new")
+    assert path.read_text() == "new"
