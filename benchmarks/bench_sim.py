@@ -114,7 +114,7 @@ def env_rate(make, steps: int, repeats: int = 3) -> float:
     n = getattr(env, "num_envs", 1)
 
     def actions():
-        shape = (n, 2) if n > 1 or hasattr(env, "world") and env.world.B > 1 else (2,)
+        shape = (n, 2) if n > 1 else (2,)
         if hunters is None:
             return rng.uniform(-1, 1, shape)
         return {a: rng.uniform(-1, 1, shape) for a in hunters}

@@ -188,9 +188,9 @@ class HunterVectorEnv(_Batched):
         self._autoreset(terminated | truncated, obs, infos)
         if "final_obs" in infos:
             obs = self.world.hunter_observations()
-        every = {a: None for a in self.possible_agents}
-        return (self._split(obs), {a: reward for a in every}, {a: terminated for a in every},
-                {a: truncated for a in every}, infos)
+        agents = self.possible_agents
+        return (self._split(obs), dict.fromkeys(agents, reward), dict.fromkeys(agents, terminated),
+                dict.fromkeys(agents, truncated), infos)
 
     def close(self) -> None:
         pass
