@@ -150,6 +150,10 @@ def test_config_errors():
     ("target_covert", 2.0, "target_covert' must be in"),
     ("sampling_steps", 500, "must not exceed diffusion_steps"),
     ("replan_every", 0, "replan_every' must be >="),
+    ("prediction", "eps", "prediction' must be one of epsilon, sample, v_prediction"),
+    ("loss_weighting", "inverse", "loss_weighting' must be one of uniform, inverse_variance"),
+    ("plan_frame", "relativ", "plan_frame' must be one of target, displacement, relative"),
+    ("action_weight", -1.0, "action_weight' must be >="),
 ])
 def test_every_bad_value_is_a_one_line_config_error(key, value, match):
     with pytest.raises(ConfigError, match=match) as err:
@@ -206,3 +210,14 @@ def test_command_line_options_are_typed_by_the_config():
     assert (cfg.attention, cfg.train_steps, cfg.learning_rate, cfg.decentralised) == ("off", 5000, 1e-4, False)
     with pytest.raises(ConfigError, match="train_steps"):
         amadp.make_config("paper", train_steps="many")
+
+
+def test_loss_weights_favour_the_near_planned_steps(tiny_dataset):
+    cfg = amadp.make_config("quick", loss_weighting="inverse_variance", action_weight=3.0)
+    learner = amadp.make_learner(cfg, tiny_dataset.config)
+    learner.attach(tiny_dataset)
+    w = learner.weights
+    assert w.shape == (cfg.horizon, 9) and torch.all(w > 0)
+    assert torch.all(w[1, 4:6] >= w[-1, 4:6])             # the next positions weigh most
+    batch = learner.sample(4, np.random.default_rng(0))
+    assert batch["weights"] is w and np.isfinite(learner.update(batch, 0)["train/loss"])

@@ -178,3 +178,16 @@ def test_target_frame_is_the_formation_around_the_target():
     g = to_plan_frame(later, plan_origin(x), "target")     # everyone moved together: same pattern
     np.testing.assert_allclose(g[..., 4:6], f[..., 4:6], atol=1e-5)
     np.testing.assert_allclose(g[0, 0, 6:8], np.array([10.0, 10.0]) / PLAN_UNIT, atol=1e-5)
+
+
+def test_relative_frame_is_the_change_of_the_formation_since_the_plan_began():
+    x = torch.as_tensor(plan_state(scene(HUNTERS, [460.0, 470.0], OBST)[None], LAY, A))
+    origin = plan_origin(x)
+    np.testing.assert_allclose(to_plan_frame(x, origin, "relative")[..., 4:8], 0.0, atol=1e-6)  # starts at 0
+    # the hunters close in by (5, -3) m on the target while everyone drifts together by 40 m
+    drift = np.array([40.0, 40.0])
+    later = torch.as_tensor(plan_state(scene((np.asarray(HUNTERS) + drift + [5.0, -3.0]).tolist(),
+                                             (np.array([460.0, 470.0]) + drift).tolist(), OBST)[None], LAY, A))
+    f = to_plan_frame(later, origin, "relative")
+    np.testing.assert_allclose(f[..., 4:6], np.broadcast_to(np.array([5.0, -3.0]) / PLAN_UNIT, (1, 3, 2)), atol=1e-5)
+    np.testing.assert_allclose(f[0, 0, 6:8], drift / PLAN_UNIT, atol=1e-5)  # the target's own displacement

@@ -23,8 +23,10 @@ from covert_hunt.data.samplers import TrajectoryWindows
 from covert_hunt.data.schema import Dataset
 from covert_hunt.learn.common import stored_config
 from covert_hunt.learn.features import (
+    _POS,
     PLAN_FEATURES,
     PLAN_FRAMES,
+    PLAN_UNIT,
     EgoFeatures,
     hide_teammates,
     plan_origin,
@@ -46,8 +48,9 @@ class AMADPConfig:
 
     diffusion_steps: int = 200
     """K, DDPM steps (Table I)"""
-    learning_rate: float = 1e-4
-    """Adam learning rate (Table I)"""
+    learning_rate: float = 1e-3
+    """Adam learning rate (Table I: 1e-4; 1e-3 halves the planned-position error at 3 000 steps
+    of this small denoiser, docs/amadp.md)"""
     train_steps: int = 20_000
     """gradient steps (Table I)"""
     batch_size: int = 32
@@ -64,6 +67,19 @@ class AMADPConfig:
     """agent attention: off, self or adaptive (eq. 21)"""
     attention_at: str = "bottleneck"
     """where agents meet: bottleneck (AMADP) or bottleneck+skips (MADiff)"""
+    prediction: str = "sample"
+    """what the denoiser predicts: epsilon (the noise, eq. 24), sample (the clean plan tau_0,
+    Diffuser's choice) or v_prediction (sqrt(a) eps - sqrt(1-a) tau_0, Salimans & Ho 2022)"""
+    loss_weighting: str = "inverse_variance"
+    """weights of the diffusion loss over (planned step, feature): uniform (eq. 24) or
+    inverse_variance (each weighted by 1 / its variance in the data, floored at (3 m)^2, mean 1),
+    so the next few steps, a few metres each, weigh as much as the uncertain far ones"""
+    action_weight: float = 10.0
+    """extra weight of the first planned step's velocity and heading in the diffusion loss: the
+    channels the inverse dynamics reads as the action (Diffuser's action_weight, 10 there)"""
+    readout: bool = True
+    """a direct MLP path from the condition (state, step, returns) to every planned step beside
+    the U-Net's convolutions (beyond the paper; docs/amadp.md)"""
     condition_dropout: float = 0.25
     """Bernoulli p of dropping y(tau) (eq. 24; Decision Diffuser default)"""
     guidance: float = 1.2
@@ -79,9 +95,10 @@ class AMADPConfig:
     """test-time covert condition: the fraction of covert steps asked of a plan (1: throughout)"""
     inverse_hidden: int = 256
     """units per hidden layer of each hunter's inverse dynamics"""
-    plan_frame: str = "target"
-    """positions in the plan: target (relative to the target at each step) or displacement
-    (since the plan began); learn/features.py, measured in docs/amadp.md"""
+    plan_frame: str = "relative"
+    """positions in the plan: target (relative to the target at each step), displacement (since
+    the plan began) or relative (the target-frame position's change since the plan began: a
+    planned step is metres, not a 300-m frame); learn/features.py, measured in docs/amadp.md"""
     plan_normaliser: bool = False
     """standardise every plan channel by its dataset mean and std (Decision Diffuser's normaliser);
     False: the plan frame's own units"""
@@ -113,12 +130,15 @@ class AMADPConfig:
 
     def __post_init__(self):
         check_choices(self, {"attention": ("off", "self", "adaptive"), "plan_frame": PLAN_FRAMES,
-                             "attention_at": ("bottleneck", "bottleneck+skips"), "sampler": ("ddpm", "ddim")})
+                             "attention_at": ("bottleneck", "bottleneck+skips"), "sampler": ("ddpm", "ddim"),
+                             "prediction": ("epsilon", "sample", "v_prediction"),
+                             "loss_weighting": ("uniform", "inverse_variance")})
         check_ranges(self, {"diffusion_steps": (2, None), "learning_rate": (0.0, None), "train_steps": (1, None),
                             "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
                             "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
                             "guidance": (0.0, None), "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
-                            "target_covert": (0.0, 1.0), "inverse_hidden": (1, None), "covert_guidance": (0.0, None),
+                            "target_covert": (0.0, 1.0), "action_weight": (0.0, None), "inverse_hidden": (1, None),
+                            "covert_guidance": (0.0, None),
                             "inverse_lookahead": (1, None), "inverse_noise": (0.0, None), "sampling_steps": (1, None),
                             "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
                             "checkpoint_every": (1, None)})
@@ -154,7 +174,7 @@ def scheduler_config(cfg: AMADPConfig) -> dict:
     """The recorded arguments of the training scheduler (cosine betas, clipped samples: the
     plan frame's positions span the arena's diagonal, 5.7 PLAN_UNIT)."""
     return dict(DDPMScheduler(num_train_timesteps=cfg.diffusion_steps, beta_schedule="squaredcos_cap_v2",
-                              clip_sample=True, clip_sample_range=6.0, prediction_type="epsilon").config)
+                              clip_sample=True, clip_sample_range=6.0, prediction_type=cfg.prediction).config)
 
 
 def conditions(cfg: AMADPConfig) -> int:
@@ -166,7 +186,8 @@ def build_networks(cfg: AMADPConfig, env_cfg):
     enc = EgoFeatures(env_cfg)
     M = env_cfg.world.num_hunters
     net = TemporalUNet(PLAN_FEATURES, M, cfg.horizon, dim=cfg.dim, attention=cfg.attention,
-                       attention_at=cfg.attention_at, state_dim=enc.dim, conditions=conditions(cfg))
+                       attention_at=cfg.attention_at, state_dim=enc.dim, conditions=conditions(cfg),
+                       readout=cfg.readout)
     inv = InverseDynamics(PLAN_FEATURES, M, hidden=cfg.inverse_hidden, context=enc.dim)
     return (net, inv, ObsNorm(np.zeros(enc.dim), np.ones(enc.dim)),
             ObsNorm(np.zeros(PLAN_FEATURES), np.ones(PLAN_FEATURES)))
@@ -204,6 +225,23 @@ class WindowBatches:
         x = x.transpose(1, 2)[b["mask"] > 0].reshape(-1, x.shape[-1]).double()
         return x.mean(0).numpy(), x.std(0).numpy()
 
+    def step_weights(self, plan_norm, rng: np.random.Generator, windows: int = 8192,
+                     floor_m: float = 3.0, floor_unit: float = 0.02) -> torch.Tensor:
+        """(H, 9) weights of the diffusion loss: per planned step and feature, the inverse of the
+        variance of its change since the plan's first (inpainted) step, over existing steps of
+        sampled windows; floored at ``floor_m`` metres for positions and ``floor_unit`` for the
+        other features (normalised units); mean 1 over steps 1..H-1. Step t's heading is what
+        the inverse dynamics reads as the action: it weighs by how predictable it is from now."""
+        b = self.sample(windows, rng)
+        x = plan_norm(to_plan_frame(b["plan"], plan_origin(b["plan"][:, :, 0]), self.frame)).double()
+        dx = x - x[:, :, :1]
+        m = b["mask"][:, None, :, None].double().expand_as(dx)
+        var = (dx ** 2 * m).sum((0, 1)) / m.sum((0, 1)).clamp(min=1)
+        floor = torch.full((x.shape[-1],), floor_unit ** 2, dtype=torch.float64)
+        floor[_POS] = (floor_m / PLAN_UNIT / plan_norm.std[_POS].double()) ** 2
+        w = 1.0 / torch.maximum(var, floor)
+        return (w / w[1:].mean()).float()
+
     def sample(self, batch: int, rng: np.random.Generator) -> dict:
         i = torch.as_tensor(rng.integers(len(self.starts), size=batch))
         idx = self.starts[i, None] + self.steps                                    # (B, H)
@@ -228,9 +266,15 @@ def loss_fn(net, inv, norm, plan_norm, scheduler, batch: dict, cfg: AMADPConfig)
     noise = torch.randn_like(x0)
     xk = scheduler.add_noise(x0, noise, k)
     xk[:, :, 0] = first
-    eps = net(xk, k, batch["conditions"], batch["time"], keep, state)
+    out = net(xk, k, batch["conditions"], batch["time"], keep, state)
+    goal = {"epsilon": noise, "sample": x0}.get(cfg.prediction)
+    if goal is None:
+        goal = scheduler.get_velocity(x0, noise, k)
     w = mask[:, None, 1:, None]                                    # planned steps that exist
-    diffusion = ((eps[:, :, 1:] - noise[:, :, 1:]) ** 2 * w).sum() / (w.sum() * M * x0.shape[-1]).clamp(min=1)
+    err = (out[:, :, 1:] - goal[:, :, 1:]) ** 2
+    if "weights" in batch:
+        err = err * batch["weights"][1:]
+    diffusion = (err * w).sum() / (w.sum() * M * x0.shape[-1]).clamp(min=1)
     j = cfg.inverse_lookahead                                      # a_t from (s_t, s_{t+j})
     pair = (mask[:, :-j] * mask[:, j:])[:, :, None, None]          # (B, H-j, 1, 1)
     s, s1 = x0[:, :, :-j].transpose(1, 2), x0[:, :, j:].transpose(1, 2)   # (B, H-j, M, F)
@@ -283,6 +327,12 @@ class AMADPLearner:
         if self.cfg.plan_normaliser:  # else plan_norm stays the identity
             mean, std = self.data.plan_stats(np.random.default_rng(self.cfg.seed))
             self.plan_norm.load_state_dict(ObsNorm(mean, std).state_dict())
+        self.weights = None
+        if self.cfg.loss_weighting == "inverse_variance" or self.cfg.action_weight != 1.0:
+            self.weights = torch.ones(self.cfg.horizon, PLAN_FEATURES)
+            if self.cfg.loss_weighting == "inverse_variance":
+                self.weights = self.data.step_weights(self.plan_norm, np.random.default_rng(self.cfg.seed + 1))
+            self.weights[1, :4] *= self.cfg.action_weight  # velocity and heading after the first action
         self.extra["target_return"] = float(np.quantile(self.data.windows.returns, self.cfg.target_return_quantile))
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> dict:
@@ -290,6 +340,8 @@ class AMADPLearner:
         # the loss's own draws (diffusion step, dropout), made here so the step stays torch-only
         batch["k"] = torch.as_tensor(rng.integers(self.cfg.diffusion_steps, size=batch_size))
         batch["keep"] = torch.as_tensor(rng.random(batch_size) >= self.cfg.condition_dropout, dtype=torch.float32)
+        if self.weights is not None:
+            batch["weights"] = self.weights
         if self.cfg.inverse_noise > 0:
             batch["inverse_noise"] = torch.randn(batch["plan"].shape[0], self.cfg.horizon, batch["plan"].shape[1],
                                                  PLAN_FEATURES)

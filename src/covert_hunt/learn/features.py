@@ -225,7 +225,7 @@ def plan_origin(first: torch.Tensor) -> torch.Tensor:
     return torch.cat([first[..., _POS], torch.where(sensed, first[..., _TGT], first[..., _POS])], -1)
 
 
-PLAN_FRAMES = ("target", "displacement")
+PLAN_FRAMES = ("target", "displacement", "relative")
 
 
 def to_plan_frame(x: torch.Tensor, origin: torch.Tensor, frame: str = "target") -> torch.Tensor:
@@ -235,12 +235,17 @@ def to_plan_frame(x: torch.Tensor, origin: torch.Tensor, frame: str = "target") 
 
     * ``target``: relative to the target at the same step while it is sensed (else to the
       origin's target entry), so an encirclement is one fixed pattern around the origin;
-    * ``displacement``: its displacement since the plan began.
+    * ``displacement``: its displacement since the plan began;
+    * ``relative``: the target frame's position minus its value at the plan's start, so the
+      plan is the *change* of the formation from now: a planned step is a few metres whatever
+      the formation, which a denoiser resolves where it cannot resolve 5 m in a 300 m frame.
     """
     o = origin if x.dim() == origin.dim() else origin.unsqueeze(-2)
     sensed = x[..., _SENSED:_SENSED + 1] > 0.5
-    if frame == "target":
+    if frame in ("target", "relative"):
         own = torch.where(sensed, x[..., _POS] - x[..., _TGT], x[..., _POS] - o[..., 2:]) / PLAN_UNIT
+        if frame == "relative":
+            own = own - (o[..., :2] - o[..., 2:]) / PLAN_UNIT
     else:
         own = (x[..., _POS] - o[..., :2]) / PLAN_UNIT
     tgt = torch.where(sensed, x[..., _TGT] - o[..., 2:], torch.zeros_like(x[..., _TGT])) / PLAN_UNIT

@@ -48,6 +48,9 @@ class CovertGuidance:
         if self.frame == "displacement":
             o = self.origin.unsqueeze(-2)
             own = own + o[..., :2] - (raw[..., _TGT] * PLAN_UNIT + o[..., 2:])
+        elif self.frame == "relative":
+            o = self.origin.unsqueeze(-2)
+            own = own + o[..., :2] - o[..., 2:]
         return own, raw[:, 0, :, _SENSED] > 0.5
 
     def penalty_gradient(self, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

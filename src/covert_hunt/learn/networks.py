@@ -105,16 +105,21 @@ class TemporalUNet(nn.Module):
 
     def __init__(self, features: int, num_agents: int, horizon: int, dim: int = 32,
                  mults=(1, 2, 4), attention: str = "adaptive", attention_at: str = "bottleneck",
-                 state_dim: int | None = None, conditions: int = 1):
+                 state_dim: int | None = None, conditions: int = 1, state_hidden: int = 256,
+                 readout: bool = False):
         super().__init__()
         if horizon % (2 ** len(mults)) != 0:
             raise ValueError(f"horizon {horizon} must be divisible by {2 ** len(mults)} "
                              f"({len(mults)} down-sampling stages)")
         self.num_agents, self.dim, self.horizon = num_agents, dim, horizon
         self.attention, self.attention_at = attention, attention_at
-        cond_dim = dim * 4
+        # The state condition carries the whole egocentric picture (target, teammates, obstacles,
+        # walls): an MLP as wide as the inverse dynamics', embedded to 4 dim, not squeezed to dim.
         self.state_dim = features if state_dim is None else state_dim
-        self.state_mlp = nn.Sequential(nn.Linear(self.state_dim, dim), nn.Mish(), nn.Linear(dim, dim))
+        self.state_mlp = nn.Sequential(nn.Linear(self.state_dim, state_hidden), nn.Mish(),
+                                       nn.Linear(state_hidden, state_hidden), nn.Mish(),
+                                       nn.Linear(state_hidden, 4 * dim))
+        cond_dim = dim * 7
         self.step_mlp = nn.Sequential(nn.Linear(dim, dim * 2), nn.Mish(), nn.Linear(dim * 2, dim))
         self.return_mlp = nn.Sequential(nn.Linear(conditions, dim), nn.Mish(), nn.Linear(dim, dim))
         self.time_mlp = nn.Sequential(nn.Linear(dim, dim), nn.Mish(), nn.Linear(dim, dim))
@@ -133,6 +138,14 @@ class TemporalUNet(nn.Module):
                                           ResidualTemporalBlock(mid + c_skip, c_out, cond_dim)]))
             mid = c_out
         self.final = nn.Conv1d(mid, features, 1)
+        # A direct path from the condition (state, diffusion step, returns) to every planned
+        # step: the near steps are a regression on the state, which an MLP resolves to a few
+        # degrees of heading where the convolutional path alone does not (docs/amadp.md).
+        self.readout = nn.Sequential(nn.Linear(cond_dim, state_hidden), nn.Mish(),
+                                     nn.Linear(state_hidden, horizon * features)) if readout else None
+        if readout:
+            nn.init.zeros_(self.readout[-1].weight)
+            nn.init.zeros_(self.readout[-1].bias)
         make = (lambda c: AgentAttention(c, num_agents, attention)) if attention != "off" else None
         self.mid_attn = make(chans[-1]) if make else None
         self.skip_attn = nn.ModuleList([make(c) for c in chans[1:]]) \
@@ -167,7 +180,10 @@ class TemporalUNet(nn.Module):
         h = self.mid2(h, cond)
         for upsample, block in self.up:
             h = block(torch.cat([upsample(h), skips.pop()], 1), cond)
-        return self.final(h).transpose(1, 2).reshape(B, M, H, F)
+        out = self.final(h).transpose(1, 2).reshape(B, M, H, F)
+        if self.readout is not None:
+            out = out + self.readout(cond).reshape(B, M, H, F)
+        return out
 
 
 class InverseDynamics(nn.Module):
