@@ -72,8 +72,9 @@ class AMADPConfig:
     Diffuser's choice) or v_prediction (sqrt(a) eps - sqrt(1-a) tau_0, Salimans & Ho 2022)"""
     loss_weighting: str = "inverse_variance"
     """weights of the diffusion loss over (planned step, feature): uniform (eq. 24) or
-    inverse_variance (each weighted by 1 / its variance in the data, floored at (3 m)^2, mean 1),
-    so the next few steps, a few metres each, weigh as much as the uncertain far ones"""
+    inverse_variance (each weighted by 1 / the variance of its change since the plan's first step
+    in the data, floored at (3 m)^2 for positions, mean 1; WindowBatches.step_weights), so the
+    next few steps, a few metres each, weigh as much as the uncertain far ones"""
     action_weight: float = 10.0
     """extra weight of the first planned step's velocity and heading in the diffusion loss: the
     channels the inverse dynamics reads as the action (Diffuser's action_weight, 10 there)"""

@@ -119,7 +119,7 @@ class TemporalUNet(nn.Module):
         self.state_mlp = nn.Sequential(nn.Linear(self.state_dim, state_hidden), nn.Mish(),
                                        nn.Linear(state_hidden, state_hidden), nn.Mish(),
                                        nn.Linear(state_hidden, 4 * dim))
-        cond_dim = dim * 7
+        cond_dim = dim * 7  # diffusion step, conditions, episode time (dim each) + the state (4 dim)
         self.step_mlp = nn.Sequential(nn.Linear(dim, dim * 2), nn.Mish(), nn.Linear(dim * 2, dim))
         self.return_mlp = nn.Sequential(nn.Linear(conditions, dim), nn.Mish(), nn.Linear(dim, dim))
         self.time_mlp = nn.Sequential(nn.Linear(dim, dim), nn.Mish(), nn.Linear(dim, dim))
