@@ -40,7 +40,15 @@ def test_madiff_trains_through_the_registry_and_evaluates(tmp_path, capsys):
     assert (hp["attention"], hp["attention_at"]) == ("self", "bottleneck+skips")
     assert main(["evaluate", str(run), "--episodes", "2", "--target", "scripted", "--steps", "2"]) == 0
     assert json.loads((run / "eval" / "metrics.json").read_text())["algorithm"] == "madiff"
+    # the run's environment changed for one evaluation: a rule, yes; what the hunters observe, no
+    assert main(["evaluate", str(run), "--episodes", "2", "--target", "scripted", "--steps", "2",
+                 "--set", "world.wall_block_distance=8", "--out", str(tmp_path / "strict")]) == 0
+    strict = json.loads((tmp_path / "strict" / "metrics.json").read_text())
+    assert strict["env_overrides"] == ["world.wall_block_distance=8"]
     capsys.readouterr()
+    assert main(["evaluate", str(run), "--set", "world.num_hunters=4"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "world.num_hunters sizes the hunters' observation" in err[0]
     assert main(["evaluate", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a run folder" in err[0]

@@ -165,9 +165,9 @@ def test_guard_rows_in_reproduce_plans():
     assert with_guard("amadp:attention=off") == "amadp+guard:attention=off"
     assert parse_variant("amadp+guard:attention=off") == ("amadp", {"attention": "off"})
     plan = make_plan("paper", seeds=1)
-    assert "bc+guard" in plan["algorithms"] and "covert+guard" in plan["references"]
-    assert "bc+guard" not in make_plan("paper", seeds=1, guard="none")["algorithms"]
-    assert make_plan("quick", seeds=1, algorithms=["bc", "bc+guard"])["algorithms"] == ["bc", "bc+guard"]
+    assert "bc+guard" in plan.algorithms and "covert+guard" in plan.references
+    assert "bc+guard" not in make_plan("paper", seeds=1, guard="none").algorithms
+    assert make_plan("quick", seeds=1, algorithms=["bc", "bc+guard"]).algorithms == ("bc", "bc+guard")
 
 
 def test_simulate_with_the_guard(tmp_path, capsys):

@@ -5,6 +5,8 @@ import json
 import os
 import subprocess
 import sys
+from dataclasses import dataclass
+from types import SimpleNamespace
 
 import pytest
 
@@ -59,6 +61,15 @@ def test_plan_errors_are_one_line():
         reproduce(make_plan("quick", algo_overrides={"trian_steps": 3}), "/nonexistent/never-written")
 
 
+def test_plan_is_typed_and_its_environment_parsed_once():
+    plan = make_plan("quick", seeds=2, env_overrides=["world.num_obstacles=2"], algorithms=("bc",))
+    assert plan.env_config is plan.env_config and plan.env_config.world.num_obstacles == 2
+    assert plan.dataset.tier == "mixed" and plan.env == ("world.max_steps=120", "world.num_obstacles=2")
+    assert json.loads(json.dumps(plan.to_dict()))["algorithms"] == ["bc"]
+    with pytest.raises(ConfigError, match="num_obstacle"):
+        make_plan("quick", env_overrides=["world.num_obstacle=2"])
+
+
 def test_config_hash_ignores_key_order_and_sees_values():
     assert config_hash({"a": 1, "b": [1, 2]}) == config_hash({"b": [1, 2], "a": 1})
     assert config_hash({"a": 1}) != config_hash({"a": 2})
@@ -76,14 +87,20 @@ def test_reproduce_cli_quick_preset_end_to_end(tmp_path, capsys):
     assert "results:" in capsys.readouterr().out
 
 
-def flaky_job(spec):
+@dataclass
+class FlakyJob:
+    name: str
+    value: int
+    marker: str
+
+
+def flaky_job(job):
     """Dies (the whole worker process) on its first attempt, succeeds when retried."""
-    marker = spec["marker"]
-    if not os.path.exists(marker):
-        open(marker, "w").close()
+    if not os.path.exists(job.marker):
+        open(job.marker, "w").close()
         os._exit(1)
     listening = subprocess.run(["ss", "-ltnp"], capture_output=True, text=True).stdout
-    return {"value": spec["value"] * 2, "listening": listening}
+    return {"value": job.value * 2, "listening": listening}
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="checks Linux sockets with ss")
@@ -91,7 +108,7 @@ def test_ray_workers_listen_on_loopback_and_retry_killed_jobs(tmp_path):
     import ray.cloudpickle
 
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
-    specs = [{"value": v, "marker": str(tmp_path / f"m{v}")} for v in (1, 2)]
+    specs = [FlakyJob(f"job{v}", v, str(tmp_path / f"m{v}")) for v in (1, 2)]
     results = run_jobs(flaky_job, specs, workers=2, progress=False)
     assert [r["value"] for r in results] == [2, 4]
     ray_sockets = [line for line in results[0]["listening"].splitlines()
@@ -160,8 +177,8 @@ def test_ray_runner_reports_the_progress_of_running_jobs(tmp_path):
 
     prog = tmp_path / "run" / "progress.json"
     prog.parent.mkdir()
-    specs = [{"name": "amadp/seed0", "progress_file": str(prog)}, {"name": "bc/seed0"},
-             {"name": "omar/seed0", "progress_file": str(tmp_path / "missing.json")}]
+    specs = [SimpleNamespace(name="amadp/seed0", progress_file=str(prog)), SimpleNamespace(name="bc/seed0"),
+             SimpleNamespace(name="omar/seed0", progress_file=str(tmp_path / "missing.json"))]
     seen = {}
     _report_progress(Bar(), specs, seen)
     assert lines == []                                   # nothing checkpointed yet

@@ -110,10 +110,10 @@ def test_random_actions_respect_arena_obstacles_and_separation(cfg):
         assert d.min() >= 0.5 * r_min
 
 
-def _hand_world(hunters, obstacles=(), target=(100.0, 100.0)):
+def _hand_world(hunters, obstacles=(), target=(100.0, 100.0), sets=()):
     M = len(hunters)
     sets = [f"world.num_hunters={M}", f"world.num_obstacles={len(obstacles)}",
-            "world.obstacle_clearance=0"]
+            "world.obstacle_clearance=0", *sets]
     if M == 2:
         sets.append("world.encirclement_max_gap_deg=200")
     w = HuntWorld(EnvConfig().override(sets), batch_size=1)
@@ -319,7 +319,7 @@ def test_hunters_on_one_side_do_not_capture(cfg):
 
 def test_wall_blocks_escape_directions(cfg):
     """A target pressed against a wall is encircled by hunters covering the open side only."""
-    size, reach = cfg.world.arena_size, cfg.world.attack_radius
+    size, reach = cfg.world.arena_size, cfg.world.wall_block_distance
     target = np.array([[600.0, 0.0], [600.0, 600.0]])
     hunters = np.stack([_ring(target[i], 60.0, [90.0, 30.0, 150.0]) for i in range(2)])
     with_walls = scenario.max_angular_gap(hunters, target, size, reach)
@@ -330,6 +330,18 @@ def test_wall_blocks_escape_directions(cfg):
     assert np.degrees(scenario.max_angular_gap(hunters, target)[0]) == pytest.approx(240.0)
     dist = np.linalg.norm(hunters - target[:, None], axis=-1)
     np.testing.assert_array_equal(scenario.is_captured(dist, with_walls, cfg), [True, False])
+
+
+@pytest.mark.parametrize("reach, captured", [(150.0, True), (8.0, False), (0.0, False)])
+def test_wall_block_distance_decides_whether_a_far_wall_stands_in_for_a_hunter(reach, captured):
+    """140 m of open water behind the target, hunters at 30/90/150 deg: a wall that blocks within
+    R_2 = 150 m closes the ring (largest gap 99 deg); one that blocks within 8 m does not (240)."""
+    target = (600.0, 140.0)
+    hunters = [tuple(p) for p in _ring(target, 60.0, [30.0, 90.0, 150.0])]
+    w = _hand_world(hunters, target=target, sets=[f"world.wall_block_distance={reach}"])
+    stop = np.full((1, 3, 2), -1.0)
+    *_, info = w.step(stop, np.array([[0.0, -1.0]]))
+    assert bool(w.captured[0]) is captured
 
 
 def test_wall_arc_width_follows_distance():

@@ -188,7 +188,7 @@ def cmd_evaluate(args) -> int:
     out = Path(args.out) if args.out else None
     guard, options = _guard(args)
     metrics, _ = evaluate_run(args.run, args.episodes, args.seed, args.target, out, guard=guard,
-                              guard_options=options, **overrides)
+                              guard_options=options, env_overrides=args.set, **overrides)
     _print_table(metrics, f"evaluate {args.run}{'' if guard == 'none' else ' + guard'} vs {args.target}, "
                           f"{args.episodes} episodes")
     out = out or (Path(args.run) if Path(args.run).is_dir() else Path(args.run).parent) / \
@@ -357,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--replan-every", type=int, help="decisions between replans")
     p.add_argument("--out", help="output folder (default RUN/eval, RUN/eval-guard when guarded)")
     p.add_argument("--threads", type=_int_at_least(1), default=2, help="threads for torch and the simulator")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="change one key of the run's environment for this evaluation, e.g. --set "
+                        "world.wall_block_distance=8 (repeatable; not what the hunters observe)")
     _add_guard_args(p)
     p.set_defaults(func=cmd_evaluate)
 

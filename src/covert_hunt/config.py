@@ -106,6 +106,10 @@ class WorldConfig:
     max_steps: int = param(500, "episode horizon h [decisions]", 1, 100000)
     sensing_radius: float = param(800.0, "hunters' sensing radius R_1 [m]", 0.0, 1e5)
     attack_radius: float = param(150.0, "capture radius R_2 [m]", 1.0, 1e5)
+    wall_block_distance: float = param(
+        150.0, "an arena wall nearer the target than this stands in for a hunter in the capture "
+        "rule [m]; 150 = R_2, the rule every published result here used; 2 V_2 T_d = 8 m is what "
+        "the target covers in two decisions (docs/model.md); 0: walls never block", 0.0, 1e5)
     encirclement_max_gap_deg: float = param(
         180.0, "largest angular gap between hunters seen from the target at capture [deg]",
         1.0, 360.0, lo_open=True)

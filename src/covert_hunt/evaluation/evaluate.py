@@ -13,13 +13,14 @@ from covert_hunt.jsonio import write_json
 
 
 def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Path,
-                    figures: bool = True) -> tuple[dict, Rollout]:
+                    figures: bool = True, extra: dict | None = None) -> tuple[dict, Rollout]:
     """Play ``episodes`` episodes (one batch) with a hunter policy; write ``metrics.json``,
     ``rollout.npz`` (tracks, per-step D: Fig. 3a/3b data) and, with ``figures``, the trajectory
     and per-step D figures into ``out``.
 
     ``decision_latency_ms`` is the wall time of one decision for the whole batch (all episodes
-    and hunters planned together), ``latency_per_episode_ms`` that divided by the episodes."""
+    and hunters planned together), ``latency_per_episode_ms`` that divided by the episodes.
+    ``extra`` is recorded in the metrics as it is (what was changed for this evaluation)."""
     from covert_hunt.policies import make_target_policy
 
     cfg = policy.cfg
@@ -30,7 +31,7 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
     decisions = int(ro.active.shape[0])
     metrics.update(algorithm=policy.name, target=target, seed=seed, wall_time_s=wall,
                    decision_latency_ms=1e3 * wall / max(decisions, 1),
-                   latency_per_episode_ms=1e3 * wall / max(decisions, 1) / episodes)
+                   latency_per_episode_ms=1e3 * wall / max(decisions, 1) / episodes, **(extra or {}))
     planner = getattr(policy, "policy", policy)  # a guard's wrapped policy
     if hasattr(planner, "network_calls"):
         metrics.update(network_calls=planner.network_calls, sampler=planner.scheduler.__class__.__name__,

@@ -9,30 +9,39 @@ command: finished stages are skipped, an interrupted training resumes from its c
 
 from __future__ import annotations
 
-import copy
-import json
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.experiments import jobs
+from covert_hunt.experiments.plan import (
+    DatasetJob,
+    DatasetSpec,
+    EvaderSpec,
+    GuardJob,
+    Plan,
+    ReferenceJob,
+    TrainJob,
+)
 from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
+from covert_hunt.jsonio import write_json
 from covert_hunt.learn.registry import ALGORITHMS, parse_variant, split_guard, with_guard
 
 PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
-              "algo_overrides": {}, "episodes": 50,
+              "episodes": 50,
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
     "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
-             "algo_overrides": {}, "episodes": 10, "references": ["covert", "greedy"],
+             "episodes": 10, "references": ["covert", "greedy"],
              "evader": {"steps": 2_000, "seed": 0}, "guard": "covert", "guard_rows": ["amadp", "bc", "covert"]},
     # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
-              "algo_preset": "quick", "algo_overrides": {}, "episodes": 8, "references": ["covert", "greedy"],
+              "algo_preset": "quick", "episodes": 8, "references": ["covert", "greedy"],
               "evader": {"steps": 2_000, "seed": 0}, "guard": "none"},
 }
 
@@ -40,7 +49,7 @@ PRESETS = {
 def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = "ddpg",
               algo_overrides: dict | None = None, env_overrides: list[str] | None = None,
               episodes: int | None = None, dataset_episodes: int | None = None, guard: str | None = None,
-              guard_options: dict | None = None) -> dict:
+              guard_options: dict | None = None) -> Plan:
     """The resolved experiment: everything that decides its results (and so its stage hashes).
 
     ``guard`` (default: the preset's; paper and demo ``covert``) adds a ``+guard`` row for every
@@ -51,33 +60,31 @@ def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = 
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
     for name in algorithms:
         parse_variant(name)  # one-line error for an unknown learner or a malformed variant
-    plan = copy.deepcopy(PRESETS[preset])
-    plan.update(preset=preset, seeds=seeds, algorithms=list(algorithms), target=target)
-    plan["env"] = plan["env"] + list(env_overrides or [])
-    plan["algo_overrides"].update(algo_overrides or {})
-    if episodes is not None:
-        plan["episodes"] = episodes
-    if dataset_episodes is not None:
-        plan["dataset"]["episodes"] = dataset_episodes
+    base = PRESETS[preset]
+    algorithms, references = list(algorithms), list(base["references"])
     if guard is not None:
         from covert_hunt.policies.guard import GUARDS
 
         if guard not in GUARDS:
             raise ConfigError(f"unknown guard '{guard}'; choose one of {', '.join(GUARDS)}")
-        plan["guard"] = guard
-    if plan["guard"] == "covert":  # a +guard row beside each (the preset's guard_rows: those only)
-        rows = plan.pop("guard_rows", None) if guard is None else None
-        for key in ("algorithms", "references"):
-            plan[key] += [with_guard(a) for a in plan[key]
-                          if not split_guard(a)[1] and (rows is None or a.partition(":")[0] in rows)]
-    plan.pop("guard_rows", None)
-    plan["algorithms"] = list(dict.fromkeys(plan["algorithms"]))
-    plan["references"] = list(dict.fromkeys(plan["references"]))
-    plan["guard_options"] = dict(guard_options or {})
+    chosen = base["guard"] if guard is None else guard
+    if chosen == "covert":  # a +guard row beside each (the preset's guard_rows: those only)
+        rows = base.get("guard_rows") if guard is None else None
+        def guarded_too(names):
+            return [*names, *(with_guard(a) for a in names
+                              if not split_guard(a)[1] and (rows is None or a.partition(":")[0] in rows))]
+        algorithms, references = guarded_too(algorithms), guarded_too(references)
+    dataset = DatasetSpec(**{**base["dataset"], **({} if dataset_episodes is None else {"episodes": dataset_episodes})})
+    plan = Plan(preset=preset, seeds=seeds, algorithms=tuple(dict.fromkeys(algorithms)),
+                references=tuple(dict.fromkeys(references)), target=target,
+                env=(*base["env"], *(env_overrides or [])), dataset=dataset, algo_preset=base["algo_preset"],
+                algo_overrides=dict(algo_overrides or {}), episodes=base["episodes"] if episodes is None else episodes,
+                evader=EvaderSpec(**base["evader"]), guard=chosen, guard_options=dict(guard_options or {}))
+    _ = plan.env_config  # a bad environment override fails here, in one line
     return plan
 
 
-def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None = None,
+def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None = None,
               retrain_evader: bool = False, progress: bool = True, publish: str | Path | None = None,
               stop_after: int | None = None, report_only: bool = False, threads: int | None = None) -> dict:
     """Run (or resume) the plan in ``out``; returns the results. ``stop_after`` trains every job
@@ -91,73 +98,75 @@ def reproduce(plan: dict, out: str | Path, workers: int = 1, address: str | None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    env_cfg = EnvConfig().override(plan["env"])
-    _check_algorithms(plan, env_cfg)
-    (out / "plan.json").write_text(json.dumps(plan, indent=2))
-    target = plan["target"]
+    _check_algorithms(plan)
+    write_json(out / "plan.json", plan.to_dict())
+    env_cfg, target = plan.env_config, plan.target
     if retrain_evader:
-        env_cfg, target = _retrained_evader(plan, env_cfg, out, progress)
+        target = _retrained_evader(plan, env_cfg, out, progress)
     env = env_cfg.to_dict()
 
     evader = target_identity(target)
-    ds_cfg = {**plan["dataset"], "env": env, **evader}
-    dataset = jobs.collect_dataset({**ds_cfg, "dir": str(stage_dir(out, "dataset", ds_cfg))})
+    ds_key = {**asdict(plan.dataset), "env": env, **evader}
+    dataset = jobs.collect_dataset(DatasetJob(ds_key, str(stage_dir(out, "dataset", ds_key))))
 
     in_process = workers <= 1 and address is None
     if threads is None:
         threads = 2 if in_process else 1  # parallel workers get one core each
-    train_specs, guard_specs = [], []
-    trained_names = list(dict.fromkeys(split_guard(a)[0] for a in plan["algorithms"]))
+    train_jobs = []
+    trained_names = list(dict.fromkeys(split_guard(a)[0] for a in plan.algorithms))
     # the slow diffusion learners first, so parallel workers finish together
     for algorithm in sorted(trained_names, key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
         slug = algorithm.replace(":", "-").replace("=", "-").replace(",", "-")
-        for seed in range(plan["seeds"]):
+        for seed in range(plan.seeds):
             overrides = _overrides(plan, algorithm)
-            cfg = {"algorithm": algorithm, "preset": plan["algo_preset"], "overrides": overrides,
+            key = {"algorithm": algorithm, "preset": plan.algo_preset, "overrides": overrides,
                    "config": _resolved_config(plan, algorithm, overrides, seed), "seed": seed,
-                   "dataset_hash": config_hash(ds_cfg), **evader, "episodes": plan["episodes"], "eval_seed": 0}
-            folder = stage_dir(out, f"train-{slug}-s{seed}", cfg)
-            train_specs.append({**cfg, "name": f"{algorithm}/seed{seed}", "dataset": dataset["path"],
-                                "dir": str(folder), "threads": threads, "stop_after": stop_after,
-                                "progress": progress and in_process,
-                                "progress_file": str(folder / "run" / "progress.json")})  # loop.PROGRESS_FILE
-            if with_guard(algorithm) in plan["algorithms"]:
-                gcfg = {"train": cfg, "guard": "covert", "guard_options": plan.get("guard_options", {})}
-                guard_specs.append({**gcfg, "algorithm": with_guard(algorithm), "seed": seed,
-                                    "name": f"{with_guard(algorithm)}/seed{seed}", "train_dir": train_specs[-1]["dir"],
-                                    "episodes": plan["episodes"], "eval_seed": 0, "target": target, "threads": threads,
-                                    "dir": str(stage_dir(out, f"guard-{slug}-s{seed}", gcfg))})
-                train_specs[-1]["guard_stage"] = guard_specs[-1]  # evaluated by the same worker, next
-    ref_specs = []
-    for hunters in plan["references"]:
-        cfg = {"hunters": hunters, "env": env, **evader, "episodes": plan["episodes"], "eval_seed": 0}
+                   "dataset_hash": config_hash(ds_key), **evader, "episodes": plan.episodes, "eval_seed": 0}
+            folder = stage_dir(out, f"train-{slug}-s{seed}", key)
+            job = TrainJob(key, name=f"{algorithm}/seed{seed}", dir=str(folder), algorithm=algorithm,
+                           preset=plan.algo_preset, overrides=overrides, seed=seed, dataset=dataset["path"],
+                           target=target, episodes=plan.episodes, threads=threads, stop_after=stop_after,
+                           progress=progress and in_process,
+                           progress_file=str(folder / "run" / "progress.json"))  # loop.PROGRESS_FILE
+            if with_guard(algorithm) in plan.algorithms:
+                gkey = {"train": key, "guard": "covert", "guard_options": plan.guard_options}
+                job.guard = GuardJob(gkey, name=f"{with_guard(algorithm)}/seed{seed}",
+                                     dir=str(stage_dir(out, f"guard-{slug}-s{seed}", gkey)),
+                                     algorithm=with_guard(algorithm), seed=seed, train_dir=job.dir,
+                                     episodes=plan.episodes, target=target, guard_options=plan.guard_options,
+                                     threads=threads)
+            train_jobs.append(job)
+    ref_jobs = []
+    for hunters in plan.references:
+        key = {"hunters": hunters, "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0}
         if split_guard(hunters)[1]:
-            cfg["guard_options"] = plan.get("guard_options", {})
-        ref_specs.append({**cfg, "name": hunters, "dir": str(stage_dir(out, f"reference-{hunters}", cfg))})
+            key["guard_options"] = plan.guard_options
+        ref_jobs.append(ReferenceJob(key, name=hunters, dir=str(stage_dir(out, f"reference-{hunters}", key)),
+                                     hunters=hunters, episodes=plan.episodes, target=target,
+                                     guard_options=key.get("guard_options", {})))
 
     if report_only:
-        finished = [(spec, read_done(Path(spec["dir"]))) for spec in train_specs]
+        finished = [(job, read_done(Path(job.dir))) for job in train_jobs]
         trained = [done for _, done in finished if done is not None]
-        missing = [spec["name"] for spec, done in finished if done is None]
+        missing = [job.name for job, done in finished if done is None]
         if not trained:
             raise ConfigError(f"no finished training job in '{out}' to report; run without --report-only first")
     else:
-        trained = run_jobs(jobs.train_and_evaluate, train_specs, workers, address, progress=progress,
+        trained = run_jobs(jobs.train_and_evaluate, train_jobs, workers, address, progress=progress,
                            desc="train + evaluate")
         missing = []
     if stop_after is not None:
         return {"interrupted": True}
-    finished = {spec["dir"] for spec in train_specs if read_done(Path(spec["dir"])) is not None}
-    guard_specs = [g for g in guard_specs if g["train_dir"] in finished]
+    guard_jobs = [job.guard for job in train_jobs if job.guard and read_done(Path(job.dir)) is not None]
     # the training jobs evaluated their +guard rows; only a stage trained before its +guard row was
     # asked for is left to do here
-    pending = [g for g in guard_specs if read_done(Path(g["dir"])) is None]
+    pending = [g for g in guard_jobs if read_done(Path(g.dir)) is None]
     if pending and not report_only:
         run_jobs(jobs.evaluate_guarded, pending, workers, address, progress=progress, desc="evaluate + guard")
-    trained += [done for g in guard_specs if (done := read_done(Path(g["dir"]))) is not None]
-    references = run_jobs(jobs.evaluate_reference, ref_specs, workers=1, progress=progress, desc="references")
+    trained += [done for g in guard_jobs if (done := read_done(Path(g.dir))) is not None]
+    references = run_jobs(jobs.evaluate_reference, ref_jobs, workers=1, progress=progress, desc="references")
     session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers, "missing": missing}
-    results = report.write_report(plan, dataset, trained, references, train_specs, out, session)
+    results = report.write_report(plan, dataset, trained, references, train_jobs, out, session)
     if publish is not None:
         report.publish(out, publish)
     if not missing:
@@ -180,48 +189,46 @@ def target_identity(target: str) -> dict:
     return {"target": target, "target_sha256": hashlib.sha256(path.read_bytes()).hexdigest()[:16]}
 
 
-def _resolved_config(plan: dict, algorithm: str, overrides: dict, seed: int) -> dict:
+def _resolved_config(plan: Plan, algorithm: str, overrides: dict, seed: int) -> dict:
     """The learner's full hyper-parameters, defaults included: a changed default is a new stage."""
-    from dataclasses import asdict
-
     from covert_hunt.learn.registry import learner
 
-    return asdict(learner(parse_variant(algorithm)[0]).make_config(plan["algo_preset"], **overrides, seed=seed))
+    return asdict(learner(parse_variant(algorithm)[0]).make_config(plan.algo_preset, **overrides, seed=seed))
 
 
-def _overrides(plan: dict, algorithm: str) -> dict:
+def _overrides(plan: Plan, algorithm: str) -> dict:
     """Overrides that apply to this learner (diffusion-only options are not given to MLP learners),
     then the variant's own (``amadp:attention=off``), which win."""
     from covert_hunt.learn.registry import learner
 
     base, variant = parse_variant(algorithm)
-    known = set(learner(base).make_config(plan["algo_preset"]).__dataclass_fields__)
+    known = set(learner(base).make_config(plan.algo_preset).__dataclass_fields__)
     bad = sorted(set(variant) - known)
     if bad:
         raise ConfigError(f"variant '{algorithm}': {base} has no option(s) {bad}; check the spelling")
-    return {**{k: v for k, v in plan["algo_overrides"].items() if k in known}, **variant}
+    return {**{k: v for k, v in plan.algo_overrides.items() if k in known}, **variant}
 
 
-def _check_algorithms(plan: dict, env_cfg: EnvConfig) -> None:
+def _check_algorithms(plan: Plan) -> None:
     """Fail in one line before any work if an override is unknown to every learner."""
     from covert_hunt.learn.registry import learner
 
     known = set()
-    for algorithm in plan["algorithms"]:
-        known |= set(learner(parse_variant(algorithm)[0]).make_config(plan["algo_preset"]).__dataclass_fields__)
-    bad = sorted(set(plan["algo_overrides"]) - known)
+    for algorithm in plan.algorithms:
+        known |= set(learner(parse_variant(algorithm)[0]).make_config(plan.algo_preset).__dataclass_fields__)
+    bad = sorted(set(plan.algo_overrides) - known)
     if bad:
-        raise ConfigError(f"option(s) {bad} belong to none of {plan['algorithms']}; check the spelling")
+        raise ConfigError(f"option(s) {bad} belong to none of {list(plan.algorithms)}; check the spelling")
 
 
-def _retrained_evader(plan: dict, env_cfg: EnvConfig, out: Path, progress: bool):
-    """Retrain the DDPG evader as a cached stage and point the environment's target at it."""
+def _retrained_evader(plan: Plan, env_cfg: EnvConfig, out: Path, progress: bool) -> str:
+    """Retrain the DDPG evader as a cached stage; the target that plays it."""
     from covert_hunt.learn.evader_ddpg import EvaderTrainConfig, train_evader
 
-    cfg = {**plan["evader"], "env": env_cfg.to_dict()}
-    folder = stage_dir(out, "evader", cfg)
+    key = {**asdict(plan.evader), "env": env_cfg.to_dict()}
+    folder = stage_dir(out, "evader", key)
     if (done := read_done(folder)) is None:
-        weights = train_evader(env_cfg, EvaderTrainConfig(steps=cfg["steps"], seed=cfg["seed"]), folder,
+        weights = train_evader(env_cfg, EvaderTrainConfig(steps=plan.evader.steps, seed=plan.evader.seed), folder,
                                progress=progress)
         done = mark_done(folder, {"weights": str(weights)})
-    return env_cfg, f"ddpg:{done['weights']}"
+    return f"ddpg:{done['weights']}"

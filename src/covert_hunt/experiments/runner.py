@@ -6,8 +6,10 @@
 * ``address``: connect to a running cluster (``ray start --head`` elsewhere); the package must be
   installed on its nodes and the output folder reachable from them (a shared filesystem).
 
-A job that raises, or whose worker process dies, is retried up to ``retries`` times; jobs are
-idempotent and resume from their checkpoints, so a retry loses at most the work since the last one.
+A job is any picklable object with a ``name`` (the jobs of :mod:`~covert_hunt.experiments.plan`);
+one with a ``progress_file`` has its training step reported while it runs on Ray. A job that
+raises, or whose worker process dies, is retried up to ``retries`` times; jobs are idempotent and
+resume from their checkpoints, so a retry loses at most the work since the last one.
 """
 
 from __future__ import annotations
@@ -15,11 +17,12 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
+from typing import Any
 
 
-def run_jobs(fn: Callable[[dict], dict], specs: list[dict], workers: int = 1, address: str | None = None,
+def run_jobs(fn: Callable[[Any], dict], specs: list, workers: int = 1, address: str | None = None,
              retries: int = 2, progress: bool = True, desc: str = "jobs") -> list[dict]:
-    """``[fn(spec) for spec in specs]``, in parallel where asked; results in the order of ``specs``."""
+    """``[fn(job) for job in specs]``, in parallel where asked; results in the order of ``specs``."""
     from tqdm import tqdm
 
     if not specs:
@@ -42,13 +45,13 @@ def _with_retries(fn, spec, retries, bar):
         except Exception as exc:  # noqa: BLE001 - any failure of a job is retried, then re-raised
             if attempt == retries:
                 raise
-            bar.write(f"job {spec.get('name', '?')} failed ({exc!r}); retry {attempt + 1} of {retries}")
+            bar.write(f"job {getattr(spec, 'name', '?')} failed ({exc!r}); retry {attempt + 1} of {retries}")
 
 
 def _finished(bar, spec) -> None:
     bar.update(1)
-    if "name" in spec:
-        bar.write(f"done: {spec['name']}")
+    if getattr(spec, "name", None):
+        bar.write(f"done: {spec.name}")
 
 
 def _report_progress(bar, specs, seen: dict) -> None:
@@ -58,16 +61,16 @@ def _report_progress(bar, specs, seen: dict) -> None:
     from pathlib import Path
 
     for spec in specs:
-        path = spec.get("progress_file")
+        path = getattr(spec, "progress_file", None)
         if not path or not Path(path).exists():
             continue
         try:
             prog = json.loads(Path(path).read_text())
         except (OSError, ValueError):  # being replaced right now: next time
             continue
-        if seen.get(spec["name"]) != prog["step"]:
-            seen[spec["name"]] = prog["step"]
-            bar.write(f"  {spec['name']}: step {prog['step']} of {prog['train_steps']}")
+        if seen.get(spec.name) != prog["step"]:
+            seen[spec.name] = prog["step"]
+            bar.write(f"  {spec.name}: step {prog['step']} of {prog['train_steps']}")
 
 
 def _run_on_ray(fn, specs, workers, address, retries, bar, report_every: float = 30.0):

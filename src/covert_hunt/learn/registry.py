@@ -87,15 +87,34 @@ def load_policy(run: str | Path, env_cfg=None, **overrides):
 
 def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
                  out: str | Path | None = None, figures: bool = True, guard: str | None = None,
-                 guard_options: dict | None = None, **overrides) -> tuple[dict, Rollout]:
+                 guard_options: dict | None = None, env_overrides: list[str] | None = None,
+                 **overrides) -> tuple[dict, Rollout]:
     """Load a trained run's policy (``overrides`` go to its loader), wrap it in ``guard``
     (:func:`~covert_hunt.policies.guard.guarded`) and :func:`evaluate_policy` it; ``out``
-    defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded)."""
+    defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded). ``env_overrides``
+    (``section.key=value``) change the run's environment for this evaluation only (a capture rule,
+    the current, the detector), not what the hunters observe."""
     from covert_hunt.evaluation.evaluate import evaluate_policy
     from covert_hunt.policies.guard import guarded
 
     run = Path(run)
     default = "eval" if guard in (None, "none") else "eval-guard"
     out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / default
-    policy = guarded(load_policy(run, **overrides), guard, **(guard_options or {}))
-    return evaluate_policy(policy, episodes, seed, target, out, figures)
+    env_cfg = _changed_env(run, env_overrides) if env_overrides else None
+    policy = guarded(load_policy(run, env_cfg, **overrides), guard, **(guard_options or {}))
+    return evaluate_policy(policy, episodes, seed, target, out, figures,
+                           extra={"env_overrides": list(env_overrides)} if env_overrides else None)
+
+
+def _changed_env(run: Path, env_overrides: list[str]):
+    """The run's environment with ``env_overrides``; refused where the trained policy's inputs change."""
+    from covert_hunt.config import EnvConfig
+    from covert_hunt.learn.loop import run_files
+
+    trained = EnvConfig.from_dict(run_files(run)[2]["env"])
+    changed = trained.override(env_overrides)
+    for key in ("num_hunters", "num_obstacles"):
+        if getattr(changed.world, key) != getattr(trained.world, key):
+            raise ConfigError(f"world.{key} sizes the hunters' observation; the run was trained with "
+                              f"{getattr(trained.world, key)}: evaluate it with that, or train another run")
+    return changed

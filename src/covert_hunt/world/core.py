@@ -171,7 +171,7 @@ class HuntWorld:
         detected = detected_slots.any(axis=-1)
         self._update_knowledge(detected_slots, active)
 
-        gap = scenario.max_angular_gap(hunters, target, w.arena_size, w.attack_radius)
+        gap = scenario.max_angular_gap(hunters, target, w.arena_size, w.wall_block_distance)
         captured = scenario.is_captured(dist, gap, self.cfg) & active
         reward, terms = scenario.hunter_reward(hunters, target, collisions[:, :self.M], covert_ok, self.cfg)
         reward = np.where(active, reward, 0.0)

@@ -167,7 +167,8 @@ def max_angular_gap(hunters: np.ndarray, target: np.ndarray, arena_size: float |
     """Largest gap (rad) in the target's blocked escape directions, as seen from the target.
 
     Blockers are the hunters' bearings and, when ``arena_size`` and ``reach`` are given, the
-    arcs that arena walls within ``reach`` (R_2) cut off (:func:`wall_bearings`). ``hunters``
+    arcs that arena walls within ``reach`` (``world.wall_block_distance``) cut off
+    (:func:`wall_bearings`). ``hunters``
     (B, M, 2), ``target`` (B, 2). Below pi the target cannot move away from its hunters without
     heading between them or into a wall: that is our encirclement. Without walls it means the
     target lies strictly inside the hunters' convex hull. (Counting walls keeps a target pressed
