@@ -127,6 +127,17 @@ def test_partial_yaml_keeps_defaults(tmp_path):
     assert EnvConfig.from_yaml(empty) == EnvConfig()
 
 
+def test_stored_config_keeps_the_rule_it_was_made_under():
+    """A dataset or run written before world.wall_block_distance existed was made with walls
+    blocking within R_2; a config a user writes takes today's default."""
+    old = EnvConfig().to_dict()
+    del old["world"]["wall_block_distance"]
+    assert EnvConfig.from_stored(old).world.wall_block_distance == old["world"]["attack_radius"] == 150.0
+    assert EnvConfig.from_dict(old).world.wall_block_distance == 8.0
+    assert EnvConfig.from_stored(EnvConfig().to_dict()) == EnvConfig()
+    assert "wall_block_distance" not in old["world"]  # the caller's dict is left as it was
+
+
 def test_bad_yaml_file(tmp_path):
     path = tmp_path / "bad.yaml"
     path.write_text("world: [unclosed\n  num_hunters: 3\n")

@@ -29,7 +29,7 @@ SHORT = ["world.max_steps=40"]
 # A slow target that may start close and a wide capture radius: within 40 decisions some
 # episodes end in capture (one at t=1, one mid-episode with seed 0) and the rest are truncated.
 CAPTURING = [*SHORT, "world.target_max_speed=0.01", "world.target_min_start_distance=0",
-             "world.attack_radius=400"]
+             "world.attack_radius=400", "world.wall_block_distance=400"]
 
 
 def _collect(overrides, tier="mixed", episodes=8, seed=0):

@@ -107,9 +107,9 @@ class WorldConfig:
     sensing_radius: float = param(800.0, "hunters' sensing radius R_1 [m]", 0.0, 1e5)
     attack_radius: float = param(150.0, "capture radius R_2 [m]", 1.0, 1e5)
     wall_block_distance: float = param(
-        150.0, "an arena wall nearer the target than this stands in for a hunter in the capture "
-        "rule [m]; 150 = R_2, the rule every published result here used; 2 V_2 T_d = 8 m is what "
-        "the target covers in two decisions (docs/model.md); 0: walls never block", 0.0, 1e5)
+        8.0, "an arena wall nearer the target than this stands in for a hunter in the capture rule "
+        "[m]: 2 V_2 T_d, what the target covers in two decisions (docs/model.md); 0: walls never "
+        "block; results before 2026-12-17 used R_2 = 150 m", 0.0, 1e5)
     encirclement_max_gap_deg: float = param(
         180.0, "largest angular gap between hunters seen from the target at capture [deg]",
         1.0, 360.0, lo_open=True)
@@ -168,6 +168,18 @@ class EnvConfig:
                 _set(cfg, f"{section}.{key}", value)
         validate(cfg)
         return cfg
+
+    @classmethod
+    def from_stored(cls, data: dict | None) -> EnvConfig:
+        """A config that :meth:`to_dict` wrote into a dataset or a run: a key added since then
+        takes the value the writing code used, not today's default (see :data:`_ADDED_KEYS`)."""
+        data = {section: dict(values) if isinstance(values, dict) else values
+                for section, values in (data or {}).items()}
+        for (section, key), then in _ADDED_KEYS.items():
+            values = data.get(section)
+            if isinstance(values, dict) and key not in values:
+                values[key] = then(values)
+        return cls.from_dict(data)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> EnvConfig:
@@ -284,3 +296,11 @@ def describe() -> list[tuple[str, Any, str]]:
         for f in dataclasses.fields(getattr(cfg, section.name)):
             rows.append((f"{section.name}.{f.name}", f.default, f.metadata["doc"]))
     return rows
+
+
+#: keys added to the config after files were written, and the value the code had then (from the
+#: stored section): a dataset or run from before keeps the rule it was made under.
+_ADDED_KEYS = {
+    # before 2026-12-17 a wall within R_2 stood in for a hunter
+    ("world", "wall_block_distance"): lambda world: world.get("attack_radius", 150.0),
+}

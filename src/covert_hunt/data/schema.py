@@ -79,7 +79,7 @@ class Dataset:
 
     @property
     def config(self) -> EnvConfig:
-        return EnvConfig.from_dict(json.loads(self.attrs["config"]))
+        return EnvConfig.from_stored(json.loads(self.attrs["config"]))
 
     @property
     def num_transitions(self) -> int:

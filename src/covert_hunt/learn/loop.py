@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from covert_hunt.config import ConfigError
+from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
 
 
@@ -96,7 +96,7 @@ def _check_resume(meta_path: Path, meta: dict) -> None:
         if was.get(key) != now.get(key):
             raise ConfigError(f"'{meta_path.parent}' was trained with {key}={was.get(key)!r}, now {now.get(key)!r}; "
                               "resume with the same settings or train into a new --out")
-    if old.get("env") != meta["env"]:
+    if EnvConfig.from_stored(old.get("env")).to_dict() != meta["env"]:
         raise ConfigError(f"'{meta_path.parent}' was trained on another environment config; "
                           "train into a new --out")
 
@@ -212,7 +212,6 @@ def run_files(run: str | Path) -> tuple[Path, Path, dict]:
 
 def load_run(run: str | Path, env_cfg=None, expect: str | None = None) -> LoadedRun:
     """The one loader: any learner's run folder (or checkpoint file) with its weights."""
-    from covert_hunt.config import EnvConfig
     from covert_hunt.learn.registry import learner as learner_module
 
     folder, ckpt, meta = run_files(run)
@@ -220,7 +219,7 @@ def load_run(run: str | Path, env_cfg=None, expect: str | None = None) -> Loaded
         raise ConfigError(f"'{folder}' is a {meta['algorithm']} run, not {expect}")
     module = learner_module(meta["algorithm"])
     cfg = module.config_from_dict(meta["hyperparameters"])
-    env_cfg = env_cfg or EnvConfig.from_dict(meta["env"])
+    env_cfg = env_cfg or EnvConfig.from_stored(meta["env"])
     learner = module.make_learner(cfg, env_cfg)
     try:
         state = torch.load(ckpt, map_location="cpu", weights_only=False)

@@ -111,7 +111,7 @@ def _changed_env(run: Path, env_overrides: list[str]):
     from covert_hunt.config import EnvConfig
     from covert_hunt.learn.loop import run_files
 
-    trained = EnvConfig.from_dict(run_files(run)[2]["env"])
+    trained = EnvConfig.from_stored(run_files(run)[2]["env"])
     changed = trained.override(env_overrides)
     for key in ("num_hunters", "num_obstacles"):
         if getattr(changed.world, key) != getattr(trained.world, key):
