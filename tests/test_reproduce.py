@@ -186,3 +186,50 @@ def test_ray_runner_reports_the_progress_of_running_jobs(tmp_path):
     _report_progress(Bar(), specs, seen)
     _report_progress(Bar(), specs, seen)                 # unchanged: said once
     assert lines == ["  amadp/seed0: step 2000 of 20000"]
+
+
+KILLED_DRIVER = """
+import sys, time
+from pathlib import Path
+from types import SimpleNamespace
+from covert_hunt.experiments.runner import run_jobs
+
+def slow(job):
+    Path(job.marker).write_text("running")
+    time.sleep(300)
+
+if __name__ == "__main__":
+    run_jobs(slow, [SimpleNamespace(name=f"j{i}", marker=f"{sys.argv[1]}/m{i}") for i in range(2)],
+             workers=2, progress=False)
+"""
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads /proc")
+def test_a_sigkilled_driver_leaves_no_ray_process_behind(tmp_path):
+    """Ray's agents outlive a SIGKILLed driver by a minute, its busy workers longer; the watcher
+    takes them all down within seconds (experiments/reaper.py)."""
+    import signal
+    import time
+
+    from covert_hunt.experiments.reaper import _stat, descendants
+
+    script = tmp_path / "driver.py"
+    script.write_text(KILLED_DRIVER)
+    driver = subprocess.Popen([sys.executable, str(script), str(tmp_path)])
+    deadline = time.monotonic() + 120
+    while not all((tmp_path / f"m{i}").exists() for i in range(2)):
+        assert time.monotonic() < deadline and driver.poll() is None, "the jobs never started"
+        time.sleep(0.2)
+    time.sleep(1.5)  # the watcher records the driver's descendants every second
+    ray_processes = {pid: start for pid, start in descendants(driver.pid).items()}
+    assert len(ray_processes) >= 5  # GCS, raylet, agents, two workers, the watcher
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+
+    def alive():
+        return [pid for pid, start in ray_processes.items() if (st := _stat(pid)) is not None and st[1] == start]
+
+    deadline = time.monotonic() + 15
+    while alive() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert alive() == []

@@ -2,7 +2,8 @@
 
 * ``workers == 1`` and no address: in this process, one after another; no Ray is started.
 * ``workers > 1``: a private local Ray instance with ``workers`` CPUs whose servers all listen on
-  127.0.0.1 only (Ray otherwise binds every interface on Linux; see :func:`_local_ray`).
+  127.0.0.1 only (Ray otherwise binds every interface on Linux; see :func:`_local_ray`), and that
+  goes down with this process however it ends (:mod:`~covert_hunt.experiments.reaper`).
 * ``address``: connect to a running cluster (``ray start --head`` elsewhere); the package must be
   installed on its nodes and the output folder reachable from them (a shared filesystem).
 
@@ -18,6 +19,8 @@ import os
 import sys
 from collections.abc import Callable
 from typing import Any
+
+from covert_hunt.experiments import reaper
 
 
 def run_jobs(fn: Callable[[Any], dict], specs: list, workers: int = 1, address: str | None = None,
@@ -75,6 +78,8 @@ def _report_progress(bar, specs, seen: dict) -> None:
 
 def _run_on_ray(fn, specs, workers, address, retries, bar, report_every: float = 30.0):
     ray, started = _connect(workers, address)
+    # a local instance goes down with this process, even if it is SIGKILLed (experiments/reaper.py)
+    watcher = reaper.watch() if started and address is None else None
     try:
         task = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=True)(_on_one_core)
         refs = {task.remote(fn, spec): i for i, spec in enumerate(specs)}
@@ -91,6 +96,8 @@ def _run_on_ray(fn, specs, workers, address, retries, bar, report_every: float =
     finally:
         if started:
             ray.shutdown()
+        if watcher is not None:
+            os.close(watcher)  # the watcher takes down anything ray.shutdown left behind
 
 
 def _on_one_core(fn, spec):
