@@ -68,6 +68,9 @@ def test_plan_is_typed_and_its_environment_parsed_once():
     assert json.loads(json.dumps(plan.to_dict()))["algorithms"] == ["bc"]
     with pytest.raises(ConfigError, match="num_obstacle"):
         make_plan("quick", env_overrides=["world.num_obstacle=2"])
+    # each preset names its learners: the paper's adds %BC, the floor the learners are held to
+    assert "bc:top_fraction=0.8" in make_plan("paper").algorithms
+    assert "bc:top_fraction=0.8" not in make_plan("quick").algorithms
 
 
 def test_config_hash_ignores_key_order_and_sees_values():

@@ -370,8 +370,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "quick: seconds, smoke test")
     p.add_argument("--seeds", type=_int_at_least(1), default=3, help="training seeds per algorithm")
     p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
-    p.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), metavar="ALGO[:KEY=VALUE,...]",
-                   help=f"learners to train ({', '.join(ALGORITHMS)}); a variant such as amadp:attention=off "
+    p.add_argument("--algorithms", nargs="+", metavar="ALGO[:KEY=VALUE,...]",
+                   help=f"learners to train (default: the preset's, {', '.join(ALGORITHMS)}; paper adds "
+                        "bc:top_fraction=0.8); a variant such as amadp:attention=off "
                         "is an ablation row of its own, amadp+guard the run evaluated inside the covert guard")
     p.add_argument("--workers", type=int, default=1,
                    help="parallel jobs; >1 starts a local Ray on 127.0.0.1 (1 torch thread per job)")

@@ -12,7 +12,6 @@ import numpy as np
 from covert_hunt.evaluation.rollout import METRIC_COLUMNS, format_metric
 from covert_hunt.experiments.plan import Plan, TrainJob
 from covert_hunt.jsonio import write_json
-from covert_hunt.learn.registry import ALGORITHMS
 from covert_hunt.provenance import provenance
 from covert_hunt.viz import figures, plots
 
@@ -108,7 +107,9 @@ def results_markdown(plan: Plan, dataset: dict, rows: list[dict], session: dict)
     card = dataset["card"]
     seeds = plan.seeds
     cmd = f"covert-hunt reproduce --preset {plan.preset} --seeds {seeds} --workers {session['workers']}"
-    if list(plan.algorithms) != list(ALGORITHMS):
+    from covert_hunt.experiments.reproduce import make_plan
+
+    if plan.algorithms != make_plan(plan.preset, guard=plan.guard).algorithms:  # not the preset's own
         cmd += " --algorithms " + " ".join(plan.algorithms)
     cmd += "".join(f" --opt {k}={v}" for k, v in plan.algo_overrides.items())
     if session.get("missing"):

@@ -32,7 +32,7 @@ from covert_hunt.learn.registry import ALGORITHMS, parse_variant, split_guard, w
 PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
-              "episodes": 50,
+              "episodes": 50, "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8"],  # %BC: the floor of docs/baselines.md
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
@@ -46,16 +46,19 @@ PRESETS = {
 }
 
 
-def make_plan(preset: str, seeds: int = 3, algorithms=ALGORITHMS, target: str = "ddpg",
+def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg",
               algo_overrides: dict | None = None, env_overrides: list[str] | None = None,
               episodes: int | None = None, dataset_episodes: int | None = None, guard: str | None = None,
               guard_options: dict | None = None) -> Plan:
     """The resolved experiment: everything that decides its results (and so its stage hashes).
 
+    ``algorithms`` default to the preset's (every learner; the paper preset adds %BC).
     ``guard`` (default: the preset's; paper and demo ``covert``) adds a ``+guard`` row for every
     learner and scripted reference: the same policy evaluated inside the covert guard."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown reproduce preset '{preset}'; choose one of {', '.join(PRESETS)}")
+    if algorithms is None:
+        algorithms = PRESETS[preset].get("algorithms", ALGORITHMS)
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
     for name in algorithms:
