@@ -73,10 +73,7 @@ def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg"
     chosen = base["guard"] if guard is None else guard
     if chosen == "covert":  # a +guard row beside each (the preset's guard_rows: those only)
         rows = base.get("guard_rows") if guard is None else None
-        def guarded_too(names):
-            return [*names, *(with_guard(a) for a in names
-                              if not split_guard(a)[1] and (rows is None or a.partition(":")[0] in rows))]
-        algorithms, references = guarded_too(algorithms), guarded_too(references)
+        algorithms, references = _with_guard_rows(algorithms, rows), _with_guard_rows(references, rows)
     dataset = DatasetSpec(**{**base["dataset"], **({} if dataset_episodes is None else {"episodes": dataset_episodes})})
     plan = Plan(preset=preset, seeds=seeds, algorithms=tuple(dict.fromkeys(algorithms)),
                 references=tuple(dict.fromkeys(references)), target=target,
@@ -85,6 +82,12 @@ def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg"
                 evader=EvaderSpec(**base["evader"]), guard=chosen, guard_options=dict(guard_options or {}))
     _ = plan.env_config  # a bad environment override fails here, in one line
     return plan
+
+
+def _with_guard_rows(names: list[str], rows: list[str] | None) -> list[str]:
+    """``names`` and, after them, the ``+guard`` row of each unguarded one (of ``rows`` only)."""
+    return [*names, *(with_guard(a) for a in names
+                      if not split_guard(a)[1] and (rows is None or a.partition(":")[0] in rows))]
 
 
 def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None = None,
@@ -115,38 +118,9 @@ def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None
     in_process = workers <= 1 and address is None
     if threads is None:
         threads = 2 if in_process else 1  # parallel workers get one core each
-    train_jobs = []
-    trained_names = list(dict.fromkeys(split_guard(a)[0] for a in plan.algorithms))
-    # the slow diffusion learners first, so parallel workers finish together
-    for algorithm in sorted(trained_names, key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
-        slug = algorithm.replace(":", "-").replace("=", "-").replace(",", "-")
-        for seed in range(plan.seeds):
-            overrides = _overrides(plan, algorithm)
-            key = {"algorithm": algorithm, "preset": plan.algo_preset, "overrides": overrides,
-                   "config": _resolved_config(plan, algorithm, overrides, seed), "seed": seed,
-                   "dataset_hash": config_hash(ds_key), **evader, "episodes": plan.episodes, "eval_seed": 0}
-            folder = stage_dir(out, f"train-{slug}-s{seed}", key)
-            job = TrainJob(key, name=f"{algorithm}/seed{seed}", dir=str(folder), algorithm=algorithm,
-                           preset=plan.algo_preset, overrides=overrides, seed=seed, dataset=dataset["path"],
-                           target=target, episodes=plan.episodes, threads=threads, stop_after=stop_after,
-                           progress=progress and in_process,
-                           progress_file=str(folder / "run" / "progress.json"))  # loop.PROGRESS_FILE
-            if with_guard(algorithm) in plan.algorithms:
-                gkey = {"train": key, "guard": "covert", "guard_options": plan.guard_options}
-                job.guard = GuardJob(gkey, name=f"{with_guard(algorithm)}/seed{seed}",
-                                     dir=str(stage_dir(out, f"guard-{slug}-s{seed}", gkey)),
-                                     algorithm=with_guard(algorithm), seed=seed, train_dir=job.dir,
-                                     episodes=plan.episodes, target=target, guard_options=plan.guard_options,
-                                     threads=threads)
-            train_jobs.append(job)
-    ref_jobs = []
-    for hunters in plan.references:
-        key = {"hunters": hunters, "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0}
-        if split_guard(hunters)[1]:
-            key["guard_options"] = plan.guard_options
-        ref_jobs.append(ReferenceJob(key, name=hunters, dir=str(stage_dir(out, f"reference-{hunters}", key)),
-                                     hunters=hunters, episodes=plan.episodes, target=target,
-                                     guard_options=key.get("guard_options", {})))
+    train_jobs = _train_jobs(plan, ds_key, dataset["path"], evader, target, out, threads, stop_after,
+                             progress and in_process)
+    ref_jobs = _reference_jobs(plan, env, evader, target, out)
 
     if report_only:
         finished = [(job, read_done(Path(job.dir))) for job in train_jobs]
@@ -175,6 +149,49 @@ def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None
     if not missing:
         mark_done(out / "stages", {"results": str(out / "results.json")})
     return results
+
+
+def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: str, out: Path, threads: int,
+                stop_after: int | None, progress: bool) -> list[TrainJob]:
+    """One job per (learner, seed), each with its ``+guard`` evaluation where the plan asks for it."""
+    made = []
+    trained_names = list(dict.fromkeys(split_guard(a)[0] for a in plan.algorithms))
+    # the slow diffusion learners first, so parallel workers finish together
+    for algorithm in sorted(trained_names, key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
+        slug = algorithm.replace(":", "-").replace("=", "-").replace(",", "-")
+        for seed in range(plan.seeds):
+            overrides = _overrides(plan, algorithm)
+            key = {"algorithm": algorithm, "preset": plan.algo_preset, "overrides": overrides,
+                   "config": _resolved_config(plan, algorithm, overrides, seed), "seed": seed,
+                   "dataset_hash": config_hash(ds_key), **evader, "episodes": plan.episodes, "eval_seed": 0}
+            folder = stage_dir(out, f"train-{slug}-s{seed}", key)
+            job = TrainJob(key, name=f"{algorithm}/seed{seed}", dir=str(folder), algorithm=algorithm,
+                           preset=plan.algo_preset, overrides=overrides, seed=seed, dataset=dataset,
+                           target=target, episodes=plan.episodes, threads=threads, stop_after=stop_after,
+                           progress=progress,
+                           progress_file=str(folder / "run" / "progress.json"))  # loop.PROGRESS_FILE
+            if with_guard(algorithm) in plan.algorithms:
+                gkey = {"train": key, "guard": "covert", "guard_options": plan.guard_options}
+                job.guard = GuardJob(gkey, name=f"{with_guard(algorithm)}/seed{seed}",
+                                     dir=str(stage_dir(out, f"guard-{slug}-s{seed}", gkey)),
+                                     algorithm=with_guard(algorithm), seed=seed, train_dir=job.dir,
+                                     episodes=plan.episodes, target=target, guard_options=plan.guard_options,
+                                     threads=threads)
+            made.append(job)
+    return made
+
+
+def _reference_jobs(plan: Plan, env: dict, evader: dict, target: str, out: Path) -> list[ReferenceJob]:
+    """One evaluation of each scripted reference controller (guarded or not)."""
+    ref_jobs = []
+    for hunters in plan.references:
+        key = {"hunters": hunters, "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0}
+        if split_guard(hunters)[1]:
+            key["guard_options"] = plan.guard_options
+        ref_jobs.append(ReferenceJob(key, name=hunters, dir=str(stage_dir(out, f"reference-{hunters}", key)),
+                                     hunters=hunters, episodes=plan.episodes, target=target,
+                                     guard_options=key.get("guard_options", {})))
+    return ref_jobs
 
 
 def target_identity(target: str) -> dict:
