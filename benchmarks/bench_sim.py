@@ -176,9 +176,13 @@ def main() -> None:
     print("2. Batched core (random actions, observations included) beside mpe2")
     print(f"{'simulator':32s} {'B':>6} {'decision-steps/s':>18} {'x mpe2':>8}")
     print(f"{f'mpe2 {tag} (parallel)':32s} {1:6d} {base:18,.0f} {1.0:8.2f}")
+    legacy = cfg.override(["world.contact_checks=decision"])
     for batch, steps in ((1, 4000), (64, 600), (1024, 100), (4096, 30)):
         rate = covert_hunt_rate(batch, max(5, int(steps * scale)), cfg)
         print(f"{'covert_hunt_v0 core':32s} {batch:6d} {rate:18,.0f} {rate / base:8.2f}")
+        # contacts once per decision (the rule before 2026-12-17): what checking every substep costs
+        old = covert_hunt_rate(batch, max(5, int(steps * scale)), legacy)
+        print(f"{'  contacts once per decision':32s} {batch:6d} {old:18,.0f} {old / base:8.2f}")
 
     from covert_hunt.env import CovertHuntTargetEnv, covert_hunt_v0
     from covert_hunt.env.vector import HunterVectorEnv, TargetVectorEnv

@@ -58,8 +58,8 @@ def test_exponent_notation_floats_accepted():
 
 
 @pytest.mark.parametrize("assignment, shown", [
-    ("world.num_hunters=50", "allowed [2, 16]"),
-    ("world.num_hunters=1", "allowed [2, 16]"),
+    ("world.num_hunters=50", "allowed [2, 15]"),
+    ("world.num_hunters=1", "allowed [2, 15]"),
     ("covert.epsilon=0", "allowed (0.0, 1.0]"),
     ("acoustics.spreading=2.5", "allowed [1.0, 2.0]"),
     ("world.arena_size=.inf", "must be finite"),
@@ -72,7 +72,7 @@ def test_out_of_range(assignment, shown):
 
 
 def test_range_edges_are_inclusive_unless_open():
-    assert EnvConfig().override(["world.num_hunters=16"]).world.num_hunters == 16
+    assert EnvConfig().override(["world.num_hunters=15"]).world.num_hunters == 15
     assert EnvConfig().override(["covert.epsilon=1.0"]).covert.epsilon == 1.0
 
 
@@ -128,14 +128,18 @@ def test_partial_yaml_keeps_defaults(tmp_path):
 
 
 def test_stored_config_keeps_the_rule_it_was_made_under():
-    """A dataset or run written before world.wall_block_distance existed was made with walls
-    blocking within R_2; a config a user writes takes today's default."""
+    """A dataset or run written before world.wall_block_distance and world.contact_checks existed
+    was made with walls blocking within R_2 and contacts once per decision; a config a user
+    writes takes today's defaults."""
     old = EnvConfig().to_dict()
     del old["world"]["wall_block_distance"]
+    del old["world"]["contact_checks"]
     assert EnvConfig.from_stored(old).world.wall_block_distance == old["world"]["attack_radius"] == 150.0
+    assert EnvConfig.from_stored(old).world.contact_checks == "decision"
     assert EnvConfig.from_dict(old).world.wall_block_distance == 8.0
+    assert EnvConfig.from_dict(old).world.contact_checks == "substep"
     assert EnvConfig.from_stored(EnvConfig().to_dict()) == EnvConfig()
-    assert "wall_block_distance" not in old["world"]  # the caller's dict is left as it was
+    assert "wall_block_distance" not in old["world"] and "contact_checks" not in old["world"]  # left as it was
 
 
 def test_bad_yaml_file(tmp_path):

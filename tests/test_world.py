@@ -7,7 +7,7 @@ import pytest
 
 from conftest import random_actions
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.physics.dynamics import PSI, PSI_REF, U, V, X, Y
+from covert_hunt.physics.dynamics import PSI, PSI_REF, U_REF, U, V, X, Y
 from covert_hunt.policies.scripted_evader import ScriptedEvader, StationaryTarget
 from covert_hunt.policies.scripted_hunters import CovertEncirclement, GreedyPursuit
 from covert_hunt.world import HuntWorld, scenario
@@ -141,6 +141,56 @@ def test_single_vehicle_is_stopped_by_obstacle_and_wall():
     assert hits[:, -1].any()          # the target touched the east wall
     assert _positions(w)[0, -1, 0] == pytest.approx(1200.0)
     assert _positions(w)[0, 0, 0] == pytest.approx(520.0, abs=0.5)  # resting on the rock's face
+
+
+@pytest.mark.parametrize("checks, counted", [("substep", True), ("decision", False)])
+def test_a_graze_that_is_over_before_the_decision_ends_is_a_contact(checks, counted):
+    """A hunter at full speed whose path cuts 5 cm into a rock for 2.8 m, all inside one 6-m
+    decision: checked at every substep it touches the rock (and slides along it); checked once
+    after the decision it has passed and nothing is counted."""
+    w = _hand_world([(496.5, 480.05), (300.0, 300.0), (300.0, 340.0)], [(500.0, 500.0, 20.0)],
+                    target=(1100.0, 1100.0), sets=[f"world.contact_checks={checks}"])
+    w.vehicles[0, 0, U] = w.vehicles[0, 0, U_REF] = 0.3  # surge and its reference at V_1
+    east = np.array([[[0.0, 1.0], [-1.0, -1.0], [-1.0, -1.0]]])
+    *_, info = w.step(east, np.array([[0.0, -1.0]]))
+    assert _positions(w)[0, 0, 0] > 501.5                             # past the rock by the end
+    assert bool(info.collisions[0, 0]) is counted
+    # checked at every substep, it is put back as soon as it is in (within one substep's travel)
+    assert (0.0 < info.contact_depth[0, 0] <= 0.3 * 0.5) if counted else info.contact_depth[0, 0] == 0.0
+
+
+def test_contacts_inside_the_integration_keep_vehicles_within_their_limits(cfg):
+    """Random actions, 8 episodes x 200 decisions: nothing goes deeper into a rock or a wall than
+    one substep's travel before it is put back, no two hunters come closer than r_min less two
+    substeps' travel, and no hunter moves more in a decision than V_1 T_d allows."""
+    w = HuntWorld(cfg, batch_size=8)
+    w.reset(seed=3)
+    rng = np.random.default_rng(1)
+    wd = cfg.world
+    step_travel = wd.hunter_max_speed * cfg.dynamics.dt
+    depth, closest, moved, hits = 0.0, np.inf, 0.0, 0
+    for _ in range(200):
+        before = _positions(w)[:, :w.M].copy()
+        *_, info = w.step(*random_actions(rng, 8, w.M))
+        depth = max(depth, info.contact_depth.max())
+        closest = min(closest, info.closest_hunters.min())
+        moved = max(moved, np.linalg.norm(_positions(w)[:, :w.M] - before, axis=-1).max())
+        hits += int(info.collisions.sum())
+    assert hits > 0                                                    # not vacuous
+    assert depth <= step_travel + 1e-9
+    assert closest >= wd.min_separation - 2 * step_travel
+    assert moved <= wd.hunter_max_speed * wd.decision_period + 2 * step_travel
+
+
+def test_the_largest_team_fills_one_simd_chunk_with_contacts():
+    """15 hunters and the target are 16 vehicles: one chunk of the integrator per episode."""
+    cfg = EnvConfig().override(["world.num_hunters=15"])
+    w = HuntWorld(cfg, batch_size=3)
+    w.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        *_, info = w.step(*random_actions(rng, 3, 15))
+    assert np.isfinite(w.vehicles).all() and info.collisions.any()  # the 15 start 15 m apart
 
 
 def test_column_of_hunters_against_an_obstacle():

@@ -87,7 +87,8 @@ class CovertConfig:
 class WorldConfig:
     """Arena, vehicles and the pursuit rules (section II-D, section IV, Table I)."""
 
-    num_hunters: int = param(3, "number of hunter AUVs M (hunter 1 jams, 2..M transmit)", 2, 16)
+    num_hunters: int = param(3, "number of hunter AUVs M (hunter 1 jams, 2..M transmit); at most 15, so "
+                             "that an episode's vehicles share one SIMD chunk of the integrator", 2, 15)
     arena_size: float = param(1200.0, "side of the square arena [m]", 100.0, 1e5)
     depth: float = param(200.0, "operating depth z [m] (constant; enters nothing in 2-D)", 0.0, 1e4)
     start_x: float = param(500.0, "hunters' start centre x [m]", 0.0, 1e5)
@@ -115,6 +116,10 @@ class WorldConfig:
         1.0, 360.0, lo_open=True)
     min_separation: float = param(10.0, "r_min: hunter-hunter distance counted a collision [m]",
                                   0.0, 1e3)
+    contact_checks: str = param(
+        "substep", "when contacts are resolved: substep (after every RK4 substep, inside the "
+        "integration) or decision (once after each decision, the rule before 2026-12-17)",
+        choices=("substep", "decision"))
     target_sensing_radius: float = param(250.0, "target's passive sonar range [m]", 0.0, 1e5)
     alert_memory: int = param(10, "decisions an alert lasts after the last detection", 0, 100000)
     current: bool = param(False, "ocean current on (Gauss-Markov speed, random-walk direction)")
@@ -303,4 +308,6 @@ def describe() -> list[tuple[str, Any, str]]:
 _ADDED_KEYS = {
     # before 2026-12-17 a wall within R_2 stood in for a hunter
     ("world", "wall_block_distance"): lambda world: world.get("attack_radius", 150.0),
+    # before 2026-12-17 contacts were resolved once after each decision
+    ("world", "contact_checks"): lambda world: "decision",
 }

@@ -20,6 +20,7 @@ code as plain Python.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -156,19 +157,97 @@ def _stage(at, s, t, acc, weight, step, th, vc, vm, am, cx, cy, p):
             t[q, j] = s[q, j] + step * k[q]
 
 
-def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
-    """RK4 of every active vehicle, LANES at a time (one chunk per task, both cores)."""
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
+def _remove_inward(s, j, nx, ny):
+    """Inelastic contact: drop lane j's body velocity component along the inward normal (nx, ny)."""
+    sn, c = _sincos(s[2, j])
+    vx = s[3, j] * c - s[4, j] * sn
+    vy = s[3, j] * sn + s[4, j] * c
+    into = vx * nx + vy * ny
+    if into < 0.0:
+        vx -= into * nx
+        vy -= into * ny
+        s[3, j] = vx * c + vy * sn
+        s[4, j] = -vx * sn + vy * c
+
+
+@numba.njit(cache=True, inline="always")
+def _episode_contacts(s, lo, group, hunters, rocks, size, min_sep, hitl, depthl, closest):
+    """One pass of contacts for the episode in lanes lo .. lo+group-1 of a chunk, at one substep:
+    hunters apart, then out of obstacles, then inside the walls; records each lane's contact and
+    deepest penetration [m] and the episode's closest hunter pair [m] (before the pushes).
+
+    Every contact is inelastic and pushes nobody along: a vehicle loses the component of its
+    velocity that goes into what it touches (the other hunter, the rock, the wall) and is put
+    back on the contact surface; two hunters each move half their overlap apart (at most half a
+    substep's closing travel). So no vehicle is carried faster than it drives itself: a hunter
+    that runs into a teammate stops closing in, it does not shove the teammate ahead of it."""
+    for a in range(hunters):
+        for b in range(a + 1, hunters):
+            rx, ry = s[0, lo + a] - s[0, lo + b], s[1, lo + a] - s[1, lo + b]
+            d = math.sqrt(rx * rx + ry * ry)
+            closest = min(closest, d)
+            if d < min_sep:
+                ux, uy = (rx / d, ry / d) if d > 1e-9 else (-1.0, 0.0)
+                half = 0.5 * (min_sep - d)
+                s[0, lo + a] += half * ux
+                s[1, lo + a] += half * uy
+                s[0, lo + b] -= half * ux
+                s[1, lo + b] -= half * uy
+                _remove_inward(s, lo + a, ux, uy)      # a's motion toward b
+                _remove_inward(s, lo + b, -ux, -uy)    # b's motion toward a
+                hitl[lo + a] = hitl[lo + b] = True
+    for v in range(group):
+        j = lo + v
+        for k in range(rocks.shape[0]):
+            rx, ry = s[0, j] - rocks[k, 0], s[1, j] - rocks[k, 1]
+            d = math.sqrt(rx * rx + ry * ry)
+            if d < rocks[k, 2]:
+                depthl[j] = max(depthl[j], rocks[k, 2] - d)
+                d = max(d, 1e-9)
+                nx, ny = rx / d, ry / d
+                s[0, j], s[1, j] = rocks[k, 0] + nx * rocks[k, 2], rocks[k, 1] + ny * rocks[k, 2]
+                _remove_inward(s, j, nx, ny)
+                hitl[j] = True
+        x, y = min(max(s[0, j], 0.0), size), min(max(s[1, j], 0.0), size)
+        if x != s[0, j] or y != s[1, j]:
+            depthl[j] = max(depthl[j], abs(x - s[0, j]), abs(y - s[1, j]))
+            nx, ny = x - s[0, j], y - s[1, j]
+            norm = math.sqrt(nx * nx + ny * ny)
+            s[0, j], s[1, j] = x, y
+            _remove_inward(s, j, nx / norm, ny / norm)
+            hitl[j] = True
+    return closest
+
+
+def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps,
+               group, hunters, obstacles, size, min_sep, hit, depth, closest):
+    """RK4 of every active vehicle, LANES at a time (one chunk per task, both cores).
+
+    With ``size`` > 0 contacts are resolved after every substep, inside the integration: the
+    vehicles come in episodes of ``group`` (the first ``hunters`` of each are hunters, kept
+    ``min_sep`` apart), an episode's obstacles are ``obstacles[e]`` and the walls bound [0, size]^2;
+    a chunk then holds LANES // group whole episodes. ``hit`` and ``depth`` (n,) receive each
+    vehicle's contact and deepest penetration, ``closest`` (episodes,) each episode's closest
+    hunter pair over the substeps. With ``size`` = 0 (free flight) ``group`` is 1 and the
+    contact arguments are not read.
+    """
     n = states.shape[0]
     h2, h6 = 0.5 * dt, dt / 6.0
-    for chunk in numba.prange((n + LANES - 1) // LANES):
-        base = chunk * LANES
+    per_chunk = LANES // group                    # episodes per chunk
+    used = per_chunk * group                      # lanes holding a vehicle
+    contacts = size > 0.0
+    for chunk in numba.prange((n // group + per_chunk - 1) // per_chunk):
+        base = chunk * used
         s = np.zeros((8, LANES))
         t = np.zeros((8, LANES))
         acc = np.zeros((8, LANES))
+        hitl, depthl = np.zeros(LANES, dtype=np.bool_), np.zeros(LANES)
+        near = np.full(per_chunk, np.inf)
         # idle lanes (past the end, or finished episodes) integrate a vehicle at rest
         th, vc, cx, cy = np.zeros(LANES), np.zeros(LANES), np.zeros(LANES), np.zeros(LANES)
         vm, am = np.ones(LANES), np.ones(LANES)
-        for j in range(LANES):
+        for j in range(used):
             i = base + j
             if i < n and active[i]:
                 for q in range(8):
@@ -187,23 +266,49 @@ def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps):
                            th[j], vc[j], vm[j], am[j], cx[j], cy[j], p)
                 for q in range(8):
                     s[q, j] += h6 * (acc[q, j] + k[q])
-        for j in range(LANES):
+            if contacts:
+                for e in range(per_chunk):
+                    first = base + e * group
+                    if first < n and active[first]:
+                        near[e] = _episode_contacts(s, e * group, group, hunters, obstacles[first // group],
+                                                    size, min_sep, hitl, depthl, near[e])
+        for j in range(used):
             i = base + j
             if i < n and active[i]:
                 states[i, X], states[i, Y], states[i, PSI] = s[0, j], s[1, j], _wrap(s[2, j])
                 states[i, U], states[i, V], states[i, R] = s[3, j], s[4, j], s[5, j]
                 states[i, PSI_REF], states[i, U_REF] = _wrap(s[6, j]), s[7, j]
+                if contacts:
+                    hit[i], depth[i] = hitl[j], depthl[j]
+        if contacts:
+            for e in range(per_chunk):
+                if base + e * group < n:
+                    closest[chunk * per_chunk + e] = near[e]
 
 
 # One build for every batch size: each vehicle's arithmetic is then the same whatever its lane
 # and batch. (Waking the pool costs little: 4 vehicles take ~18 us, as many as a scalar loop.)
 _integrate_kernel = numba.njit(cache=True, parallel=True, fastmath=_FASTMATH)(_integrate)
 
+_NO_OBSTACLES = np.zeros((1, 0, 3))
+_NO_HIT, _NO_DEPTH = np.zeros(0, dtype=np.bool_), np.zeros(0)
+
 
 @numba.njit(cache=True)
 def _rates_array(state, theta_c, v_c, vmax, amax, cx, cy, p):
     return np.array(_rates(state[2], state[3], state[4], state[5], state[6], state[7],
                            theta_c, v_c, vmax, amax, cx, cy, p))
+
+
+class Contacts(NamedTuple):
+    """What :meth:`VehicleDynamics.advance_flat` needs to resolve contacts inside the integration:
+    each episode's obstacles (E, K, 3) = (x, y, radius) (E episodes of n / E vehicles, the first
+    ``hunters`` of each hunters), the arena side and the hunters' least separation [m]."""
+
+    obstacles: np.ndarray
+    hunters: int
+    arena_size: float
+    min_separation: float
 
 
 class VehicleDynamics:
@@ -231,12 +336,30 @@ class VehicleDynamics:
             states[...] = flat.reshape(states.shape)
         return states
 
-    def advance_flat(self, states, commands, vmax, amax, current, active, duration):
+    def advance_flat(self, states, commands, vmax, amax, current, active, duration, contacts=None):
         """:meth:`advance` for C-contiguous (n, 8) states and per-vehicle inputs (n, 2) / (n,),
-        without broadcasting: the simulator core's per-step path."""
+        without broadcasting: the simulator core's per-step path.
+
+        ``contacts`` (a :class:`Contacts`) resolves contacts at every substep and returns, per
+        vehicle, whether it touched anything and its deepest penetration [m] before being put
+        back, and per episode the closest hunter pair [m]; without it the vehicles fly free."""
         substeps = int(round(duration / self.cfg.dt))
-        _integrate_kernel(states, commands, vmax, amax, current, active, self.params,
-                          duration / substeps, substeps)
+        if contacts is None:
+            _integrate_kernel(states, commands, vmax, amax, current, active, self.params,
+                              duration / substeps, substeps, 1, 0, _NO_OBSTACLES, 0.0, 0.0, _NO_HIT, _NO_DEPTH,
+                              _NO_DEPTH)
+            return None
+        episodes = contacts.obstacles.shape[0]
+        group = states.shape[0] // max(episodes, 1)
+        if episodes == 0 or group * episodes != states.shape[0] or group > LANES:
+            raise ValueError(f"contacts need whole episodes of at most {LANES} vehicles; got {states.shape[0]} "
+                             f"vehicles for {episodes} episodes")
+        hit, depth = np.zeros(states.shape[0], dtype=np.bool_), np.zeros(states.shape[0])
+        closest = np.full(contacts.obstacles.shape[0], np.inf)
+        _integrate_kernel(states, commands, vmax, amax, current, active, self.params, duration / substeps,
+                          substeps, group, contacts.hunters, contacts.obstacles, contacts.arena_size,
+                          contacts.min_separation, hit, depth, closest)
+        return hit, depth, closest
 
     def rates(self, state, command, vmax, amax, current=(0.0, 0.0)):
         """Closed-loop state derivative of one vehicle (for tests and analysis)."""

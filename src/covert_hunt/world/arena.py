@@ -129,3 +129,16 @@ def resolve_contacts(vehicles, obstacles, active, min_separation, hunters, size,
             _leave_obstacles(vehicles[b], obstacles[b], hit[b])
             _stay_inside(vehicles[b], size, hit[b])
     return hit
+
+
+def contact_depths(vehicles: np.ndarray, obstacles: np.ndarray, size: float, hunters: int):
+    """How deep each vehicle (B, N, 8) is inside an obstacle or beyond a wall [m] (B, N), and the
+    closest hunter pair [m] (B,): what a check of contacts finds before resolving them."""
+    pos = vehicles[..., [X, Y]]
+    depth = np.maximum(np.maximum(-pos, pos - size).max(-1), 0.0)
+    if obstacles.shape[1]:
+        gap = np.linalg.norm(pos[:, :, None] - obstacles[:, None, :, :2], axis=-1) - obstacles[:, None, :, 2]
+        depth = np.maximum(depth, np.maximum(-gap, 0.0).max(-1))
+    h = pos[:, :hunters]
+    pair = np.linalg.norm(h[:, :, None] - h[:, None], axis=-1) + np.where(np.eye(hunters, dtype=bool), np.inf, 0.0)
+    return depth, pair.min(axis=(1, 2)) if hunters > 1 else np.full(len(pos), np.inf)

@@ -18,7 +18,7 @@ import numpy as np
 
 from covert_hunt.config import ConfigError, EnvConfig, validate
 from covert_hunt.physics import covert
-from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, VehicleDynamics, X, Y, ground_velocity
+from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, Contacts, VehicleDynamics, X, Y, ground_velocity
 from covert_hunt.world import arena, observe, scenario
 from covert_hunt.world.current import current_velocity, initial_current, step_current
 
@@ -45,6 +45,10 @@ class StepInfo:
     max_gap: np.ndarray       # largest angular gap between hunters seen from the target [rad]
     target_sensed: np.ndarray  # some hunter within R_1 of the target  (B,)
     active: np.ndarray        # episodes that were still running and stepped  (B,)
+    # deepest any vehicle went into an obstacle or through a wall before being put back [m], and
+    # the closest two hunters came [m], over the checks of the decision (world.contact_checks)
+    contact_depth: np.ndarray = None      # (B, M+1)
+    closest_hunters: np.ndarray = None    # (B,)
     reward_terms: dict = field(default_factory=dict)
 
 
@@ -153,14 +157,25 @@ class HuntWorld:
         active = ~self.done
         commands = scenario.actions_to_commands(actions, self.vmax).reshape(-1, 2)
         water = np.repeat(self._water(), self.N, axis=0)
-        self.dynamics.advance_flat(self.vehicles.reshape(-1, STATE_DIM), commands, self._vmax_flat, self._amax_flat,
-                                   water, np.repeat(active, self.N), w.decision_period)
+        inside = None
+        if w.contact_checks == "substep":  # contacts where they happen, at every RK4 substep
+            inside = Contacts(self.obstacles, self.M, w.arena_size, w.min_separation)
+        during = self.dynamics.advance_flat(self.vehicles.reshape(-1, STATE_DIM), commands, self._vmax_flat,
+                                            self._amax_flat, water, np.repeat(active, self.N), w.decision_period,
+                                            contacts=inside)
         if not np.all(np.isfinite(self.vehicles)):
             raise ConfigError(f"the vehicle dynamics diverged with dynamics.dt = {self.cfg.dynamics.dt} s "
                               "for these speed/acceleration limits; lower dynamics.dt (e.g. 0.1)")
-
-        collisions = arena.resolve_contacts(self.vehicles, self.obstacles, active, w.min_separation,
-                                            self.M, w.arena_size)
+        if during is None:  # "decision": what the check after the decision finds is all there is
+            depth, closest = arena.contact_depths(self.vehicles, self.obstacles, w.arena_size, self.M)
+            collisions = np.zeros((self.B, self.N), dtype=bool)
+        else:
+            collisions, depth, closest = during[0].reshape(self.B, self.N), during[1].reshape(self.B, self.N), \
+                during[2]
+        # a last settling pass (inside the integration it finds nothing to do but in rare
+        # corners: a push off one surface onto another)
+        collisions = collisions | arena.resolve_contacts(self.vehicles, self.obstacles, active, w.min_separation,
+                                                         self.M, w.arena_size)
 
         hunters, target = self.hunter_positions(), self.target_position()
         dist = self._distances()
@@ -185,7 +200,8 @@ class HuntWorld:
         info = StepInfo(kl=np.where(active, kl, 0.0), covert_ok=covert_ok & active, beta=beta,
                         detected=detected & active, captured=captured, collisions=collisions,
                         distances=dist, max_gap=gap, target_sensed=self.target_sensed(),
-                        active=active, reward_terms=terms)
+                        active=active, contact_depth=np.where(active[:, None], depth, 0.0),
+                        closest_hunters=np.where(active, closest, np.inf), reward_terms=terms)
         return reward, terminated, truncated, info
 
     def _draw_chunk(self, b: int) -> None:
