@@ -176,3 +176,32 @@ def test_simulate_with_the_guard(tmp_path, capsys):
     assert rc == 0
     text = capsys.readouterr().out
     assert "greedy+guard hunters" in text and "guard: decisions changed" in text
+
+
+def test_the_prediction_meets_rocks_and_walls_as_the_world_does():
+    """Hunters driving at full speed into the east wall and into a rock: the guard's prediction
+    (from their observations) ends where the world puts them, on the wall and on the rock's
+    face, not beyond."""
+    cfg = EnvConfig().override(["world.num_obstacles=1", "world.obstacle_clearance=0"])
+    world = HuntWorld(cfg, batch_size=1)
+    world.reset(seed=0)
+    world.vehicles[0] = 0.0
+    world.obstacles[0] = [[600.0, 300.0, 30.0]]
+    for i, (x, y) in enumerate([(1196.0, 600.0), (566.0, 300.0), (300.0, 900.0), (900.0, 900.0)]):
+        world.vehicles[0, i, X], world.vehicles[0, i, Y] = x, y
+    world.vehicles[0, :2, U] = world.vehicles[0, :2, U_REF] = cfg.world.hunter_max_speed  # both heading east
+    east = np.array([[[0.0, 1.0], [0.0, 1.0], [0.0, -1.0]]])
+    guard = CovertGuard(Spy(cfg, actions=east))
+    guard.reset(1)
+    obs = world.hunter_observations()
+    from covert_hunt.policies.decode import decode_hunters
+
+    view = decode_hunters(obs, guard.hunter_layout, cfg.world.arena_size, cfg.world.hunter_max_speed)
+    predicted = guard.predict(guard._rebuild_states(obs, view), east, view.obstacles)
+    world.step(east, np.array([[0.0, -1.0]]))
+    played = world.hunter_positions()
+    assert predicted[0, 0, 0] == pytest.approx(1200.0) and played[0, 0, 0] == pytest.approx(1200.0)
+    assert np.linalg.norm(predicted[0, 1] - [600.0, 300.0]) == pytest.approx(30.0, abs=1e-6)
+    np.testing.assert_allclose(predicted[0, :2], played[0, :2], atol=0.05)
+    free = guard.predict(guard._rebuild_states(obs, view), east)       # without the obstacles
+    assert free[0, 0, 0] > 1200.0 and free[0, 1, 0] > 570.0

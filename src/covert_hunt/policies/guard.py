@@ -5,7 +5,8 @@ learned). Every decision it
 
 1. predicts where each hunter will be at the end of the decision under the proposed action, by
    running the vehicle model itself (:class:`~covert_hunt.physics.dynamics.VehicleDynamics`,
-   the world's RK4 and autopilot) from a state rebuilt from the hunter's observation, and where
+   the world's RK4 and autopilot, and its contacts with the rocks and walls the hunter observes)
+   from a state rebuilt from the hunter's observation, and where
    the target will be from its own filter of the target's sensed motion
    (:func:`~covert_hunt.policies.base.target_velocity_step`);
 2. computes the step's D with the game's own function (:func:`scenario.step_divergence`), worst
@@ -47,7 +48,7 @@ import numpy as np
 
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.physics import covert
-from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, U_REF, U, V, VehicleDynamics, X, Y
+from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, U_REF, Contacts, U, V, VehicleDynamics, X, Y
 from covert_hunt.policies.base import Policy, cap_norm, target_velocity_step
 from covert_hunt.policies.decode import decode_hunters
 from covert_hunt.world import scenario
@@ -152,18 +153,32 @@ class CovertGuard(Policy):
         st[..., U_REF] = np.maximum(st[..., U], 0.0)
         return st
 
-    def advance(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Vehicle states (..., 8) after one decision from ``states`` under ``actions`` (..., 2)."""
+    def advance(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
+        """Vehicle states (b, ..., 8) after one decision from ``states`` under ``actions`` (b, ..., 2).
+
+        With ``obstacles`` (b, K, 3), episode b's as the hunters observe them, each vehicle meets
+        the rocks and the walls as the world resolves them (at every substep; teammates are not
+        modelled: each candidate is predicted on its own)."""
         w = self.cfg.world
         run = np.array(np.broadcast_to(states, actions.shape[:-1] + (STATE_DIM,)))
         commands = scenario.actions_to_commands(actions, w.hunter_max_speed)
-        self.dynamics.advance(run, commands, w.hunter_max_speed, w.hunter_max_accel, np.zeros(2),
-                              w.decision_period)
-        return run
+        if obstacles is None or w.contact_checks != "substep":
+            self.dynamics.advance(run, commands, w.hunter_max_speed, w.hunter_max_accel, np.zeros(2),
+                                  w.decision_period)
+            return run
+        per_episode = int(np.prod(run.shape[1:-1]))
+        rocks = np.ascontiguousarray(np.repeat(obstacles, per_episode, axis=0), dtype=float)
+        flat = run.reshape(-1, STATE_DIM)
+        n = len(flat)
+        self.dynamics.advance_flat(flat, np.ascontiguousarray(commands.reshape(n, 2)), np.full(n, w.hunter_max_speed),
+                                   np.full(n, w.hunter_max_accel), np.zeros((n, 2)), np.ones(n, dtype=bool),
+                                   w.decision_period, contacts=Contacts(rocks, 0, w.arena_size, 0.0))
+        return flat.reshape(run.shape)
 
-    def predict(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
-        """Positions [m] (..., 2) after one decision from ``states`` (..., 8) under ``actions`` (..., 2)."""
-        return self.advance(states, actions)[..., [X, Y]]
+    def predict(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
+        """Positions [m] (b, ..., 2) after one decision from ``states`` (b, ..., 8) under ``actions``
+        (b, ..., 2), among ``obstacles`` (b, K, 3) when given (:meth:`advance`)."""
+        return self.advance(states, actions, obstacles)[..., [X, Y]]
 
     def _candidates(self, proposed: np.ndarray) -> np.ndarray:
         """(B, M, C, 2) actions: the proposal, stop, then each bearing at full and half speed."""
@@ -203,7 +218,7 @@ class CovertGuard(Policy):
         self.stats["decisions"] += len(proposed)
         self.stats["blind"] += int((~known).sum())
         states = self._rebuild_states(obs, view)
-        pos = self.predict(states, proposed)
+        pos = self.predict(states, proposed, view.obstacles)
         d_next = self.divergence(np.linalg.norm(pos - nxt[:, None], axis=-1))
         if self._reached is None or len(self._reached) != len(proposed):
             self._reached = np.zeros(len(proposed), bool)
@@ -234,8 +249,8 @@ class CovertGuard(Policy):
         b, M = proposed.shape[:2]
         cand = self._candidates(proposed)                                    # (b, M, C, 2)
         C = cand.shape[2]
-        one = self.advance(states[:, :, None], cand)                         # (b, M, C, 8)
-        two = self.advance(one, cand)
+        one = self.advance(states[:, :, None], cand, obstacles)              # (b, M, C, 8)
+        two = self.advance(one, cand, obstacles)
         step = vel * self.cfg.world.decision_period
         D1 = self._joint_divergence(one[..., [X, Y]], now + step, 1)
         D2 = self._joint_divergence(two[..., [X, Y]], now + 2 * step, 2)
