@@ -47,8 +47,8 @@ class StepInfo:
     active: np.ndarray        # episodes that were still running and stepped  (B,)
     # deepest any vehicle went into an obstacle or through a wall before being put back [m], and
     # the closest two hunters came [m], over the checks of the decision (world.contact_checks)
-    contact_depth: np.ndarray = None      # (B, M+1)
-    closest_hunters: np.ndarray = None    # (B,)
+    contact_depth: np.ndarray | None = None      # (B, M+1)
+    closest_hunters: np.ndarray | None = None    # (B,)
     reward_terms: dict = field(default_factory=dict)
 
 
@@ -170,8 +170,8 @@ class HuntWorld:
             depth, closest = arena.contact_depths(self.vehicles, self.obstacles, w.arena_size, self.M)
             collisions = np.zeros((self.B, self.N), dtype=bool)
         else:
-            collisions, depth, closest = during[0].reshape(self.B, self.N), during[1].reshape(self.B, self.N), \
-                during[2]
+            hit, depth, closest = during
+            collisions, depth = hit.reshape(self.B, self.N), depth.reshape(self.B, self.N)
         # a last settling pass (inside the integration it finds nothing to do but in rare
         # corners: a push off one surface onto another)
         collisions = collisions | arena.resolve_contacts(self.vehicles, self.obstacles, active, w.min_separation,
