@@ -89,6 +89,20 @@ def test_a_run_folder_refuses_other_settings_and_a_second_trainer(tiny_dataset, 
         bc.train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
 
 
+def test_a_run_written_before_an_option_existed_resumes_with_the_value_it_was_trained_with(tiny_dataset,
+                                                                                             tmp_path):
+    amadp, run, legacy = learner("amadp"), tmp_path / "run", tiny_config("amadp", top_fraction=1.0)
+    amadp.train(tiny_dataset, legacy, run, target="scripted", progress=False, stop_after=3)
+    meta = json.loads((run / "config.json").read_text())
+    del meta["hyperparameters"]["top_fraction"]  # as a run written before the option was added
+    (run / "config.json").write_text(json.dumps(meta))
+    assert tiny_config("amadp").top_fraction == 0.8  # today's default is not what that run used
+    with pytest.raises(ConfigError, match="top_fraction=1.0, now 0.8"):
+        amadp.train(tiny_dataset, tiny_config("amadp"), run, target="scripted", progress=False)
+    amadp.train(tiny_dataset, legacy, run, target="scripted", progress=False)
+    assert load_run(run).cfg.top_fraction == 1.0
+
+
 def test_a_truncated_checkpoint_is_named(tiny_dataset, tmp_path):
     run = tmp_path / "run"
     learner("bc").train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
@@ -137,6 +151,21 @@ def test_filtered_bc_and_the_covert_weight_change_the_data_as_documented(tiny_da
     shaped.attach(tiny_dataset)
     sign = np.where(tiny_dataset["covert_ok"], 1.0, -1.0)[:, None]
     np.testing.assert_allclose((shaped.data.rew - plain.data.rew).numpy(), 50.0 * sign.repeat(3, 1), atol=1e-3)
+
+
+def test_filtered_planners_train_on_the_best_episodes_windows_only(tiny_dataset):
+    ep = tiny_dataset.episodes
+    best = np.flatnonzero(ep["returns"] >= np.median(ep["returns"]))
+    half = learner("amadp").make_learner(tiny_config("amadp", top_fraction=0.5), tiny_dataset.config)
+    half.attach(tiny_dataset)
+    episode_of_window = np.repeat(np.arange(len(ep["lengths"])), ep["lengths"])
+    drawn = half.data.sample(4096, np.random.default_rng(0))
+    assert len(half.data.kept) == int(ep["lengths"][best].sum())
+    assert set(episode_of_window[half.data.kept]) == set(best)
+    padded_start = {int(half.data.starts[i]) for i in half.data.kept}
+    first_obs = drawn["plan"][:, 0, 0]  # every drawn window starts at a kept transition
+    kept_obs = half.data.plan[sorted(padded_start), 0]
+    assert all(bool((kept_obs == row).all(-1).any()) for row in first_obs[:64])
 
 
 def test_atomic_writes_leave_the_old_file_on_failure(tmp_path):

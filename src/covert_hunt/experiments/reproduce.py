@@ -32,7 +32,8 @@ from covert_hunt.learn.registry import ALGORITHMS, parse_variant, split_guard, w
 PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
-              "episodes": 50, "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8"],  # %BC: the floor of docs/baselines.md
+              "episodes": 50, "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
+                                                   "amadp:top_fraction=1.0"],  # AMADP on all the data
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.

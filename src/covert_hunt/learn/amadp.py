@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import torch
@@ -45,6 +46,9 @@ NAME = "amadp"
 @dataclass
 class AMADPConfig:
     """Hyper-parameters; defaults are the paper preset (Table I) where the paper gives them."""
+
+    ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0}
+    """options added after runs were written, with the value those runs were trained with"""
 
     diffusion_steps: int = 200
     """K, DDPM steps (Table I)"""
@@ -94,6 +98,10 @@ class AMADPConfig:
     (Decision Diffuser's constraint conditioning; beyond the paper), sampled with target_covert"""
     target_covert: float = 1.0
     """test-time covert condition: the fraction of covert steps asked of a plan (1: throughout)"""
+    top_fraction: float = 0.8
+    """train on the windows of the episodes whose return is in this top fraction only (%BC's
+    filter, Chen et al. 2021, for the planner; beyond the paper); 1: the whole dataset, as the
+    paper (0.8 lifts seed 0 from 74 % to 92 % success, docs/amadp.md)"""
     inverse_hidden: int = 256
     """units per hidden layer of each hunter's inverse dynamics"""
     plan_frame: str = "relative"
@@ -138,8 +146,8 @@ class AMADPConfig:
                             "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
                             "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
                             "guidance": (0.0, None), "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
-                            "target_covert": (0.0, 1.0), "action_weight": (0.0, None), "inverse_hidden": (1, None),
-                            "covert_guidance": (0.0, None),
+                            "target_covert": (0.0, 1.0), "top_fraction": (1e-3, 1.0), "action_weight": (0.0, None),
+                            "inverse_hidden": (1, None), "covert_guidance": (0.0, None),
                             "inverse_lookahead": (1, None), "inverse_noise": (0.0, None), "sampling_steps": (1, None),
                             "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
                             "checkpoint_every": (1, None)})
@@ -211,6 +219,10 @@ class WindowBatches:
         self.ego_mean, self.ego_std = flat.mean(0), flat.std(0)
         self.actions = torch.as_tensor(w.actions)
         self.mask = torch.as_tensor(w.mask)
+        # a window belongs to the episode it starts in; %BC's filter keeps the best episodes' windows
+        ep = ds.episodes
+        keep = np.repeat(ep["returns"] >= np.quantile(ep["returns"], 1.0 - cfg.top_fraction), ep["lengths"])
+        self.kept = np.flatnonzero(keep) if cfg.top_fraction < 1.0 else np.arange(len(w.window_starts))
         self.starts = torch.as_tensor(w.window_starts)
         cond = [w.returns[:, None]] + ([w.covert_fraction[:, None]] if cfg.covert_condition else [])
         self.conditions = torch.as_tensor(np.concatenate(cond, -1))
@@ -244,7 +256,7 @@ class WindowBatches:
         return (w / w[1:].mean()).float()
 
     def sample(self, batch: int, rng: np.random.Generator) -> dict:
-        i = torch.as_tensor(rng.integers(len(self.starts), size=batch))
+        i = torch.as_tensor(self.kept[rng.integers(len(self.kept), size=batch)])
         idx = self.starts[i, None] + self.steps                                    # (B, H)
         return {"plan": self.plan[idx].transpose(1, 2),                              # (B, M, H, 9)
                 "ego": self.ego[idx].transpose(1, 2),                                # (B, M, H, F)

@@ -81,6 +81,13 @@ def write_json(path: Path, data: dict) -> None:
     jsonio.write_json(path, data)
 
 
+def added_options(cls) -> dict:
+    """Options a config class gained after runs were written, each with the value that reproduces
+    the behaviour from before it existed (``cls.ADDED_OPTIONS``): a run's config.json that lacks
+    one was trained with that value, whatever the default is now."""
+    return dict(getattr(cls, "ADDED_OPTIONS", {}))
+
+
 def stored_config(cls, values: dict, name: str):
     """A config dataclass from a run's config.json; ConfigError if another version wrote it."""
     from dataclasses import fields
@@ -89,7 +96,7 @@ def stored_config(cls, values: dict, name: str):
     if bad:
         raise ConfigError(f"the run's config.json has unknown {name} option(s) {bad}: another version of "
                           "covert-hunt wrote it; retrain the run")
-    return cls(**values)
+    return cls(**{**added_options(cls), **values})
 
 
 def coerce_option(name: str, key: str, value, default):

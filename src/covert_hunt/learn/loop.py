@@ -30,7 +30,7 @@ import numpy as np
 import torch
 
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
+from covert_hunt.learn.common import RunLogger, added_options, load_checkpoint, save_checkpoint, write_json
 
 
 def resolve_device(device: str) -> torch.device:
@@ -82,8 +82,10 @@ def run_lock(folder: Path):
         handle.close()
 
 
-def _check_resume(meta_path: Path, meta: dict) -> None:
-    """ConfigError naming the first difference between a run folder and what is asked of it."""
+def _check_resume(meta_path: Path, meta: dict, added: dict) -> None:
+    """ConfigError naming the first difference between a run folder and what is asked of it. An
+    option the run's config.json lacks because it was added to the package later counts as the
+    value it was trained with (``added``, :func:`~covert_hunt.learn.common.added_options`)."""
     old = json.loads(meta_path.read_text())
     if old.get("algorithm") != meta["algorithm"]:
         raise ConfigError(f"'{meta_path.parent}' holds a run of {old.get('algorithm')}, not of {meta['algorithm']}; "
@@ -91,7 +93,7 @@ def _check_resume(meta_path: Path, meta: dict) -> None:
     if old.get("dataset_checksum") != meta["dataset_checksum"]:
         raise ConfigError(f"'{meta_path.parent}' was trained on dataset '{old.get('dataset')}', not "
                           f"'{meta['dataset']}' (their checksums differ); resume on the same data or use a new --out")
-    was, now = old.get("hyperparameters", {}), meta["hyperparameters"]
+    was, now = {**added, **old.get("hyperparameters", {})}, meta["hyperparameters"]
     for key in sorted(set(was) | set(now)):
         if was.get(key) != now.get(key):
             raise ConfigError(f"'{meta_path.parent}' was trained with {key}={was.get(key)!r}, now {now.get(key)!r}; "
@@ -124,7 +126,7 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
     with run_lock(out):
         ckpt, meta_path = out / "checkpoint.pt", out / "config.json"
         if meta_path.exists():
-            _check_resume(meta_path, meta)
+            _check_resume(meta_path, meta, added_options(type(cfg)))
         torch.manual_seed(cfg.seed)
         learner = make_learner(cfg, env_cfg)
         learner.attach(ds)
