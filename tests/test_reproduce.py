@@ -37,8 +37,13 @@ def test_interrupted_reproduce_resumes_to_the_same_table(tmp_path):
     full = reproduce(plan, tmp_path / "a", progress=False)
     assert reproduce(plan, tmp_path / "b", progress=False, stop_after=3) == {"interrupted": True}
     assert not (tmp_path / "b" / "results.json").exists()
+    stage = next((tmp_path / "b" / "stages").glob("train-*"))
+    before_kill = json.loads((stage / "run" / "train_time.json").read_text())["wall_time_s_total"]
     resumed = reproduce(plan, tmp_path / "b", progress=False)
     assert table(resumed) == table(full)
+    # the stage reports its training over both sessions, not only the resumed part
+    total = json.loads((stage / "run" / "train_time.json").read_text())["wall_time_s_total"]
+    assert json.loads((stage / "done.json").read_text())["train_time_s"] == total > before_kill > 0
     for name in ("fig3a_hunt.png", "fig3b_kl_per_step.png", "fig3c_success_rate.png", "hunt.gif"):
         assert (tmp_path / "a" / "figures" / name).stat().st_size > 0
     curve = resumed["per_seed"][0]["curve"]

@@ -34,8 +34,9 @@ def collect_dataset(job: DatasetJob) -> dict:
 def train_and_evaluate(job: TrainJob) -> dict:
     """Train one algorithm with one seed (resuming any checkpoint), then evaluate it.
 
-    ``train_time_s`` adds up the wall time of every session that trained this stage (time spent
-    in a session that was killed before its next checkpoint is lost with the work)."""
+    ``train_time_s`` is the training loop's own total over every session that trained this run
+    (``run/train_time.json``: time spent after a killed session's last checkpoint is lost with
+    the work), so a stage resumed after a kill reports all its training, not its last part."""
     from covert_hunt.data.schema import read_dataset
     from covert_hunt.learn.common import RunLogger
     from covert_hunt.learn.registry import evaluate_run, learner, parse_variant
@@ -51,12 +52,9 @@ def train_and_evaluate(job: TrainJob) -> dict:
     cfg = algo.make_config(job.preset, **{**job.overrides, "seed": job.seed})
     ds = read_dataset(job.dataset)
     run = folder / "run"
-    timing_path = folder / "timing.json"
-    timing = json.loads(timing_path.read_text()) if timing_path.exists() else {"train_time_s": 0.0}
-    start = time.perf_counter()
     algo.train(ds, cfg, run, target=job.target, progress=job.progress, stop_after=job.stop_after)
-    timing["train_time_s"] += time.perf_counter() - start
-    timing_path.write_text(json.dumps(timing))
+    timing = {"train_time_s": json.loads((run / "train_time.json").read_text())["wall_time_s_total"]}
+    (folder / "timing.json").write_text(json.dumps(timing))
     if job.stop_after is not None:  # an interruption, for tests: leave the stage unfinished
         return {"interrupted": True}
     metrics, _ = evaluate_run(run, job.episodes, job.eval_seed, job.target, out=folder / "eval", figures=False)
