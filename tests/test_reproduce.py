@@ -91,6 +91,13 @@ def test_reproduce_cli_quick_preset_end_to_end(tmp_path, capsys):
     rows = json.loads((out / "results.json").read_text())["rows"]
     assert [r["algorithm"] for r in rows] == ["amadp", "omar", "covert (scripted)", "greedy (scripted)"]
     assert (tmp_path / "docs" / "results.md").read_text().count("| amadp |") == 1
+    # republishing replaces the report and keeps the history kept below it by hand
+    published = tmp_path / "docs" / "results.md"
+    published.write_text(published.read_text() + "\n## History\n\nAn older table.\n")
+    assert main(["reproduce", "--preset", "quick", "--seeds", "1", "--algorithms", "omar", "amadp",
+                 "--out", str(out), "--quiet", "--publish", str(tmp_path / "docs")]) == 0
+    text = published.read_text()
+    assert text.count("| amadp |") == 1 and text.endswith("## History\n\nAn older table.\n")
     assert (tmp_path / "docs" / "figures" / "fig3c_success_rate.png").exists()
     assert "results:" in capsys.readouterr().out
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from covert_hunt.evaluation.rollout import METRIC_COLUMNS, format_metric
 from covert_hunt.experiments.plan import Plan, TrainJob
+from covert_hunt.files import write_text
 from covert_hunt.jsonio import write_json
 from covert_hunt.provenance import provenance
 from covert_hunt.viz import figures, plots
@@ -146,11 +147,19 @@ def _missing_note(session: dict) -> str:
             f"({', '.join(session['missing'])}); rerun the command without `--report-only` to finish them.\n")
 
 
+HISTORY = "## History"
+
+
 def publish(out: Path, docs: str | Path) -> None:
-    """Copy results.md and the figures into a docs folder (``docs/results.md``, ``docs/figures/``)."""
+    """Copy results.md and the figures into a docs folder (``docs/results.md``, ``docs/figures/``).
+    The published file's ``## History`` section, where earlier tables are kept by hand, survives
+    (appended after the new report), so republishing never loses a former result."""
     docs = Path(docs)
     (docs / "figures").mkdir(parents=True, exist_ok=True)
     text = (Path(out) / "results.md").read_text().replace("`figures/", f"`{docs.as_posix()}/figures/")
-    (docs / "results.md").write_text(text)
+    target = docs / "results.md"
+    if target.exists() and (at := target.read_text().find(f"\n{HISTORY}\n")) >= 0:
+        text = text.rstrip("\n") + "\n\n" + target.read_text()[at + 1:]
+    write_text(target, text)
     for fig in (Path(out) / "figures").iterdir():
         shutil.copy2(fig, docs / "figures" / fig.name)
