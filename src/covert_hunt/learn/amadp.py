@@ -36,7 +36,7 @@ from covert_hunt.learn.features import (
     to_plan_frame,
 )
 from covert_hunt.learn.loop import load_run, train_learner
-from covert_hunt.learn.mlp import ObsNorm, check_choices, check_ranges, make_dataclass_config
+from covert_hunt.learn.mlp import ObsNorm, check_choices, check_ranges, make_dataclass_config, top_episode_rows
 from covert_hunt.learn.networks import InverseDynamics, TemporalUNet
 from covert_hunt.learn.planner import DiffusionPlanner
 
@@ -219,10 +219,10 @@ class WindowBatches:
         self.ego_mean, self.ego_std = flat.mean(0), flat.std(0)
         self.actions = torch.as_tensor(w.actions)
         self.mask = torch.as_tensor(w.mask)
-        # a window belongs to the episode it starts in; %BC's filter keeps the best episodes' windows
+        # window k starts at the k-th transition in episode order; %BC's filter keeps the best episodes'
         ep = ds.episodes
-        keep = np.repeat(ep["returns"] >= np.quantile(ep["returns"], 1.0 - cfg.top_fraction), ep["lengths"])
-        self.kept = np.flatnonzero(keep) if cfg.top_fraction < 1.0 else np.arange(len(w.window_starts))
+        start_row = np.concatenate([np.arange(s, s + n) for s, n in zip(ep["starts"], ep["lengths"], strict=True)])
+        self.kept = np.flatnonzero(np.isin(start_row, top_episode_rows(ds, cfg.top_fraction)))
         self.starts = torch.as_tensor(w.window_starts)
         cond = [w.returns[:, None]] + ([w.covert_fraction[:, None]] if cfg.covert_condition else [])
         self.conditions = torch.as_tensor(np.concatenate(cond, -1))
