@@ -36,20 +36,27 @@ def policy_for(name: str, runs: Path, cfg: EnvConfig, **overrides):
     return load_policy(runs / name, cfg, **overrides)
 
 
-def rows(runs: Path):
-    """(key, policy name, guard options or None, env overrides, loader overrides) of every row."""
+KINDS = ("default", "robustness", "guidance")
+
+
+def rows(runs: Path, kinds=KINDS):
+    """(key, policy name, guard options or None, env overrides, loader overrides) of every row of
+    the chosen kinds: ``default`` (every policy with and without the guard), ``robustness`` (the
+    noisy target position, the sequential detector) and ``guidance`` (D-guided sampling)."""
     learners = sorted(p.name for p in runs.glob("*_s[0-9]") if (p / "checkpoint.pt").exists())
-    for name in ["covert", "noisy-covert", "late-covert", "greedy", *learners]:
-        for guard in (None, {}):
-            yield name, guard, [], {}
-    # robustness: every BC seed, AMADP's first (its evaluations take minutes each on this machine)
-    for name in ["covert", *[n for n in learners if n.startswith("bc") or n == "amadp_s0"]]:
-        yield name, {"target_noise": 10.0}, [], {}
-        for guard in (None, {}):
-            yield name, guard, ["covert.detector=sequential"], {}
-    for name in [n for n in learners if n.startswith("amadp")]:
-        for guard in (None, {}) if name == "amadp_s0" else (None,):
-            yield name, guard, [], {"covert_guidance": 1000.0}
+    if "default" in kinds:
+        for name in ["covert", "noisy-covert", "late-covert", "greedy", *learners]:
+            for guard in (None, {}):
+                yield name, guard, [], {}
+    if "robustness" in kinds:  # every BC seed, AMADP's first (its evaluations take minutes each here)
+        for name in ["covert", *[n for n in learners if n.startswith("bc") or n == "amadp_s0"]]:
+            yield name, {"target_noise": 10.0}, [], {}
+            for guard in (None, {}):
+                yield name, guard, ["covert.detector=sequential"], {}
+    if "guidance" in kinds:
+        for name in [n for n in learners if n.startswith("amadp")]:
+            for guard in (None, {}) if name == "amadp_s0" else (None,):
+                yield name, guard, [], {"covert_guidance": 1000.0}
 
 
 def table(lines: list[dict]) -> str:
@@ -90,6 +97,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--only", help="rows whose policy name starts with this")
     ap.add_argument("--skip", help="no rows whose policy name starts with this")
+    ap.add_argument("--kinds", nargs="+", choices=KINDS, default=list(KINDS), help="which rows (default: all)")
     ap.add_argument("--table", action="store_true", help="print the finished rows as a markdown table and stop")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -102,7 +110,7 @@ def main() -> None:
     done = {row["key"] for row in finished}
     claims = out / "claims"  # several processes may share OUT: each row is claimed by one
     claims.mkdir(exist_ok=True)
-    for name, guard, env, over in rows(Path(args.runs)):
+    for name, guard, env, over in rows(Path(args.runs), args.kinds):
         key = json.dumps([name, guard, env, over])
         if key in done or (args.only and not name.startswith(args.only)) or \
                 (args.skip and name.startswith(args.skip)):

@@ -168,6 +168,32 @@ def test_filtered_planners_train_on_the_best_episodes_windows_only(tiny_dataset)
     assert all(bool((kept_obs == row).all(-1).any()) for row in first_obs[:64])
 
 
+def test_the_covert_filter_keeps_the_episodes_covert_after_their_first_covert_step():
+    from covert_hunt.learn.mlp import covert_shares, top_episode_rows
+
+    # three episodes: covert from step 1 on except one step (share 3/4), never covert, covert at the end
+    ok = np.array([0, 1, 1, 0, 1] + [0, 0, 0] + [0, 0, 1], bool)
+    episodes = {"starts": np.array([0, 5, 8]), "lengths": np.array([5, 3, 3]), "returns": np.array([3.0, 9.0, 1.0])}
+    ds = type("DS", (), {"episodes": episodes, "num_transitions": 11, "__getitem__": lambda self, k: ok})()
+    np.testing.assert_allclose(covert_shares(ds), [0.75, 0.0, 1.0])
+    np.testing.assert_array_equal(top_episode_rows(ds, 1.0, 0.7), [0, 1, 2, 3, 4, 8, 9, 10])
+    np.testing.assert_array_equal(top_episode_rows(ds, 0.5, 0.7), [0, 1, 2, 3, 4])  # then the better return
+    np.testing.assert_array_equal(top_episode_rows(ds, 1.0, 0.0), np.arange(11))
+    with pytest.raises(ConfigError, match="keeps no episode"):
+        top_episode_rows(ds, 1.0, 1.0 + 1e-9)
+    with pytest.raises(ConfigError, match="min_covert_share"):
+        tiny_config("amadp", min_covert_share=1.5)
+
+
+def test_an_option_added_at_its_former_value_keeps_finished_stages_found():
+    from covert_hunt.experiments.reproduce import _resolved_config, make_plan
+
+    plan = make_plan("quick")
+    assert "min_covert_share" not in _resolved_config(plan, "amadp", {}, 0)  # as before it existed
+    assert _resolved_config(plan, "amadp", {"min_covert_share": 0.8}, 0)["min_covert_share"] == 0.8
+    assert _resolved_config(plan, "amadp", {"min_covert_share": 0.0}, 0)["min_covert_share"] == 0.0  # asked for
+
+
 def test_atomic_writes_leave_the_old_file_on_failure(tmp_path):
     from covert_hunt.files import atomic_path, write_text
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from covert_hunt.experiments.plan import DatasetJob, GuardJob, ReferenceJob, TrainJob
 from covert_hunt.experiments.stages import mark_done, read_done
+from covert_hunt.jsonio import write_json
 
 
 def collect_dataset(job: DatasetJob) -> dict:
@@ -54,7 +55,7 @@ def train_and_evaluate(job: TrainJob) -> dict:
     run = folder / "run"
     algo.train(ds, cfg, run, target=job.target, progress=job.progress, stop_after=job.stop_after)
     timing = {"train_time_s": json.loads((run / "train_time.json").read_text())["wall_time_s_total"]}
-    (folder / "timing.json").write_text(json.dumps(timing))
+    write_json(folder / "timing.json", timing)
     if job.stop_after is not None:  # an interruption, for tests: leave the stage unfinished
         return {"interrupted": True}
     metrics, _ = evaluate_run(run, job.episodes, job.eval_seed, job.target, out=folder / "eval", figures=False)

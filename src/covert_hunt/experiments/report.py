@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import os
 import shutil
 from pathlib import Path
@@ -60,11 +61,12 @@ def write_report(plan: Plan, dataset: dict, trained: list[dict], references: lis
     fig_dir = out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
     rows = aggregate(trained, references)
-    (out / "results.md").write_text(results_markdown(plan, dataset, rows, session))
-    with (out / "results.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_text(out / "results.md", results_markdown(plan, dataset, rows, session))
+    table = io.StringIO(newline="")
+    writer = csv.DictWriter(table, fieldnames=list(rows[0]))
+    writer.writeheader()
+    writer.writerows(rows)
+    write_text(out / "results.csv", table.getvalue())
     results = {"plan": plan.to_dict(), "rows": rows, "per_seed": trained, "references": references,
                "dataset_card": dataset["card"], "session": session, "provenance": provenance()}
     write_json(out / "results.json", results)

@@ -211,10 +211,15 @@ def target_identity(target: str) -> dict:
 
 
 def _resolved_config(plan: Plan, algorithm: str, overrides: dict, seed: int) -> dict:
-    """The learner's full hyper-parameters, defaults included: a changed default is a new stage."""
+    """The learner's full hyper-parameters, defaults included: a changed default is a new stage.
+    An option added after stages were written (``ADDED_OPTIONS``) that sits at the value it had
+    before it existed, unasked, is left out: it changes nothing trained, so finished stages stay."""
+    from covert_hunt.learn.common import added_options
     from covert_hunt.learn.registry import learner
 
-    return asdict(learner(parse_variant(algorithm)[0]).make_config(plan.algo_preset, **overrides, seed=seed))
+    cfg = learner(parse_variant(algorithm)[0]).make_config(plan.algo_preset, **overrides, seed=seed)
+    legacy = {k: v for k, v in added_options(type(cfg)).items() if k not in overrides}
+    return {k: v for k, v in asdict(cfg).items() if k not in legacy or legacy[k] != v}
 
 
 def _overrides(plan: Plan, algorithm: str) -> dict:

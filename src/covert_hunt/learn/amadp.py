@@ -47,7 +47,7 @@ NAME = "amadp"
 class AMADPConfig:
     """Hyper-parameters; defaults are the paper preset (Table I) where the paper gives them."""
 
-    ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0}
+    ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0, "min_covert_share": 0.0}
     """options added after runs were written, with the value those runs were trained with"""
 
     diffusion_steps: int = 200
@@ -102,6 +102,9 @@ class AMADPConfig:
     """train on the windows of the episodes whose return is in this top fraction only (%BC's
     filter, Chen et al. 2021, for the planner; beyond the paper); 1: the whole dataset, as the
     paper (0.8 lifts seed 0 from 74 % to 92 % success, docs/amadp.md)"""
+    min_covert_share: float = 0.0
+    """first keep only the episodes that are covert in at least this share of their steps from
+    their first covert step on (a covert filter before top_fraction's; beyond the paper); 0: all"""
     inverse_hidden: int = 256
     """units per hidden layer of each hunter's inverse dynamics"""
     plan_frame: str = "relative"
@@ -146,7 +149,8 @@ class AMADPConfig:
                             "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
                             "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
                             "guidance": (0.0, None), "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
-                            "target_covert": (0.0, 1.0), "top_fraction": (1e-3, 1.0), "action_weight": (0.0, None),
+                            "target_covert": (0.0, 1.0), "top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0),
+                            "action_weight": (0.0, None),
                             "inverse_hidden": (1, None), "covert_guidance": (0.0, None),
                             "inverse_lookahead": (1, None), "inverse_noise": (0.0, None), "sampling_steps": (1, None),
                             "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
@@ -222,7 +226,7 @@ class WindowBatches:
         # window k starts at the k-th transition in episode order; %BC's filter keeps the best episodes'
         ep = ds.episodes
         start_row = np.concatenate([np.arange(s, s + n) for s, n in zip(ep["starts"], ep["lengths"], strict=True)])
-        self.kept = np.flatnonzero(np.isin(start_row, top_episode_rows(ds, cfg.top_fraction)))
+        self.kept = np.flatnonzero(np.isin(start_row, top_episode_rows(ds, cfg.top_fraction, cfg.min_covert_share)))
         self.starts = torch.as_tensor(w.window_starts)
         cond = [w.returns[:, None]] + ([w.covert_fraction[:, None]] if cfg.covert_condition else [])
         self.conditions = torch.as_tensor(np.concatenate(cond, -1))

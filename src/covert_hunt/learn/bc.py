@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 
@@ -39,6 +40,7 @@ class BCConfig(BaseConfig):
     (``../shared/diagnostics/bc_features.py``: 2 x 256 ReLU, batch 512, Adam 1e-3, 20 000 steps),
     one network per hunter, on the egocentric features with the heading as (cos, sin)."""
 
+    ADDED_OPTIONS: ClassVar[dict] = {"min_covert_share": 0.0}  # learn.common.added_options
     learning_rate: float = 1e-3
     """Adam learning rate (the usual 1e-3; not tuned)"""
     hidden_dim: int = 256
@@ -48,10 +50,13 @@ class BCConfig(BaseConfig):
     top_fraction: float = 1.0
     """imitate only the episodes whose return is in this top fraction (%BC, Chen et al. 2021's
     filtered behaviour cloning); 1: the whole dataset, the plain BC baseline"""
+    min_covert_share: float = 0.0
+    """first imitate only the episodes that are covert in at least this share of their steps from
+    their first covert step on (a covert filter beside %BC's; beyond the paper); 0: every episode"""
 
     def __post_init__(self):
         super().__post_init__()
-        check_ranges(self, {"top_fraction": (1e-3, 1.0)})
+        check_ranges(self, {"top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0)})
     train_steps: int = 20_000
     """gradient steps"""
     eval_every: int = 2000

@@ -335,12 +335,33 @@ class MLPHunterPolicy(Policy):
 # ----------------------------------------------------------------------------- learner
 
 
-def top_episode_rows(ds, fraction: float) -> np.ndarray:
-    """Transitions of the episodes whose return is in the top ``fraction`` (1: all), ties kept."""
-    if fraction >= 1.0:
-        return np.arange(ds.num_transitions)
+def covert_shares(ds) -> np.ndarray:
+    """Each episode's share of covert steps (D <= 2 eps^2, eq. 11) from its first covert step to
+    its end; 0 for an episode that is never covert."""
+    ok, ep = np.asarray(ds["covert_ok"], bool), ds.episodes
+    shares = np.zeros(len(ep["starts"]))
+    for i, (s, n) in enumerate(zip(ep["starts"], ep["lengths"], strict=True)):
+        steps = ok[s:s + n]
+        if steps.any():
+            shares[i] = steps[steps.argmax():].mean()
+    return shares
+
+
+def top_episode_rows(ds, fraction: float, min_covert_share: float = 0.0) -> np.ndarray:
+    """Transitions of the episodes kept by the two episode filters: first those whose covert share
+    (:func:`covert_shares`) is at least ``min_covert_share`` (0: all), then, of these, those whose
+    return is in the top ``fraction`` (1: all; ties kept)."""
     ep = ds.episodes
-    keep = ep["returns"] >= np.quantile(ep["returns"], 1.0 - fraction)
+    keep = np.ones(len(ep["starts"]), bool)
+    if min_covert_share > 0.0:
+        keep &= covert_shares(ds) >= min_covert_share
+        if not keep.any():
+            raise ConfigError(f"min_covert_share={min_covert_share} keeps no episode of this dataset (its best "
+                              f"covert share is {covert_shares(ds).max():.3f}); lower it")
+    if fraction < 1.0:
+        keep &= ep["returns"] >= np.quantile(ep["returns"][keep], 1.0 - fraction)
+    if keep.all():
+        return np.arange(ds.num_transitions)
     return np.concatenate([np.arange(s, s + n) for s, n in zip(ep["starts"][keep], ep["lengths"][keep], strict=True)])
 
 
@@ -371,7 +392,7 @@ class MLPLearner:
             flat = obs.reshape(-1, obs.shape[-1]).astype(np.float64)
             mean, std = flat.mean(0), flat.std(0)
         self.core.norm.load_state_dict(ObsNorm(mean, std).state_dict())
-        rows = top_episode_rows(ds, getattr(self.cfg, "top_fraction", 1.0))
+        rows = top_episode_rows(ds, getattr(self.cfg, "top_fraction", 1.0), getattr(self.cfg, "min_covert_share", 0.0))
         as_t = lambda a: torch.as_tensor(np.asarray(a[rows], np.float32))  # noqa: E731
         rewards = ds["rewards"] + getattr(self.cfg, "covert_weight", 0.0) * \
             np.where(ds["covert_ok"], 1.0, -1.0)[:, None]
