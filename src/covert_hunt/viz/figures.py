@@ -40,9 +40,10 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
         stats = [mean_ci95(table[:, j]) for j in range(len(steps))]
         mean = np.array([m for m, _ in stats])
         half = np.nan_to_num(np.array([h for _, h in stats]))
-        colour = ALGO_COLOURS.get(algo)
-        ax.plot(steps, mean, "-", marker=ALGO_MARKERS.get(algo, "o"), mfc="none", color=colour, ms=5,
-                label=f"{algo.upper()} ({len(per_seed)} seeds)")
+        base, _, variant = algo.partition(":")  # a variant keeps its learner's colour, dashed
+        colour = ALGO_COLOURS.get(base)
+        ax.plot(steps, mean, "-" if not variant else "--", marker=ALGO_MARKERS.get(base, "o"), mfc="none",
+                color=colour, ms=5, label=f"{base.upper()}{':' + variant if variant else ''} ({len(per_seed)} seeds)")
         ax.fill_between(steps, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1), color=colour, alpha=0.2)
     if all_steps and max(all_steps) > 20 * min(all_steps):  # learners train for different step counts
         ax.set_xscale("log")
