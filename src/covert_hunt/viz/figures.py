@@ -70,8 +70,10 @@ def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, 
         with np.errstate(all="ignore"):
             mean = np.nanmean(kl[keep], 1)
             lo, hi = np.nanpercentile(kl[keep], 25, 1), np.nanpercentile(kl[keep], 75, 1)
-        colour = ALGO_COLOURS.get(algo.split()[0])
-        ax.plot(steps, mean, color=colour, lw=1.3, ls="-" if algo in ALGO_COLOURS else ":",
+        name = algo.split()[0]  # "bc:top_fraction=0.8", "amadp+guard", "covert+guard (scripted)"
+        colour = ALGO_COLOURS.get(name.split(":")[0].replace("+guard", ""))  # each learner keeps its colour
+        style = ":" if "+guard" in name else "--" if ":" in name or "(" in algo else "-"
+        ax.plot(steps, mean, color=colour, lw=1.3, ls=style,
                 label=algo.upper() if algo in ALGO_COLOURS else algo)
         ax.fill_between(steps, lo, hi, color=colour, alpha=0.15)
     ax.axhline(kl_bound, color="r", ls="--", lw=1.5, label=r"bound $2\epsilon^2$")
