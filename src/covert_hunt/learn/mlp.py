@@ -354,10 +354,11 @@ def top_episode_rows(ds, fraction: float, min_covert_share: float = 0.0) -> np.n
     ep = ds.episodes
     keep = np.ones(len(ep["starts"]), bool)
     if min_covert_share > 0.0:
-        keep &= covert_shares(ds) >= min_covert_share
+        shares = covert_shares(ds)
+        keep &= shares >= min_covert_share
         if not keep.any():
             raise ConfigError(f"min_covert_share={min_covert_share} keeps no episode of this dataset (its best "
-                              f"covert share is {covert_shares(ds).max():.3f}); lower it")
+                              f"covert share is {shares.max():.3f}); lower it")
     if fraction < 1.0:
         keep &= ep["returns"] >= np.quantile(ep["returns"][keep], 1.0 - fraction)
     if keep.all():

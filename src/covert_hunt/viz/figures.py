@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from covert_hunt.learn.registry import split_guard
 from covert_hunt.viz.plots import plt
 
 ALGO_COLOURS = {"amadp": "tab:red", "madiff": "tab:blue", "omar": "tab:green", "macql": "tab:orange",
@@ -70,9 +71,10 @@ def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, 
         with np.errstate(all="ignore"):
             mean = np.nanmean(kl[keep], 1)
             lo, hi = np.nanpercentile(kl[keep], 25, 1), np.nanpercentile(kl[keep], 75, 1)
-        name = algo.split()[0]  # "bc:top_fraction=0.8", "amadp+guard", "covert+guard (scripted)"
-        colour = ALGO_COLOURS.get(name.split(":")[0].replace("+guard", ""))  # each learner keeps its colour
-        style = ":" if "+guard" in name else "--" if ":" in name or "(" in algo else "-"
+        name, guarded = split_guard(algo.split()[0])  # "bc+guard:top_fraction=0.8", "covert (scripted)"
+        base, _, variant = name.partition(":")
+        colour = ALGO_COLOURS.get(base)  # each learner keeps its colour
+        style = ":" if guarded else "--" if variant or "(" in algo else "-"
         ax.plot(steps, mean, color=colour, lw=1.3, ls=style,
                 label=algo.upper() if algo in ALGO_COLOURS else algo)
         ax.fill_between(steps, lo, hi, color=colour, alpha=0.15)
