@@ -22,7 +22,7 @@ from diffusers import DDPMScheduler
 from covert_hunt.config import ConfigError
 from covert_hunt.data.samplers import TrajectoryWindows
 from covert_hunt.data.schema import Dataset
-from covert_hunt.learn.common import stored_config
+from covert_hunt.learn.common import adam, stored_config
 from covert_hunt.learn.features import (
     _POS,
     PLAN_FEATURES,
@@ -331,7 +331,7 @@ class AMADPLearner:
         self.net, self.inv, self.norm, self.plan_norm = build_networks(cfg, env_cfg)
         swa = torch.optim.swa_utils
         self.ema = swa.AveragedModel(self.net, multi_avg_fn=swa.get_ema_multi_avg_fn(cfg.ema_decay))
-        self.opt = torch.optim.Adam(list(self.net.parameters()) + list(self.inv.parameters()), lr=cfg.learning_rate)
+        self.opt = adam(list(self.net.parameters()) + list(self.inv.parameters()), cfg.learning_rate)
         self.scheduler = DDPMScheduler.from_config(scheduler_config(cfg))
         self.modules = {"net": self.net, "inv": self.inv, "ema": self.ema, "opt": self.opt, "norm": self.norm,
                         "plan_norm": self.plan_norm}

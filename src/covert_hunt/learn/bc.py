@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import torch
 
-from covert_hunt.learn.common import stored_config
+from covert_hunt.learn.common import adam, stored_config
 from covert_hunt.learn.loop import load_run, train_learner
 from covert_hunt.learn.mlp import (
     DEMO,
@@ -79,7 +79,7 @@ class BCLearner:
         self.cfg, self.M = cfg, num_agents
         self.norm = ObsNorm(obs_mean, obs_std)
         self.actor = make_actor(cfg, num_agents, obs_dim, act_dim, linear_speed=True)  # regressed, not maximised
-        self.opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.learning_rate)
+        self.opt = adam(self.actor.parameters(), cfg.learning_rate)
         self.modules = {"norm": self.norm, "actor": self.actor, "actor_opt": self.opt}
 
     def loss(self, b: Batch) -> torch.Tensor:

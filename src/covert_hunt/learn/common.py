@@ -60,6 +60,13 @@ class RunLogger:
             writer.writerows([[r["step"], r["tag"], r["value"]] for r in rows])
 
 
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam as every learner uses it: the fused kernel (one pass over all tensors), 8-9 % off an
+    AMADP training step on this CPU against the per-tensor loop (benchmarks/bench_amadp.py).
+    Same update rule; a checkpoint written by the unfused optimizer resumes unfused."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
+
+
 def save_checkpoint(path: Path, step: int, modules: dict, rng: np.random.Generator, extra: dict) -> None:
     """Atomically save module/optimizer states, the step and every RNG state (exact resume)."""
     with atomic_path(path) as tmp:

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import torch
 
-from covert_hunt.learn.common import stored_config
+from covert_hunt.learn.common import adam, stored_config
 from covert_hunt.learn.loop import load_run, train_learner
 from covert_hunt.learn.mlp import (
     DEMO,
@@ -113,8 +113,8 @@ class MACQLLearner:
                                  heading=cfg.heading_features)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.learning_rate)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.learning_rate)
+        self.actor_opt = adam(self.actor.parameters(), cfg.learning_rate)
+        self.critic_opt = adam(self.critic.parameters(), cfg.learning_rate)
         self.modules = {"norm": self.norm, "actor": self.actor, "critic": self.critic,
                         "actor_target": self.actor_target, "critic_target": self.critic_target,
                         "actor_opt": self.actor_opt, "critic_opt": self.critic_opt}
