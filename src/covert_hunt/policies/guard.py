@@ -31,7 +31,9 @@ It reads only the hunters' observations (eq. 14) — never the world — so it r
 could. While the target is unsensed it dead-reckons the last sensed position with the velocity
 estimate for ``memory`` decisions, then stops guarding (without a target position D is unknown;
 with R_1 = 800 m in the 1.2 km arena the target is nearly always sensed). ``target_noise`` adds
-Gaussian noise of that many metres to every target position it uses (robustness studies).
+Gaussian noise of that many metres to every target position it uses (robustness studies);
+``target_filter="kalman"`` then filters position and velocity with that noise known
+(:mod:`~covert_hunt.policies.target_filter`) instead of differencing the noisy positions.
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
 vehicle's internal reference filter and the current are not observed), the target's next
@@ -51,11 +53,16 @@ from covert_hunt.physics import covert
 from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, U_REF, Contacts, U, V, VehicleDynamics, X, Y
 from covert_hunt.policies.base import Policy, cap_norm, target_velocity_step
 from covert_hunt.policies.decode import decode_hunters
+from covert_hunt.policies.target_filter import TargetKalman
 from covert_hunt.world import scenario
 
 #: most joint combinations examined per guarded episode and decision; with M hunters the
 #: number of candidate actions per hunter is the largest C with C**M under it (C = 34 for M = 3).
 MAX_COMBINATIONS = 50_000
+
+#: how the guard estimates the target's motion: the hunters' exponential velocity filter, or a
+#: Kalman filter of position and velocity for a known sensing noise (``target_noise``)
+TARGET_FILTERS = ("exponential", "kalman")
 
 #: a changed hunter costs this much more than any change of heading and speed, so the guard
 #: first changes as few hunters as it can, then changes them as little as it can.
@@ -74,7 +81,7 @@ class CovertGuard(Policy):
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
-                 target_noise: float = 0.0, seed: int = 0):
+                 target_noise: float = 0.0, target_filter: str = "exponential", seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -85,6 +92,11 @@ class CovertGuard(Policy):
                               f"target_noise={target_noise}")
         if not 0.0 < smoothing <= 1.0:
             raise ConfigError(f"guard smoothing must be in (0, 1], got {smoothing}")
+        if target_filter not in TARGET_FILTERS:
+            raise ConfigError(f"guard target_filter must be one of {', '.join(TARGET_FILTERS)}, got '{target_filter}'")
+        if target_filter == "kalman" and target_noise <= 0:
+            raise ConfigError("guard target_filter=kalman filters sensing noise: give target_noise > 0 "
+                              "(without noise the exponential filter is exact)")
         self.target_uncertainty, self.smoothing = target_uncertainty, smoothing
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
@@ -93,7 +105,8 @@ class CovertGuard(Policy):
         per_hunter = int(math.floor(MAX_COMBINATIONS ** (1.0 / M) + 1e-9))
         self.headings = max(2, min(headings, (per_hunter - 2) // 2))
         self.budget = margin * covert.covert_bound(self.cfg.covert.epsilon)
-        self.target_noise = target_noise
+        self.target_noise, self.target_filter = target_noise, target_filter
+        self._kalman = None
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
@@ -109,10 +122,16 @@ class CovertGuard(Policy):
             self._last = np.full((batch_size, 2), np.nan)
             self._age = np.full(batch_size, 10**9)
             self._reached = np.zeros(batch_size, bool)
+            w = self.cfg.world
+            # the target accelerates now and then, not at its limit every decision: a quarter of it
+            # as the model's typical acceleration (tests/test_target_filter.py measures the choice)
+            self._kalman = TargetKalman(batch_size, w.decision_period, self.target_noise,
+                                        w.target_max_accel / 4, w.target_max_speed)
         else:
             mask = np.asarray(mask, bool)
             self._vel[mask], self._prev[mask], self._last[mask], self._age[mask] = 0.0, np.nan, np.nan, 10**9
             self._reached[mask] = False
+            self._kalman.reset(mask)
 
     def _target(self, view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The target now [m] and its estimated velocity [m/s], (B, 2) each, and whether it is known."""
@@ -120,8 +139,11 @@ class CovertGuard(Policy):
         seen = view.target
         if self.target_noise > 0:
             seen = seen + self.rng.normal(0.0, self.target_noise, size=seen.shape)
-        self._vel, self._prev = target_velocity_step(self._vel, self._prev, seen, view.sensed,
-                                                     w.decision_period, self.smoothing)
+        if self.target_filter == "kalman":  # filtered position and velocity, the noise known
+            seen, self._vel = self._kalman.step(seen, view.sensed)
+        else:
+            self._vel, self._prev = target_velocity_step(self._vel, self._prev, seen, view.sensed,
+                                                         w.decision_period, self.smoothing)
         vel = cap_norm(self._vel, w.target_max_speed)
         self._age = np.where(view.sensed, 0, self._age + 1)
         self._last = np.where(view.sensed[:, None], seen, self._last)
@@ -301,7 +323,8 @@ class CovertGuard(Policy):
 
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
-                 "target_uncertainty": float, "smoothing": float, "target_noise": float, "seed": int}
+                 "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
+                 "seed": int}
 
 GUARDS = ("none", "covert")
 
