@@ -204,3 +204,18 @@ def test_atomic_writes_leave_the_old_file_on_failure(tmp_path):
     assert path.read_text() == "old" and list(tmp_path.iterdir()) == [path]   # no partial left
     write_text(path, "new")
     assert path.read_text() == "new"
+
+
+def test_bc_with_an_ema_acts_with_the_averaged_weights_and_resumes_exactly(tiny_dataset, tmp_path):
+    bc, cfg = learner("bc"), tiny_config("bc", ema_decay=0.5)
+    bc.train(tiny_dataset, cfg, tmp_path / "a", target="scripted", progress=False)
+    bc.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False, stop_after=5)
+    bc.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False)
+    sa = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
+    sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    for key, value in sa["modules"]["ema"].items():
+        assert torch.equal(value, sb["modules"]["ema"][key]), key
+    run = load_run(tmp_path / "a")
+    ema, actor = run.learner.core.ema.module, run.learner.core.actor
+    assert run.policy().actor is ema
+    assert any(not torch.equal(p, q) for p, q in zip(ema.parameters(), actor.parameters(), strict=True))

@@ -40,7 +40,7 @@ class BCConfig(BaseConfig):
     (``../shared/diagnostics/bc_features.py``: 2 x 256 ReLU, batch 512, Adam 1e-3, 20 000 steps),
     one network per hunter, on the egocentric features with the heading as (cos, sin)."""
 
-    ADDED_OPTIONS: ClassVar[dict] = {"min_covert_share": 0.0}  # learn.common.added_options
+    ADDED_OPTIONS: ClassVar[dict] = {"min_covert_share": 0.0, "ema_decay": 0.0}  # learn.common.added_options
     learning_rate: float = 1e-3
     """Adam learning rate (the usual 1e-3; not tuned)"""
     hidden_dim: int = 256
@@ -54,9 +54,13 @@ class BCConfig(BaseConfig):
     """first imitate only the episodes that are covert in at least this share of their steps from
     their first covert step on (a covert filter beside %BC's; beyond the paper); 0: every episode"""
 
+    ema_decay: float = 0.0
+    """the policy is an exponential moving average of the actor's weights with this decay (Polyak
+    averaging, as the diffusion planners' denoiser); 0: the last weights"""
+
     def __post_init__(self):
         super().__post_init__()
-        check_ranges(self, {"top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0)})
+        check_ranges(self, {"top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0), "ema_decay": (0.0, 1.0)})
     train_steps: int = 20_000
     """gradient steps"""
     eval_every: int = 2000
@@ -81,6 +85,16 @@ class BCLearner:
         self.actor = make_actor(cfg, num_agents, obs_dim, act_dim, linear_speed=True)  # regressed, not maximised
         self.opt = adam(self.actor.parameters(), cfg.learning_rate)
         self.modules = {"norm": self.norm, "actor": self.actor, "actor_opt": self.opt}
+        self.ema = None
+        if cfg.ema_decay > 0:
+            swa = torch.optim.swa_utils
+            self.ema = swa.AveragedModel(self.actor, multi_avg_fn=swa.get_ema_multi_avg_fn(cfg.ema_decay))
+            self.modules["ema"] = self.ema
+
+    @property
+    def policy_actor(self):
+        """The actor the policy acts with: the EMA's when there is one."""
+        return self.actor if self.ema is None else self.ema.module
 
     def loss(self, b: Batch) -> torch.Tensor:
         x, h = self.norm(b.obs), self.cfg.heading_features
@@ -92,6 +106,8 @@ class BCLearner:
     def update(self, b: Batch, step: int) -> dict:
         loss = self.loss(b)
         optimise(self.opt, loss * self.M, self.actor, self.M, self.cfg.grad_clip)
+        if self.ema is not None:
+            self.ema.update_parameters(self.actor)
         return {"train/bc_loss": loss.item()}
 
 

@@ -409,5 +409,6 @@ class MLPLearner:
     def policy(self, env_cfg, **overrides) -> MLPHunterPolicy:
         if overrides:
             raise ConfigError(f"the {self.name} policy takes no options, got {sorted(overrides)}")
-        return MLPHunterPolicy(env_cfg, self.core.actor, self.core.norm, self.name,
+        actor = getattr(self.core, "policy_actor", self.core.actor)  # BC's EMA when it keeps one
+        return MLPHunterPolicy(env_cfg, actor, self.core.norm, self.name,
                                feature_encoder(self.cfg.features, env_cfg))
