@@ -56,9 +56,21 @@ def main() -> None:
     def train_step():
         learner.update(learner.sample(cfg.batch_size, rng), 0)
 
-    step = _median_time(lambda: [train_step() for _ in range(5)]) / 5
+    # the learner's fused Adam beside the per-tensor loop it replaced, interleaved in one run
+    fused_opt = learner.opt
+    loop_opt = torch.optim.Adam([p for g in fused_opt.param_groups for p in g["params"]], lr=cfg.learning_rate,
+                                foreach=False)
+    times = {"fused": [], "per-tensor": []}
+    for _ in range(5):
+        for kind, opt in (("fused", fused_opt), ("per-tensor", loop_opt)):
+            learner.opt = opt
+            times[kind].append(_median_time(lambda: [train_step() for _ in range(5)], repeats=1) / 5)
+    learner.opt = fused_opt
+    step = statistics.median(times["fused"])
+    unfused = statistics.median(times["per-tensor"])
     print(f"train step (batch {cfg.batch_size}, sampling included): {step * 1e3:.0f} ms -> {cfg.train_steps} steps "
-          f"in {step * cfg.train_steps / 60:.1f} min")
+          f"in {step * cfg.train_steps / 60:.1f} min (per-tensor Adam: {unfused * 1e3:.0f} ms, "
+          f"{unfused / step:.2f}x)")
     net.eval()
     plans = args.episodes * M  # decentralised: one joint plan per hunter per episode
     first = torch.zeros(plans, M, FEATURES)
