@@ -61,8 +61,9 @@ class RunLogger:
 
 
 def adam(params, lr: float) -> torch.optim.Adam:
-    """Adam as every learner uses it: the fused kernel (one pass over all tensors), 8-9 % off an
-    AMADP training step on this CPU against the per-tensor loop (benchmarks/bench_amadp.py).
+    """Adam as every learner uses it: the fused kernel (one pass over all tensors), 1.05-1.15x
+    (median 1.07x) faster per AMADP training step on this CPU than the per-tensor loop
+    (``benchmarks/bench_amadp.py`` times both side by side).
     Same update rule; a checkpoint written by the unfused optimizer resumes unfused."""
     return torch.optim.Adam(params, lr=lr, fused=True)
 
