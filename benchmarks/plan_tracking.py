@@ -26,6 +26,7 @@ import json
 import numpy as np
 import torch
 
+from covert_hunt.evaluation.rollout import first_covert_index
 from covert_hunt.learn.features import _TGT, PLAN_UNIT
 from covert_hunt.learn.guidance import CovertGuidance
 from covert_hunt.learn.registry import load_policy
@@ -86,8 +87,8 @@ def main() -> None:
     planned_ok = scenario.step_divergence(r["planned"], cfg) <= bound
     executed_ok = scenario.step_divergence(r["executed"], cfg) <= bound
     t = np.arange(len(r["active"]))[:, None]
-    first = np.where(executed_ok & r["active"], t, len(t)).min(0)
-    after = r["active"] & (t >= first[None])
+    first = first_covert_index(executed_ok, r["active"])
+    after = r["active"] & (first[None] >= 0) & (t >= first[None])
     print(f"{args.run}: {n} episodes, {after.sum()} steps after the first covert step {overrides or ''}")
     print(f"covert share: planned {planned_ok[after].mean():.3f}, executed {executed_ok[after].mean():.3f}; "
           f"planned covert but executed not {(planned_ok & ~executed_ok)[after].mean():.3f}")

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from covert_hunt.evaluation.rollout import first_covert_index
+
 SINCE = ((0, 10), (10, 50), (50, 150), (150, 10**6))
 EPISODE = ((0, 100), (100, 200), (200, 300), (300, 10**6))
 
@@ -35,8 +37,8 @@ def anatomy(rollout: Path, hunters: int) -> dict:
     dist = np.linalg.norm(pos[1:, :, :hunters] - pos[1:, :, hunters:hunters + 1], axis=-1)  # (T, B, M)
     covert = kl <= bound
     t = np.broadcast_to(np.arange(T)[:, None], (T, B))
-    first = np.where(covert & active, t, T).min(0)
-    after = active & (t >= first[None])
+    first = first_covert_index(covert, active)                       # as the evaluator counts it
+    after = active & (first[None] >= 0) & (t >= first[None])
     bad = after & ~covert
 
     def share(mask):

@@ -64,11 +64,15 @@ def strict_captures(ro: Rollout) -> np.ndarray:
     return ro.captured & (gap < ro.max_gap)
 
 
+def first_covert_index(covert_ok: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """Index (B,) of the first covert active step of each episode in (T, B) masks; -1 if none."""
+    ok = covert_ok & active
+    return np.where(ok.any(axis=0), np.argmax(ok, axis=0), -1)
+
+
 def first_covert_step(ro: Rollout) -> np.ndarray:
     """Index of the first covert step of each episode (-1 if it never was covert)."""
-    ok = ro.covert_ok & ro.active
-    first = np.argmax(ok, axis=0)
-    return np.where(ok.any(axis=0), first, -1)
+    return first_covert_index(ro.covert_ok, ro.active)
 
 
 # (label, key of summarise(), format): what every table of results shows, CLI and report alike
