@@ -122,16 +122,18 @@ class CovertGuard(Policy):
             self._last = np.full((batch_size, 2), np.nan)
             self._age = np.full(batch_size, 10**9)
             self._reached = np.zeros(batch_size, bool)
-            w = self.cfg.world
-            # the target accelerates now and then, not at its limit every decision: a quarter of it
-            # as the model's typical acceleration (tests/test_target_filter.py measures the choice)
-            self._kalman = TargetKalman(batch_size, w.decision_period, self.target_noise,
-                                        w.target_max_accel / 4, w.target_max_speed)
+            if self.target_filter == "kalman":
+                w = self.cfg.world
+                # the target accelerates now and then, not at its limit every decision: a quarter of
+                # it as the model's typical acceleration (tests/test_target_filter.py measures it)
+                self._kalman = TargetKalman(batch_size, w.decision_period, self.target_noise,
+                                            w.target_max_accel / 4, w.target_max_speed)
         else:
             mask = np.asarray(mask, bool)
             self._vel[mask], self._prev[mask], self._last[mask], self._age[mask] = 0.0, np.nan, np.nan, 10**9
             self._reached[mask] = False
-            self._kalman.reset(mask)
+            if self._kalman is not None:
+                self._kalman.reset(mask)
 
     def _target(self, view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The target now [m] and its estimated velocity [m/s], (B, 2) each, and whether it is known."""
