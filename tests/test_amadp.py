@@ -154,6 +154,7 @@ def test_config_errors():
     ("loss_weighting", "inverse", "loss_weighting' must be one of uniform, inverse_variance"),
     ("plan_frame", "relativ", "plan_frame' must be one of target, displacement, relative"),
     ("action_weight", -1.0, "action_weight' must be >="),
+    ("features", "covrt", "features' must be one of egocentric, covert"),
 ])
 def test_every_bad_value_is_a_one_line_config_error(key, value, match):
     with pytest.raises(ConfigError, match=match) as err:
@@ -202,6 +203,21 @@ def test_resume_equals_uninterrupted_and_policy_acts(tiny_dataset, tmp_path):
         assert act.shape == (3, 3, 2) and np.all(np.abs(act) <= 1)
         world.step(act, target.act(world.target_observation()))
     assert policy.network_calls == 2 * 2  # replanned at steps 0 and 3, one batched call each
+
+
+def test_covert_features_reach_the_denoiser_and_the_inverse_dynamics(tiny_dataset, tmp_path):
+    cfg = amadp.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0, features="covert")
+    plain = amadp.WindowBatches(tiny_dataset, amadp.make_config("quick", horizon=16, dim=8))
+    data = amadp.WindowBatches(tiny_dataset, cfg)
+    assert data.ego.shape[-1] == plain.ego.shape[-1] + 2
+    torch.testing.assert_close(data.ego[..., :-2], plain.ego)
+    amadp.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
+    policy = amadp.load_policy(tmp_path / "run", steps=2)
+    assert policy.encoder.covert and policy.encoder.dim == data.ego.shape[-1]
+    world = HuntWorld(policy.cfg, 2)
+    world.reset(seed=1)
+    policy.reset(2)
+    assert policy.act(world.hunter_observations()).shape == (2, 3, 2)
 
 
 def test_command_line_options_are_typed_by_the_config():

@@ -17,6 +17,7 @@ from covert_hunt.learn.features import (
     teammate_observations,
     to_plan_frame,
 )
+from covert_hunt.physics import covert
 from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.policies.base import cap_norm
 from covert_hunt.world import HuntWorld
@@ -78,6 +79,28 @@ def test_features_of_a_hand_built_scene():
     np.testing.assert_allclose(enc.take(h1, "time"), [0.25])
 
 
+def test_covert_features_of_a_hand_built_formation():
+    """Jammer 30 m from the target, transmitters at 200 and 150 m: MODEL.md's geometry puts the
+    covert radius for a 30-m jammer at 93 m and the jammer distance a 150-m transmitter allows
+    at 50 m."""
+    enc = EgoFeatures(CFG, covert=True)
+    target = np.array([500.0, 500.0])
+    hunters = [target + [30.0, 0.0], target + [0.0, 200.0], target + [-150.0, 0.0]]
+    obs = scene(hunters, target, OBST)
+    f = enc(obs[None], np.zeros((1, 3, 3)))[0]
+    beta = covert.snr_at_target(np.array([200.0, 150.0]), 30.0, f_khz=25.0, spreading=1.5,
+                                bandwidth_hz=5000.0, shipping=0.5, wind_mps=0.0, tx_power_w=0.1,
+                                jammer_power_w=0.2)
+    D = covert.kl_divergence(beta, 1).sum()
+    np.testing.assert_allclose(enc.take(f, "covert_margin")[:, 0], np.log(D / 0.0032) / 4, rtol=1e-4)
+    assert D < 0.0032                                      # this formation is covert
+    slack = enc.take(f, "covert_slack")[:, 0] * UNIT
+    np.testing.assert_allclose(slack, [50 - 30, 200 - 93, 150 - 93], atol=2.0)
+    unsensed = enc(scene(hunters, target, OBST, sensed=False)[None], np.zeros((1, 3, 3)))[0]
+    assert not enc.take(unsensed, "covert_margin").any() and not enc.take(unsensed, "covert_slack").any()
+    assert enc.dim == EgoFeatures(CFG).dim + 2
+
+
 def test_unsensed_target_and_first_decision_give_no_motion():
     enc = EgoFeatures(CFG)
     blind = scene(HUNTERS, [0.0, 0.0], OBST, sensed=False)
@@ -90,7 +113,7 @@ def test_unsensed_target_and_first_decision_give_no_motion():
 
 @pytest.mark.parametrize("shift", [(130.0, -70.0), (-210.0, 260.0)])
 def test_translating_the_scene_changes_no_relative_feature(shift):
-    enc = EgoFeatures(CFG)
+    enc = EgoFeatures(CFG, covert=True)
     d = np.asarray(shift)
     moved = lambda pts: (np.asarray(pts) + d).tolist()  # noqa: E731
     obst2 = [[x + d[0], y + d[1], r] for x, y, r in OBST]

@@ -64,13 +64,15 @@ def radius_where(guard, factor, jammer=20.0):
     return float(radii[np.argmin(np.abs(d - factor * guard.budget))])
 
 
-def test_covert_actions_pass_untouched_and_the_rest_are_predicted_covert():
+@pytest.mark.parametrize("viability", [False, True])
+def test_covert_actions_pass_untouched_and_the_rest_are_predicted_covert(viability):
     """Over whole episodes of a noisy expert: wherever the proposal's predicted D is under the
-    budget the action is the proposal, bit for bit; wherever the guard stepped in and found a
-    covert action, the action's predicted D is under the budget."""
+    budget the action is the proposal, bit for bit (with ``viability``: unless no next action
+    could keep the step after under the bound); wherever the guard stepped in and found a covert
+    action, the action's predicted D is under the budget."""
     cfg = EnvConfig()
     spy = Spy(cfg, base=make_hunter_policy("noisy-covert", cfg))
-    guard = CovertGuard(spy)
+    guard = CovertGuard(spy, viability=viability)
     world = HuntWorld(cfg, batch_size=6)
     world.reset(seed=2)
     target = make_target_policy("ddpg", cfg)
@@ -81,7 +83,9 @@ def test_covert_actions_pass_untouched_and_the_rest_are_predicted_covert():
         obs = world.hunter_observations()
         out = guard.act(obs)
         changed = np.any(out != spy.proposed, axis=(1, 2))
-        assert np.all(guard.proposed_divergence[changed] > guard.budget), "a covert action was changed"
+        assert np.all((guard.proposed_divergence > guard.budget)[changed] | guard.doomed[changed]), \
+            "a covert action was changed"
+        assert viability or not guard.doomed.any()
         assert np.all(guard.predicted_divergence[changed & guard.met] <= guard.budget)
         np.testing.assert_array_equal(out[~changed], spy.proposed[~changed])
         world.step(out, target.act(world.target_observation()))
@@ -209,3 +213,61 @@ def test_the_prediction_meets_rocks_and_walls_as_the_world_does():
     np.testing.assert_allclose(predicted[0, :2], played[0, :2], atol=0.05)
     free = guard.predict(guard._rebuild_states(obs, view), east)       # without the obstacles
     assert free[0, 0, 0] > 1200.0 and free[0, 1, 0] > 570.0
+
+
+def test_a_hunter_pressed_against_a_rock_may_slide_along_it_but_not_in():
+    """The clearance rule forbids candidates that end nearer a rock than the hunter is now; a
+    hunter already touching one keeps the candidates that slide along its face (a metre of slack),
+    so it is not pinned to whatever its policy proposes."""
+    cfg = EnvConfig().override(["world.num_obstacles=1", "world.obstacle_clearance=0"])
+    guard = CovertGuard(Spy(cfg, [[0, 0]] * 3))
+    rocks = np.array([[[600.0, 300.0, 30.0]]])
+    start = np.array([[[570.0, 300.0]]])                                 # on the rock's west face
+    ends = np.array([[[[569.8, 310.0], [575.0, 300.0], [560.0, 300.0]]]])  # along, into, away
+    assert guard._blocked(ends, start, rocks).tolist() == [[[False, True, False]]]
+
+
+def test_viability_steps_in_before_a_formation_out_of_reach():
+    """The jammer drives away from the target at full speed and keeps going; the transmitters
+    hold still. Under the budget this decision either way, but from the nearer formation (D at
+    the budget now) no next action can stop the jammer soon enough to stay under the bound: left
+    alone with ``viability=False``, changed with ``viability=True`` (the default). From the
+    farther one it stays mendable: left alone either way."""
+    guard = CovertGuard(Spy(CFG, [[0, 0]] * 3))
+    V = CFG.world.hunter_max_speed
+    for factor, doomed in ((0.3, False), (0.48, True)):
+        for viability in (False, True):
+            world, inward = formation(radius_where(guard, factor), 0.0)
+            world.vehicles[0, 0, PSI] = world.vehicles[0, 0, PSI_REF] = 0.0      # east: away from the target
+            world.vehicles[0, 0, U] = world.vehicles[0, 0, U_REF] = V
+            proposal = inward.copy()
+            proposal[0, 0], proposal[0, 1:, 1] = [0.0, 1.0], -1.0
+            g = CovertGuard(Spy(CFG, proposal), viability=viability)
+            g.reset(1)
+            out = g.act(world.hunter_observations())
+            assert g.proposed_divergence[0] <= g.budget
+            assert np.array_equal(out, proposal) == (not (doomed and viability)), (factor, viability)
+
+
+def test_recovery_over_more_decisions_turns_hunters_round():
+    """A formation at rest, over the bound, its transmitters facing in and the jammer facing away:
+    over two decisions (``recovery=2``) no turn pays off (a 180-degree turn takes about two), so
+    that guard held everyone still, decision after decision; judged over five (the default) the
+    transmitters turn round and back off."""
+    guard = CovertGuard(Spy(CFG, [[0, 0]] * 3))
+    outward = np.deg2rad([120.0, 240.0])
+    for recovery in (2, 5):
+        world, inward = formation(radius_where(guard, 6.0, jammer=60.0), 0.0, jammer=60.0)
+        world.vehicles[0, 0, PSI] = world.vehicles[0, 0, PSI_REF] = 0.0      # the jammer faces away
+        stop = inward.copy()
+        stop[0, :, 1], stop[0, 0, 0] = -1.0, 0.0
+        g = CovertGuard(Spy(CFG, stop), recovery=recovery)
+        g.reset(1)
+        g._reached[:] = True                                                 # it has been covert before
+        out = g.act(world.hunter_observations())
+        assert not g.met[0]
+        heading = np.pi * out[0, 1:, 0]
+        backing = (out[0, 1:, 1] > -1.0) & (np.abs(np.angle(np.exp(1j * (heading - outward)))) < np.deg2rad(30))
+        assert backing.all() == (recovery == 5), (recovery, out)
+    with pytest.raises(ConfigError, match="recovery must be >= 2"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), recovery=1)

@@ -47,7 +47,8 @@ NAME = "amadp"
 class AMADPConfig:
     """Hyper-parameters; defaults are the paper preset (Table I) where the paper gives them."""
 
-    ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0, "min_covert_share": 0.0}
+    ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0, "min_covert_share": 0.0, "features": "egocentric",
+                                     "time_feature": True}
     """options added after runs were written, with the value those runs were trained with"""
 
     diffusion_steps: int = 200
@@ -105,6 +106,13 @@ class AMADPConfig:
     min_covert_share: float = 0.0
     """first keep only the episodes that are covert in at least this share of their steps from
     their first covert step on (a covert filter before top_fraction's; beyond the paper); 0: all"""
+    features: str = "egocentric"
+    """what the denoiser's state condition and the inverse dynamics read: egocentric
+    (learn/features.py) or covert (the same and the formation's covert margin and each hunter's
+    slack to the covert radius for the jammer's distance; beyond the paper)"""
+    time_feature: bool = True
+    """the denoiser's condition and the egocentric features carry the episode's clock t / h
+    (False: always 0; learn/features.py)"""
     inverse_hidden: int = 256
     """units per hidden layer of each hunter's inverse dynamics"""
     plan_frame: str = "relative"
@@ -144,7 +152,8 @@ class AMADPConfig:
         check_choices(self, {"attention": ("off", "self", "adaptive"), "plan_frame": PLAN_FRAMES,
                              "attention_at": ("bottleneck", "bottleneck+skips"), "sampler": ("ddpm", "ddim"),
                              "prediction": ("epsilon", "sample", "v_prediction"),
-                             "loss_weighting": ("uniform", "inverse_variance")})
+                             "loss_weighting": ("uniform", "inverse_variance"),
+                             "features": ("egocentric", "covert")})
         check_ranges(self, {"diffusion_steps": (2, None), "learning_rate": (0.0, None), "train_steps": (1, None),
                             "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
                             "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
@@ -194,9 +203,14 @@ def conditions(cfg: AMADPConfig) -> int:
     return 2 if cfg.covert_condition else 1
 
 
+def encoder(cfg: AMADPConfig, env_cfg) -> EgoFeatures:
+    """The egocentric features the denoiser's condition and the inverse dynamics read."""
+    return EgoFeatures(env_cfg, covert=cfg.features == "covert", time=cfg.time_feature)
+
+
 def build_networks(cfg: AMADPConfig, env_cfg):
     """The denoiser, the inverse dynamics, the egocentric-feature and the plan normalisers."""
-    enc = EgoFeatures(env_cfg)
+    enc = encoder(cfg, env_cfg)
     M = env_cfg.world.num_hunters
     net = TemporalUNet(PLAN_FEATURES, M, cfg.horizon, dim=cfg.dim, attention=cfg.attention,
                        attention_at=cfg.attention_at, state_dim=enc.dim, conditions=conditions(cfg),
@@ -212,7 +226,7 @@ class WindowBatches:
 
     def __init__(self, ds: Dataset, cfg: AMADPConfig):
         env = ds.config
-        enc = EgoFeatures(env)
+        enc = encoder(cfg, env)
         w = TrajectoryWindows(ds, cfg.horizon, cfg.gamma, cfg.return_scale)
         self.windows, self.horizon, self.max_steps = w, cfg.horizon, env.world.max_steps
         self.plan = torch.as_tensor(plan_state(w.obs, enc.layout, env.world.arena_size))
@@ -230,7 +244,7 @@ class WindowBatches:
         self.starts = torch.as_tensor(w.window_starts)
         cond = [w.returns[:, None]] + ([w.covert_fraction[:, None]] if cfg.covert_condition else [])
         self.conditions = torch.as_tensor(np.concatenate(cond, -1))
-        self.time = torch.as_tensor(w.timesteps / self.max_steps, dtype=torch.float32)
+        self.time = torch.as_tensor(w.timesteps / self.max_steps * float(cfg.time_feature), dtype=torch.float32)
         self.steps = torch.arange(cfg.horizon)
         self.frame = cfg.plan_frame
 
@@ -315,7 +329,8 @@ def make_policy(env_cfg, net, inv, norm, plan_norm, cfg: AMADPConfig, target_ret
     """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
     opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
                 replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed,
-                lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame, covert_guidance=cfg.covert_guidance)
+                lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame, covert_guidance=cfg.covert_guidance,
+                covert_features=cfg.features == "covert", clock=cfg.time_feature)
     covert = overrides.pop("target_covert", cfg.target_covert)
     opts.update(overrides)
     target = [target_return] + ([covert] if cfg.covert_condition else [])

@@ -40,7 +40,8 @@ class BCConfig(BaseConfig):
     (``../shared/diagnostics/bc_features.py``: 2 x 256 ReLU, batch 512, Adam 1e-3, 20 000 steps),
     one network per hunter, on the egocentric features with the heading as (cos, sin)."""
 
-    ADDED_OPTIONS: ClassVar[dict] = {"min_covert_share": 0.0, "ema_decay": 0.0}  # learn.common.added_options
+    # options added after runs were written, at the value those runs had (learn.common.added_options)
+    ADDED_OPTIONS: ClassVar[dict] = {"min_covert_share": 0.0, "ema_decay": 0.0, "time_feature": True}
     learning_rate: float = 1e-3
     """Adam learning rate (the usual 1e-3; not tuned)"""
     hidden_dim: int = 256

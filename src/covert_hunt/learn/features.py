@@ -16,7 +16,7 @@ name                   width  value and unit
 ``velocity``           2      own (u, v) over V_1 (as in eq. 14)
 ``heading``            2      own (cos psi, sin psi)
 ``walls``              4      distances to the west, east, south and north walls / ``UNIT``
-``time``               1      t / h
+``time``               1      t / h (0 with ``time=False``, the learners' ``time_feature``)
 ``target``             2      target minus own position / ``UNIT`` (0 when unsensed)
 ``sensed``             1      1 while some hunter senses the target (eq. 14's flag)
 ``target_velocity``    2      the hunters' estimate of the target's velocity / V_2 (top speed
@@ -27,6 +27,29 @@ name                   width  value and unit
 ``obstacles``          3K     each obstacle's centre minus own position and its radius / ``UNIT``
 ``agent_id``           M      one-hot (hunter 0 jams)
 =====================  =====  =================================================================
+
+**Covert features** (``EgoFeatures(cfg, covert=True)``, the learners' ``features=covert``),
+appended after ``agent_id``, 0 while the target is unsensed:
+
+=====================  =====  =================================================================
+``covert_margin``      1      ln(D / 2 eps^2) of the formation now (eq. 10-11, shared by all
+                              hunters), clipped to +-4, over 4: < 0 is covert
+``covert_slack``       1      a transmitter: its distance to the target minus the covert radius
+                              for the jammer's distance (:class:`~covert_hunt.world.scenario.
+                              CovertRadius`); the jammer: the distance at which the nearest
+                              transmitter would sit on that radius minus its own; / ``UNIT``,
+                              clipped to +-2: > 0 is room
+=====================  =====  =================================================================
+
+**Without the clock** (``time=False``): the expert is a stationary policy, its actions a
+function of the geometry alone, but the long, late parts of the chase are rare in the data; a
+network that reads t / h can act differently there for no reason the data supports. The column
+stays (always 0) so that the layout does not depend on the option.
+
+Why the covert features: the covert geometry is a threshold on a nonlinear function of two distances (the jammer's
+and each transmitter's); the expert acts on exactly that function, so a network that must
+rebuild it from positions imitates the ring but not the radius (docs/amadp.md, "Where the
+violations are").
 
 ``UNIT`` = 150 m, the capture radius R_2: the capture geometry spans about +-1. Translating the
 whole scene changes every relative entry by nothing (``tests/test_features.py``). The velocity
@@ -50,8 +73,9 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from covert_hunt.physics.covert import covert_bound
 from covert_hunt.policies.base import cap_norm, target_velocity_step
-from covert_hunt.world.scenario import ObsLayout, hunter_layout
+from covert_hunt.world.scenario import CovertRadius, ObsLayout, hunter_layout, step_divergence
 
 UNIT = 150.0
 """metres per unit of every egocentric distance (R_2, the size of the capture geometry)"""
@@ -66,8 +90,9 @@ class EgoFeatures:
     :func:`target_estimates` (datasets).
     """
 
-    def __init__(self, env_cfg):
+    def __init__(self, env_cfg, covert: bool = False, time: bool = True):
         w = env_cfg.world
+        self.cfg, self.covert, self.time = env_cfg, covert, time
         self.M, self.K = w.num_hunters, w.num_obstacles
         self.layout: ObsLayout = hunter_layout(self.M, self.K)
         self.half_arena = 0.5 * w.arena_size            # metres per normalised position unit
@@ -76,6 +101,10 @@ class EgoFeatures:
         widths = [("velocity", 2), ("heading", 2), ("walls", 4), ("time", 1), ("target", 2), ("sensed", 1),
                   ("target_velocity", 2), ("velocity_known", 1), ("teammates", 2 * (self.M - 1)),
                   ("obstacles", 3 * self.K), ("agent_id", self.M)]
+        if covert:
+            widths += [("covert_margin", 1), ("covert_slack", 1)]
+            self.radius = CovertRadius(env_cfg)
+            self.bound = covert_bound(env_cfg.covert.epsilon)
         self.names = [n for n, _ in widths]
         self.slices, start = {}, 0
         for n, k in widths:
@@ -100,11 +129,26 @@ class EgoFeatures:
         obst = lay.take(obs, "obstacles").reshape(lead + (K, 3))
         rel_obst = np.concatenate([self.metres(obst[..., :2]) - own[..., None, :],
                                    obst[..., 2:3] * self.half_arena], -1) / UNIT
-        parts = [lay.take(obs, "velocity"), lay.take(obs, "heading"), walls, lay.take(obs, "time"), target,
+        clock = lay.take(obs, "time") * (1.0 if self.time else 0.0)
+        parts = [lay.take(obs, "velocity"), lay.take(obs, "heading"), walls, clock, target,
                  sensed, estimate[..., :2] / self.target_speed, estimate[..., 2:3],
                  (mates / UNIT).reshape(lead + (2 * (M - 1),)), rel_obst.reshape(lead + (3 * K,)),
                  lay.take(obs, "agent_id")]
+        if self.covert:
+            parts += self._covert(own, self.metres(tgt[..., :2]), sensed)
         return np.concatenate([np.asarray(p, np.float32) for p in parts], -1)
+
+    def _covert(self, own, target, sensed):
+        """``covert_margin`` and ``covert_slack`` (..., M, 1) each. The M axis holds every
+        hunter in index order, so the hunters' own positions are the whole formation."""
+        dist = np.linalg.norm(own - target, axis=-1)                       # (..., M), hunter 0 jams
+        margin = np.log(np.maximum(step_divergence(dist, self.cfg), 1e-30) / self.bound)
+        margin = np.broadcast_to(np.clip(margin, -4.0, 4.0)[..., None] / 4.0, dist.shape)
+        slack = dist - self.radius(dist[..., :1])
+        nearest = dist[..., 1:].min(-1, keepdims=True)
+        slack[..., :1] = np.interp(nearest, self.radius.radii, self.radius.jammer_grid) - dist[..., :1]
+        slack = np.clip(slack / UNIT, -2.0, 2.0)
+        return [np.where(sensed, margin[..., None], 0.0), np.where(sensed, slack[..., None], 0.0)]
 
     def take(self, feats: np.ndarray, name: str) -> np.ndarray:
         return feats[..., self.slices[name]]

@@ -26,6 +26,7 @@ import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 
@@ -59,6 +60,8 @@ class MACQLConfig(BaseConfig):
     (one per 100 loop steps of 2e5); the paper preset makes 2000: ~250 ms a step on one core with
     the policy-action CQL term (60 ms with uniform actions only), 462 s for seed 2 with its four
     evaluations of 10 episodes (sharing the machine with two training jobs)."""
+
+    ADDED_OPTIONS: ClassVar[dict] = {"time_feature": True}  # learn.common.added_options
 
     gamma: float = 0.95
     """discount (OMAR MPE)"""

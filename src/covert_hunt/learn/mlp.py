@@ -34,7 +34,7 @@ from covert_hunt.policies.base import Policy
 # ----------------------------------------------------------------------------- configuration
 
 
-FEATURE_KINDS = ("egocentric", "observation")
+FEATURE_KINDS = ("egocentric", "covert", "observation")
 
 QUICK = {"train_steps": 200, "batch_size": 256, "eval_every": 100, "eval_episodes": 4, "checkpoint_every": 100}
 """The seconds-long smoke preset every MLP learner shares."""
@@ -74,8 +74,13 @@ class BaseConfig:
     """one actor network for all hunters, told apart by the agent id in its input (parameter
     sharing, as MADiff's networks); False: one actor per hunter (OMAR's code)"""
     features: str = "egocentric"
-    """what the networks read: egocentric (learn/features.py: positions relative to the hunter)
-    or observation (eq. 14 as it is, normalised over the arena; the old input, for ablations)"""
+    """what the networks read: egocentric (learn/features.py: positions relative to the hunter),
+    covert (the same and the formation's covert margin and each hunter's slack to the covert
+    radius, learn/features.py) or observation (eq. 14 as it is, normalised over the arena; the old
+    input, for ablations)"""
+    time_feature: bool = True
+    """the egocentric features carry the episode's clock t / h (False: always 0; the expert's
+    actions do not depend on it, learn/features.py)"""
 
     def __post_init__(self):
         check_choices(self, {"features": FEATURE_KINDS})
@@ -307,9 +312,12 @@ def batch_from_sample(s: dict) -> Batch:
 # ----------------------------------------------------------------------------- policy
 
 
-def feature_encoder(features: str, env_cfg) -> EgoFeatures | None:
-    """The encoder of a learner's ``features`` option (None: the observation as it is)."""
-    return EgoFeatures(env_cfg) if features == "egocentric" else None
+def feature_encoder(cfg, env_cfg) -> EgoFeatures | None:
+    """The encoder of a learner's ``features`` and ``time_feature`` options (None: the
+    observation as it is)."""
+    if cfg.features == "observation":
+        return None
+    return EgoFeatures(env_cfg, covert=cfg.features == "covert", time=cfg.time_feature)
 
 
 class MLPHunterPolicy(Policy):
@@ -374,7 +382,7 @@ class MLPLearner:
         from covert_hunt.world.scenario import hunter_layout
 
         self.name, self.cfg = name, cfg
-        self.encoder = feature_encoder(cfg.features, env_cfg)
+        self.encoder = feature_encoder(cfg, env_cfg)
         w = env_cfg.world
         dim = self.encoder.dim if self.encoder is not None else hunter_layout(w.num_hunters, w.num_obstacles).dim
         self.core = core_cls(cfg, w.num_hunters, dim, 2, np.zeros(dim), np.ones(dim))
@@ -411,4 +419,4 @@ class MLPLearner:
             raise ConfigError(f"the {self.name} policy takes no options, got {sorted(overrides)}")
         actor = getattr(self.core, "policy_actor", self.core.actor)  # BC's EMA when it keeps one
         return MLPHunterPolicy(env_cfg, actor, self.core.norm, self.name,
-                               feature_encoder(self.cfg.features, env_cfg))
+                               feature_encoder(self.cfg, env_cfg))

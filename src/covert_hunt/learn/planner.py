@@ -74,7 +74,8 @@ class DiffusionPlanner(Policy):
     def __init__(self, cfg, net, inverse_dynamics, norm, plan_norm, scheduler_config: dict, target,
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
                  replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",
-                 lookahead: int = 1, frame: str = "target", covert_guidance: float = 0.0):
+                 lookahead: int = 1, frame: str = "target", covert_guidance: float = 0.0,
+                 covert_features: bool = False, clock: bool = True):
         super().__init__(cfg)
         self.net, self.inv, self.norm, self.plan_norm = net.eval(), inverse_dynamics.eval(), norm.eval(), plan_norm
         self.scheduler = make_scheduler(sampler, scheduler_config)
@@ -88,7 +89,8 @@ class DiffusionPlanner(Policy):
         self.covert_guidance = covert_guidance  # D-guided sampling's weight (0: off)
         self.generator = torch.Generator().manual_seed(seed)
         self.M = cfg.world.num_hunters
-        self.encoder = EgoFeatures(cfg)
+        self.encoder = EgoFeatures(cfg, covert=covert_features, time=clock)  # as the networks were trained
+        self.clock = clock
         self.tracker = TargetTracker(cfg)
         self.plan = None          # (B, M, H, F): each hunter's own planned trajectory (plan frame)
         self.origin = None        # (B, M, 4): each hunter's plan frame origin, own and target [m]
@@ -106,7 +108,7 @@ class DiffusionPlanner(Policy):
     def _replan(self, obs, est, which):
         M, lay, arena = self.M, self.hunter_layout, self.cfg.world.arena_size
         sub, sub_est = obs[which], est[which]                                   # (b, M, D), (b, M, 3)
-        tnow = torch.as_tensor(lay.take(sub[:, 0], "time")[:, 0], dtype=torch.float32)
+        tnow = torch.as_tensor(lay.take(sub[:, 0], "time")[:, 0] * float(self.clock), dtype=torch.float32)
         if self.decentralised:  # every hunter rebuilds the joint picture from its own observation
             joint = np.stack([teammate_observations(sub[:, i], lay, i, M) for i in range(M)], 1)
             joint = joint.reshape(-1, M, joint.shape[-1])

@@ -25,7 +25,12 @@ learned). Every decision it
    the formation has not yet been covert (the co-located start) the cheapest combination that
    does not make the step less covert than it is now, so the formation opens as fast as the
    proposal opens it and the hunt goes on; once it has been covert, the fastest way back (least D
-   over the two decisions).
+   summed over ``recovery`` decisions, the candidates held: long enough to see a hunter turn round).
+
+Candidates that would end in a teammate (within ``min_separation`` + ``clearance`` of where it
+is now, and nearer than now) are not offered: the world stops a hunter at a teammate, which
+the one-hunter-at-a-time prediction cannot see. ``viability=True`` also steps in when a covert
+proposal leads where no next action keeps the step after under the bound.
 
 It reads only the hunters' observations (eq. 14) — never the world — so it runs as the hunters
 could. While the target is unsensed it dead-reckons the last sensed position with the velocity
@@ -74,14 +79,16 @@ class CovertGuard(Policy):
 
     After :meth:`act`: ``proposed_divergence`` and ``predicted_divergence`` (B,), the predicted
     worst-case D of the wrapped policy's actions and of the actions returned (NaN where the
-    target is unknown), and ``met`` (B,), whether the returned actions meet the budget (or were
-    not changed).
+    target is unknown), ``met`` (B,), whether the returned actions meet the budget (or were
+    not changed), and ``doomed`` (B,), proposals under the budget that ``viability`` rejected
+    (no next action would keep the step after under the bound).
     """
 
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
-                 target_noise: float = 0.0, target_filter: str = "exponential", seed: int = 0):
+                 target_noise: float = 0.0, target_filter: str = "exponential", viability: bool = True,
+                 recovery: int = 5, seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -97,7 +104,10 @@ class CovertGuard(Policy):
         if target_filter == "kalman" and target_noise <= 0:
             raise ConfigError("guard target_filter=kalman filters sensing noise: give target_noise > 0 "
                               "(without noise the exponential filter is exact)")
-        self.target_uncertainty, self.smoothing = target_uncertainty, smoothing
+        self.target_uncertainty, self.smoothing, self.viability = target_uncertainty, smoothing, viability
+        if recovery < 2:
+            raise ConfigError(f"guard recovery must be >= 2 decisions, got {recovery}")
+        self.recovery = recovery
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -110,7 +120,7 @@ class CovertGuard(Policy):
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
-        self.proposed_divergence = self.predicted_divergence = self.met = None
+        self.proposed_divergence = self.predicted_divergence = self.met = self.doomed = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
 
     # ------------------------------------------------------------------ memory
@@ -225,11 +235,23 @@ class CovertGuard(Policy):
         return room
 
     def _blocked(self, pos: np.ndarray, start: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
-        """Candidate end positions (b, M, C, 2) that come within ``clearance`` of a wall or an
-        obstacle, nearer than the hunter is now (``start`` (b, M, 2)): a hunter already close to
-        one may still move, but not further in."""
+        """Candidate end positions (b, M, C, 2) that come within ``clearance`` of a wall, an
+        obstacle or a teammate's present position (``min_separation`` + ``clearance``), nearer than
+        the hunter is now (``start`` (b, M, 2)): a hunter already close to one may still move
+        (by a metre of slack, along it), but not further in."""
         room = self._room(pos, obstacles)
-        return (room < self.clearance) & (room < self._room(start, obstacles)[..., None])
+        # a metre of slack: a hunter pressed against a rock (room ~0) may still slide along it
+        blocked = (room < self.clearance) & (room < self._room(start, obstacles)[..., None] - 1.0)
+        # Teammates, where they are now: each candidate is predicted alone, and a hunter that drives
+        # into a teammate is stopped by it (the world's contacts), so the prediction would lie.
+        M, sep = start.shape[1], self.cfg.world.min_separation
+        for j in range(M):
+            gap = np.linalg.norm(pos - start[:, None, j, None], axis=-1)          # (b, M, C)
+            gap_now = np.linalg.norm(start - start[:, j, None], axis=-1)[..., None]
+            into = (gap < sep + self.clearance) & (gap < gap_now - 1.0)
+            into[:, j] = False
+            blocked |= into
+        return blocked
 
     # -------------------------------------------------------------------- act
     def act(self, obs):
@@ -246,7 +268,16 @@ class CovertGuard(Policy):
         d_next = self.divergence(np.linalg.norm(pos - nxt[:, None], axis=-1))
         if self._reached is None or len(self._reached) != len(proposed):
             self._reached = np.zeros(len(proposed), bool)
-        guard = np.flatnonzero(known & (d_next > self.budget))
+        over = known & (d_next > self.budget)
+        self.doomed = np.zeros(len(proposed), bool)
+        if self.viability:  # a covert step into a formation no next action keeps under the bound is not covert
+            check = np.flatnonzero(known & ~over)
+            if len(check):
+                ahead = self.advance(states[check], proposed[check], view.obstacles[check])
+                later = now[check] + 2 * vel[check] * w.decision_period
+                self.doomed[check] = ~self._viable(ahead, proposed[check], later, view.obstacles[check])
+                over |= self.doomed
+        guard = np.flatnonzero(over)
         self.stats["guarded"] += len(guard)
         self.proposed_divergence = np.where(known, d_next, np.nan)
         self.predicted_divergence = self.proposed_divergence.copy()  # of the actions returned
@@ -297,12 +328,31 @@ class CovertGuard(Policy):
         # getting less covert than it is (the cheapest combination with D no higher than now).
         calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
         fallback = np.where(reached[:, None], D1 + D2, D1) / self.budget
+        # Recovering with nothing under the bound: two decisions are too short to see a hunter turn
+        # round (a 180-degree turn takes about two), so a jammer facing away stops instead of
+        # going back for the target, every decision again. Judge recovery over `recovery` decisions.
+        stuck = np.flatnonzero(reached & ~near.any(axis=1))
+        if self.recovery > 2 and len(stuck):
+            ahead, total_d = two[stuck], D1[stuck] + D2[stuck]
+            for k in range(3, self.recovery + 1):
+                ahead = self.advance(ahead, cand[stuck], obstacles[stuck])
+                total_d = total_d + self._joint_divergence(ahead[..., [X, Y]], now[stuck] + k * step[stuck], k)
+            fallback[stuck] = total_d / self.budget
         score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
                                                                           np.where(open_, 2e6, 3e6) + fallback)))
         pick = np.argmin(score, axis=1)
         idx = np.stack(np.unravel_index(pick, (C,) * M), 1)                  # (b, M)
         choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
         return choice, met.any(axis=1), D1[np.arange(b), pick]
+
+    def _viable(self, states, proposed, target, obstacles) -> np.ndarray:
+        """(b,) whether some joint candidate from vehicle ``states`` (b, M, 8) keeps the step after
+        under the bound itself, worst case for a target predicted at ``target`` (b, 2) two
+        decisions ahead (the ``viability`` option)."""
+        cand = self._candidates(proposed)
+        two = self.advance(states[:, :, None], cand, obstacles)
+        bound = self.budget / self.margin
+        return self._joint_divergence(two[..., [X, Y]], target, 2).min(axis=1) <= bound
 
     def _joint_divergence(self, pos: np.ndarray, target: np.ndarray, decisions: int) -> np.ndarray:
         """Worst-case D (b, C**M) of every joint combination of the hunters' candidate end
@@ -326,7 +376,7 @@ class CovertGuard(Policy):
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
                  "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
-                 "seed": int}
+                 "viability": bool, "recovery": int, "seed": int}
 
 GUARDS = ("none", "covert")
 
@@ -338,7 +388,9 @@ def guard_options(items: dict[str, str] | None) -> dict:
         if key not in GUARD_OPTIONS:
             raise ConfigError(f"unknown guard option '{key}'; choose from {', '.join(GUARD_OPTIONS)}")
         try:
-            out[key] = GUARD_OPTIONS[key](text)
+            if GUARD_OPTIONS[key] is bool and str(text).lower() not in ("true", "false"):
+                raise ValueError
+            out[key] = str(text).lower() == "true" if GUARD_OPTIONS[key] is bool else GUARD_OPTIONS[key](text)
         except (TypeError, ValueError):
             raise ConfigError(f"guard option {key}={text!r} is not a {GUARD_OPTIONS[key].__name__}") from None
     return out

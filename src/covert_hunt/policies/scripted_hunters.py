@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from covert_hunt.physics import covert
 from covert_hunt.policies.base import Policy, avoidance, cap_norm, target_velocity_step, velocity_to_action
 from covert_hunt.policies.decode import decode_hunters
+from covert_hunt.world.scenario import CovertRadius
 
 
 class _Pursuer(Policy):
@@ -104,23 +104,11 @@ class CovertEncirclement(_Pursuer):
     def __init__(self, cfg, jammer_standoff: float = 15.0, margin: float = 0.6, **kw):
         super().__init__(cfg, **kw)
         self.jammer_standoff, self.margin = jammer_standoff, margin
-        a, c = cfg.acoustics, cfg.covert
-        self._jam_grid = np.geomspace(1.0, 3.0 * cfg.world.arena_size, 200)
-        n_tx = cfg.world.num_hunters - 1
-        probe = np.geomspace(1.0, 1e5, 4000)
-        radii = []
-        for dj in self._jam_grid:
-            beta = covert.snr_at_target(probe, dj, f_khz=a.frequency_khz, spreading=a.spreading,
-                                        bandwidth_hz=a.bandwidth_hz, shipping=a.shipping,
-                                        wind_mps=a.wind_mps, tx_power_w=a.tx_power_w,
-                                        jammer_power_w=a.jammer_power_w)
-            ok = n_tx * covert.kl_divergence(beta, c.channel_uses) <= margin * covert.covert_bound(c.epsilon)
-            radii.append(probe[np.argmax(ok)] if ok.any() else probe[-1])
-        self._min_tx_radius = np.array(radii)
+        self._radius = CovertRadius(cfg, margin)
 
     def min_transmitter_radius(self, jammer_distance):
         """Smallest transmitter-target distance that keeps the step covert [m]."""
-        return np.interp(jammer_distance, self._jam_grid, self._min_tx_radius)
+        return self._radius(jammer_distance)
 
     def _desired_velocity(self, view, target, tvel):
         w = self.cfg.world

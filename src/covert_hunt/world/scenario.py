@@ -104,6 +104,36 @@ def step_divergence(distances: np.ndarray, cfg: EnvConfig) -> np.ndarray:
     return covert.kl_divergence(transmitter_snr(distances, cfg), cfg.covert.channel_uses).sum(axis=-1)
 
 
+class CovertRadius:
+    """The smallest transmitter-target distance that keeps the step covert for a given jammer
+    distance (eq. 9-11 solved once on a grid with the physics functions): every one of the
+    M - 1 transmitters at this radius gives a step D of ``margin`` * 2 eps^2.
+
+    The covert geometry of MODEL.md (jammer at 30 / 50 / 100 m: transmitters beyond 93 / 149 /
+    277 m for M = 3) as one function; the scripted covert controller holds its transmitters on
+    it and the learners' ``covert`` features read it.
+    """
+
+    def __init__(self, cfg: EnvConfig, margin: float = 1.0):
+        a, c = cfg.acoustics, cfg.covert
+        self.jammer_grid = np.geomspace(1.0, 3.0 * cfg.world.arena_size, 200)
+        n_tx = cfg.world.num_hunters - 1
+        probe = np.geomspace(1.0, 1e5, 4000)
+        radii = []
+        for dj in self.jammer_grid:
+            beta = covert.snr_at_target(probe, dj, f_khz=a.frequency_khz, spreading=a.spreading,
+                                        bandwidth_hz=a.bandwidth_hz, shipping=a.shipping,
+                                        wind_mps=a.wind_mps, tx_power_w=a.tx_power_w,
+                                        jammer_power_w=a.jammer_power_w)
+            ok = n_tx * covert.kl_divergence(beta, c.channel_uses) <= margin * covert.covert_bound(c.epsilon)
+            radii.append(probe[np.argmax(ok)] if ok.any() else probe[-1])
+        self.radii = np.array(radii)
+
+    def __call__(self, jammer_distance):
+        """Radius [m] for jammer-target distances [m] (any shape)."""
+        return np.interp(jammer_distance, self.jammer_grid, self.radii)
+
+
 @numba.njit(cache=True)
 def _wall_arcs(x, y, arena_size, reach, samples, out):
     """Fill ``out`` (4 * samples,) with the bearings the walls within ``reach`` of (x, y) block
