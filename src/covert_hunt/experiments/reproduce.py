@@ -33,6 +33,7 @@ PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
               "episodes": 50, "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
+                                                   "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
                                                    "amadp:top_fraction=1.0"],  # AMADP on all the data
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
