@@ -60,16 +60,13 @@ def main() -> None:
     guard.reset(args.episodes)
     target.reset(args.episodes)
     bound = world.kl_bound
-    rec = {k: [] for k in ("kl", "active", "pred", "met", "tgt_pred", "tgt_true", "hunters", "reached")}
+    rec = {k: [] for k in ("kl", "active", "pred", "met", "tgt_pred", "tgt_true", "hunters")}
     while not world.done.all():
         obs = world.hunter_observations()
         act = guard.act(obs)
-        now, vel = guard._last.copy(), guard._vel.copy()
-        age = np.minimum(guard._age, guard.memory)[:, None]
-        tgt_pred = now + vel * cfg.world.decision_period * (age + 1)
+        tgt_pred = guard.predicted_target.copy()
         rec["pred"].append(guard.predicted_divergence.copy())
         rec["met"].append(guard.met.copy())
-        rec["reached"].append(guard._reached.copy())
         _, _, _, info = world.step(act, target.act(world.target_observation()))
         rec["kl"].append(info.kl)
         rec["active"].append(info.active)

@@ -80,8 +80,9 @@ class CovertGuard(Policy):
     After :meth:`act`: ``proposed_divergence`` and ``predicted_divergence`` (B,), the predicted
     worst-case D of the wrapped policy's actions and of the actions returned (NaN where the
     target is unknown), ``met`` (B,), whether the returned actions meet the budget (or were
-    not changed), and ``doomed`` (B,), proposals under the budget that ``viability`` rejected
-    (no next action would keep the step after under the bound).
+    not changed), ``doomed`` (B,), proposals under the budget that ``viability`` rejected
+    (no next action would keep the step after under the bound), and ``predicted_target`` (B, 2),
+    where the target is expected at the end of the decision (NaN where unknown).
     """
 
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
@@ -121,6 +122,7 @@ class CovertGuard(Policy):
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
         self.proposed_divergence = self.predicted_divergence = self.met = self.doomed = None
+        self.predicted_target = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
 
     # ------------------------------------------------------------------ memory
@@ -261,6 +263,7 @@ class CovertGuard(Policy):
         view = decode_hunters(obs, self.hunter_layout, w.arena_size, w.hunter_max_speed)
         now, vel, known = self._target(view)
         nxt = now + vel * w.decision_period
+        self.predicted_target = np.where(known[:, None], nxt, np.nan)
         self.stats["decisions"] += len(proposed)
         self.stats["blind"] += int((~known).sum())
         states = self._rebuild_states(obs, view)
