@@ -248,3 +248,17 @@ def test_a_sigkilled_driver_leaves_no_ray_process_behind(tmp_path):
     while alive() and time.monotonic() < deadline:
         time.sleep(0.2)
     assert alive() == []
+
+
+def test_guarded_stages_depend_on_the_guard_revision(tmp_path, monkeypatch):
+    from covert_hunt.experiments import reproduce as rep
+
+    plan = make_plan("quick", algorithms=("bc",), guard="covert")
+    args = ({"tier": "mixed"}, "data.h5", {"target": "scripted"}, "scripted", tmp_path, 1, None, False)
+    before = rep._train_jobs(plan, *args)[0]
+    refs_before = {j.name: j.dir for j in rep._reference_jobs(plan, {}, {"target": "scripted"}, "scripted", tmp_path)}
+    monkeypatch.setattr(rep, "GUARD_REVISION", "a later guard")
+    after = rep._train_jobs(plan, *args)[0]
+    refs_after = {j.name: j.dir for j in rep._reference_jobs(plan, {}, {"target": "scripted"}, "scripted", tmp_path)}
+    assert before.dir == after.dir and before.guard.dir != after.guard.dir  # training kept, +guard redone
+    assert refs_before["covert"] == refs_after["covert"] and refs_before["covert+guard"] != refs_after["covert+guard"]

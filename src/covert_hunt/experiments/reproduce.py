@@ -28,6 +28,7 @@ from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
 from covert_hunt.jsonio import write_json
 from covert_hunt.learn.registry import ALGORITHMS, parse_variant, split_guard, with_guard
+from covert_hunt.policies.guard import GUARD_REVISION
 
 PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
@@ -173,7 +174,8 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
                            progress=progress,
                            progress_file=str(folder / "run" / "progress.json"))  # loop.PROGRESS_FILE
             if with_guard(algorithm) in plan.algorithms:
-                gkey = {"train": key, "guard": "covert", "guard_options": plan.guard_options}
+                gkey = {"train": key, "guard": "covert", "guard_options": plan.guard_options,
+                        "guard_revision": GUARD_REVISION}
                 job.guard = GuardJob(gkey, name=f"{with_guard(algorithm)}/seed{seed}",
                                      dir=str(stage_dir(out, f"guard-{slug}-s{seed}", gkey)),
                                      algorithm=with_guard(algorithm), seed=seed, train_dir=job.dir,
@@ -190,6 +192,7 @@ def _reference_jobs(plan: Plan, env: dict, evader: dict, target: str, out: Path)
         key = {"hunters": hunters, "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0}
         if split_guard(hunters)[1]:
             key["guard_options"] = plan.guard_options
+            key["guard_revision"] = GUARD_REVISION
         ref_jobs.append(ReferenceJob(key, name=hunters, dir=str(stage_dir(out, f"reference-{hunters}", key)),
                                      hunters=hunters, episodes=plan.episodes, target=target,
                                      guard_options=key.get("guard_options", {})))

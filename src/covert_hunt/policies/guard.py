@@ -383,6 +383,11 @@ GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory":
 
 GUARDS = ("none", "covert")
 
+#: the guard's behaviour, dated: part of every guarded stage's key in ``covert-hunt reproduce``, so a
+#: changed guard re-evaluates the ``+guard`` rows instead of reusing the former guard's. Bump it
+#: with any change to what the guard returns.
+GUARD_REVISION = "2026-12-18"
+
 
 def guard_options(items: dict[str, str] | None) -> dict:
     """Typed guard options from ``{key: text}``; an unknown key or a bad value is a one-line error."""
