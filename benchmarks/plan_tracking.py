@@ -27,8 +27,7 @@ import numpy as np
 import torch
 
 from covert_hunt.evaluation.rollout import first_covert_index
-from covert_hunt.learn.features import _TGT, PLAN_UNIT
-from covert_hunt.learn.guidance import CovertGuidance
+from covert_hunt.learn.features import _TGT, PLAN_UNIT, planned_relative_positions
 from covert_hunt.learn.registry import load_policy
 from covert_hunt.physics import covert
 from covert_hunt.policies import make_target_policy
@@ -42,8 +41,7 @@ def planned_states(planner) -> tuple[np.ndarray, np.ndarray]:
     plan = torch.as_tensor(planner.plan)
     B, M, H, _ = plan.shape
     step = np.minimum(planner.age - 1 + planner.lookahead, H - 1)
-    rel, _ = CovertGuidance(planner.cfg, 1.0, planner.plan_norm, torch.as_tensor(planner.origin),
-                            planner.frame).relative_positions(plan)
+    rel, _ = planned_relative_positions(plan, planner.plan_norm, torch.as_tensor(planner.origin), planner.frame)
     raw = plan * planner.plan_norm.std + planner.plan_norm.mean
     target = raw[..., _TGT].numpy() * PLAN_UNIT + planner.origin[:, :, None, 2:]
     b = np.arange(B)

@@ -237,3 +237,53 @@ def test_loss_weights_favour_the_near_planned_steps(tiny_dataset):
     assert torch.all(w[1, 4:6] >= w[-1, 4:6])             # the next positions weigh most
     batch = learner.sample(4, np.random.default_rng(0))
     assert batch["weights"] is w and np.isfinite(learner.update(batch, 0)["train/loss"])
+
+
+def test_the_vehicle_inverse_model_takes_hunters_to_their_planned_positions():
+    from covert_hunt.learn.planner import vehicle_inverse_dynamics
+    from covert_hunt.physics.dynamics import PSI, PSI_REF, U_REF, U, X, Y
+    from covert_hunt.policies.base import Policy
+
+    cfg = EnvConfig().override(["world.num_obstacles=0"])
+    world = HuntWorld(cfg, batch_size=1)
+    world.reset(seed=0)
+    world.vehicles[0] = 0.0
+    target = np.array([600.0, 600.0])
+    world.vehicles[0, 3, X], world.vehicles[0, 3, Y] = target
+    start = np.array([[20.0, 0.0], [0.0, 150.0], [-150.0, 0.0]])      # relative to the target [m]
+    bearing = np.deg2rad([90.0, 0.0, 200.0])                          # where each is asked to go
+    planned = start + 5.0 * np.stack([np.cos(bearing), np.sin(bearing)], -1)
+    for i in range(3):  # cruising at 0.25 m/s toward its planned position
+        world.vehicles[0, i, X], world.vehicles[0, i, Y] = target + start[i]
+        world.vehicles[0, i, PSI] = world.vehicles[0, i, PSI_REF] = bearing[i]
+        world.vehicles[0, i, U] = world.vehicles[0, i, U_REF] = 0.25
+    obs = world.hunter_observations()
+    layout = Policy(cfg).hunter_layout
+    fallback = np.full((1, 3, 2), 0.5)
+    act = vehicle_inverse_dynamics(cfg, layout, obs, planned[None], np.zeros((1, 3, 2)), fallback)
+    world.step(act, np.array([[0.0, -1.0]]))  # the target holds still
+    end = world.vehicles[0, :3, :2] - world.vehicles[0, 3, :2]
+    assert np.linalg.norm(end - planned, axis=-1).max() < 1.0   # 5 m asked, met to under a metre
+    blind = obs.copy()
+    blind[..., layout["target"]] = 0.0  # the target unsensed: nothing to be relative to
+    np.testing.assert_array_equal(vehicle_inverse_dynamics(cfg, layout, blind, planned[None],
+                                                           np.zeros((1, 3, 2)), fallback), fallback)
+
+
+def test_sampling_options_change_a_trained_planner_and_nothing_else(tiny_dataset, tmp_path):
+    cfg = amadp.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
+    amadp.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
+    policy = amadp.load_policy(tmp_path / "run", steps=2,
+                               plan_options={"inverse_model": "vehicle", "covert_guidance": "100"})
+    assert policy.inverse_model == "vehicle" and policy.covert_guidance == 100.0
+    world = HuntWorld(policy.cfg, 2)
+    world.reset(seed=1)
+    policy.reset(2)
+    for _ in range(3):
+        act = policy.act(world.hunter_observations())
+        assert act.shape == (2, 3, 2) and np.all(np.abs(act) <= 1)
+        world.step(act, np.zeros((2, 2)))
+    with pytest.raises(ConfigError, match="not sampling option.*retrain"):
+        amadp.load_policy(tmp_path / "run", plan_options={"horizon": "32"})
+    with pytest.raises(ConfigError, match="inverse_model"):
+        amadp.load_policy(tmp_path / "run", plan_options={"inverse_model": "model"})

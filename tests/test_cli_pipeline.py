@@ -23,7 +23,16 @@ def test_collect_train_evaluate(tmp_path, capsys):
     assert metrics["episodes"] == 2 and 0.0 <= metrics["success_rate"] <= 1.0
     for name in ("rollout.npz", "trajectory.png", "kl_per_step.png"):
         assert (run / "eval" / name).exists()
+    # a planner's sampling options for one evaluation; any other option is a one-line error
+    assert main(["evaluate", str(run), "--episodes", "2", "--target", "scripted", "--steps", "2",
+                 "--plan-opt", "inverse_model=vehicle", "--plan-opt", "covert_guidance=50",
+                 "--out", str(tmp_path / "vehicle")]) == 0
+    recorded = json.loads((tmp_path / "vehicle" / "metrics.json").read_text())["policy_overrides"]
+    assert recorded["plan_options"] == {"inverse_model": "vehicle", "covert_guidance": "50"}
     capsys.readouterr()
+    assert main(["evaluate", str(run), "--plan-opt", "train_steps=9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not sampling option" in err[0]
 
 
 def test_madiff_trains_through_the_registry_and_evaluates(tmp_path, capsys):

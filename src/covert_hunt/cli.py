@@ -182,8 +182,12 @@ def cmd_evaluate(args) -> int:
     set_threads(args.threads)
     overrides = {k: v for k, v in (("sampler", args.sampler), ("steps", args.steps),
                                    ("replan_every", args.replan_every)) if v is not None}
+    if args.plan_opt:
+        from covert_hunt.learn.registry import parse_options
+
+        overrides["plan_options"] = parse_options(args.plan_opt, "--plan-opt", "--plan-opt covert_guidance=1000")
     if overrides and run_algorithm(args.run) not in ("amadp", "madiff"):
-        raise ConfigError(f"--sampler/--steps/--replan-every apply to diffusion planners only, not to "
+        raise ConfigError(f"--sampler/--steps/--replan-every/--plan-opt apply to diffusion planners only, not to "
                           f"'{run_algorithm(args.run)}'; drop them")
     out = Path(args.out) if args.out else None
     guard, options = _guard(args)
@@ -355,6 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sampler", choices=["ddpm", "ddim"], help="override the run's sampler")
     p.add_argument("--steps", type=int, help="DDIM steps")
     p.add_argument("--replan-every", type=int, help="decisions between replans")
+    p.add_argument("--plan-opt", action="append", metavar="KEY=VALUE",
+                   help="a planner's sampling option for this evaluation, named as in its config, e.g. "
+                        "--plan-opt covert_guidance=1000 --plan-opt inverse_model=vehicle (repeatable)")
     p.add_argument("--out", help="output folder (default RUN/eval, RUN/eval-guard when guarded)")
     p.add_argument("--threads", type=_int_at_least(1), default=2, help="threads for torch and the simulator")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",

@@ -38,7 +38,7 @@ from covert_hunt.learn.features import (
 from covert_hunt.learn.loop import load_run, train_learner
 from covert_hunt.learn.mlp import ObsNorm, check_choices, check_ranges, make_dataclass_config, top_episode_rows
 from covert_hunt.learn.networks import InverseDynamics, TemporalUNet
-from covert_hunt.learn.planner import DiffusionPlanner
+from covert_hunt.learn.planner import INVERSE_MODELS, DiffusionPlanner
 
 NAME = "amadp"
 
@@ -48,7 +48,7 @@ class AMADPConfig:
     """Hyper-parameters; defaults are the paper preset (Table I) where the paper gives them."""
 
     ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0, "min_covert_share": 0.0, "features": "egocentric",
-                                     "time_feature": True}
+                                     "time_feature": True, "inverse_model": "learned"}
     """options added after runs were written, with the value those runs were trained with"""
 
     diffusion_steps: int = 200
@@ -131,6 +131,11 @@ class AMADPConfig:
     covert_guidance: float = 0.0
     """D-guided sampling (beyond the paper): step [m^2 per unit ln D] down the gradient of a
     penalty on the planned formations' D at every denoising step (learn/guidance.py); 0: off"""
+    inverse_model: str = "learned"
+    """how a hunter acts toward its planned next state: learned (f_phi, eq. 23) or vehicle (beyond
+    the paper: while the target is sensed, steer for the planned position relative to the
+    target's predicted one within the vehicle's speed, with the scripted controllers' obstacle
+    repulsion; f_phi, still trained, acts while it is not; learn/planner.py)"""
     sampler: str = "ddim"
     """evaluation sampler: ddpm (all K steps) or ddim"""
     sampling_steps: int = 20
@@ -153,7 +158,7 @@ class AMADPConfig:
                              "attention_at": ("bottleneck", "bottleneck+skips"), "sampler": ("ddpm", "ddim"),
                              "prediction": ("epsilon", "sample", "v_prediction"),
                              "loss_weighting": ("uniform", "inverse_variance"),
-                             "features": ("egocentric", "covert")})
+                             "features": ("egocentric", "covert"), "inverse_model": INVERSE_MODELS})
         check_ranges(self, {"diffusion_steps": (2, None), "learning_rate": (0.0, None), "train_steps": (1, None),
                             "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
                             "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
@@ -324,13 +329,34 @@ def inverse_loss(inv, s, s1, ctx, actions, pair):
     return err.sum() / (pair.sum() * M * 3).clamp(min=1)
 
 
+#: options that change how a trained planner acts, not what it learned (``covert-hunt evaluate --plan-opt``)
+SAMPLING_OPTIONS = ("sampler", "sampling_steps", "guidance", "target_covert", "replan_every", "decentralised",
+                    "covert_guidance", "inverse_model")
+
+
+def with_sampling_options(cfg: AMADPConfig, options: dict | None, name: str = "AMADP") -> AMADPConfig:
+    """``cfg`` with sampling options changed (strings typed as the option's default); a one-line
+    ConfigError for an option that is not a sampling one or a bad value."""
+    from dataclasses import replace
+
+    from covert_hunt.learn.common import coerce_option
+
+    options = dict(options or {})
+    bad = sorted(set(options) - set(SAMPLING_OPTIONS))
+    if bad:
+        raise ConfigError(f"{bad} not sampling option(s) of a trained {name} run (they change what it "
+                          f"learned: retrain); choose from {', '.join(SAMPLING_OPTIONS)}")
+    return replace(cfg, **{k: coerce_option(name, k, v, getattr(cfg, k)) for k, v in options.items()})
+
+
 def make_policy(env_cfg, net, inv, norm, plan_norm, cfg: AMADPConfig, target_return: float, name: str = "amadp",
                 **overrides) -> DiffusionPlanner:
     """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
     opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
                 replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed,
                 lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame, covert_guidance=cfg.covert_guidance,
-                covert_features=cfg.features == "covert", clock=cfg.time_feature)
+                covert_features=cfg.features == "covert", clock=cfg.time_feature,
+                inverse_model=cfg.inverse_model)
     covert = overrides.pop("target_covert", cfg.target_covert)
     opts.update(overrides)
     target = [target_return] + ([covert] if cfg.covert_condition else [])
@@ -387,9 +413,11 @@ class AMADPLearner:
         self.ema.update_parameters(self.net)
         return {"train/loss": loss.item(), **scalars}
 
-    def policy(self, env_cfg, **overrides) -> DiffusionPlanner:
-        """The EMA denoiser's planner; ``overrides``: sampler, steps, guidance, replan_every, ..."""
-        return make_policy(env_cfg, self.ema.module, self.inv, self.norm, self.plan_norm, self.cfg,
+    def policy(self, env_cfg, plan_options: dict | None = None, **overrides) -> DiffusionPlanner:
+        """The EMA denoiser's planner; ``plan_options``: config-named sampling options
+        (``SAMPLING_OPTIONS``); ``overrides``: the planner's own arguments (steps, guidance, ...)."""
+        cfg = with_sampling_options(self.cfg, plan_options, self.name.upper())
+        return make_policy(env_cfg, self.ema.module, self.inv, self.norm, self.plan_norm, cfg,
                            self.extra["target_return"],
                            name=self.name, **overrides)
 

@@ -294,3 +294,19 @@ def to_plan_frame(x: torch.Tensor, origin: torch.Tensor, frame: str = "target") 
         own = (x[..., _POS] - o[..., :2]) / PLAN_UNIT
     tgt = torch.where(sensed, x[..., _TGT] - o[..., 2:], torch.zeros_like(x[..., _TGT])) / PLAN_UNIT
     return torch.cat([x[..., :4], own, tgt, x[..., _SENSED:]], -1)
+
+
+def planned_relative_positions(x: torch.Tensor, plan_norm, origin: torch.Tensor,
+                               frame: str = "target") -> tuple[torch.Tensor, torch.Tensor]:
+    """Normalised plans (B, M, H, F) -> each hunter's planned position relative to the planned
+    target [m] (B, M, H, 2) and whether the target is sensed at that step (B, H) (hunter 0's
+    view: the shared picture); the inverse of :func:`to_plan_frame` for the positions, with the
+    plans' frame origins ``origin`` (B, M, 4) [m]."""
+    raw = x * plan_norm.std + plan_norm.mean
+    own = raw[..., _POS] * PLAN_UNIT
+    o = origin.unsqueeze(-2)
+    if frame == "displacement":
+        own = own + o[..., :2] - (raw[..., _TGT] * PLAN_UNIT + o[..., 2:])
+    elif frame == "relative":
+        own = own + o[..., :2] - o[..., 2:]
+    return own, raw[:, 0, :, _SENSED] > 0.5

@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from covert_hunt.learn.features import _POS, _SENSED, _TGT, PLAN_UNIT
+from covert_hunt.learn.features import _POS, PLAN_UNIT, planned_relative_positions
 from covert_hunt.physics import covert
 from covert_hunt.world import scenario
 
@@ -35,23 +35,15 @@ class CovertGuidance:
     def __init__(self, env_cfg, weight: float, plan_norm, origin: torch.Tensor, frame: str = "target",
                  margin: float = 0.5, sharpness: float = 4.0, delta_m: float = 0.05):
         self.cfg, self.weight, self.frame = env_cfg, float(weight), frame
-        self.mean, self.std = plan_norm.mean, plan_norm.std
+        self.plan_norm, self.std = plan_norm, plan_norm.std
         self.origin = origin
         self.log_budget = float(np.log(margin * covert.covert_bound(env_cfg.covert.epsilon)))
         self.k, self.delta = sharpness, delta_m
 
     def relative_positions(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Each hunter's planned position relative to the planned target [m] (B, M, H, 2), and
-        whether the target is sensed at that step (B, H) (hunter 0's view: the shared picture)."""
-        raw = x * self.std + self.mean
-        own = raw[..., _POS] * PLAN_UNIT
-        if self.frame == "displacement":
-            o = self.origin.unsqueeze(-2)
-            own = own + o[..., :2] - (raw[..., _TGT] * PLAN_UNIT + o[..., 2:])
-        elif self.frame == "relative":
-            o = self.origin.unsqueeze(-2)
-            own = own + o[..., :2] - o[..., 2:]
-        return own, raw[:, 0, :, _SENSED] > 0.5
+        whether the target is sensed at that step (B, H)."""
+        return planned_relative_positions(x, self.plan_norm, self.origin, self.frame)
 
     def penalty_gradient(self, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """P per step (B, H) and ∂P/∂d (B, H, M) for distances (B, H, M) [m]."""

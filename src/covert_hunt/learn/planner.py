@@ -3,7 +3,8 @@
 Planning (Decision Diffuser / MADiff style): sample a joint trajectory of H plan states with the
 scheduler's reverse process, the first step inpainted with the current (joint-view) state and
 classifier-free guidance toward a target return; then each hunter acts with its own inverse
-dynamics f_phi^i(s_now^i, s_next^i) toward the next planned state. Plans are made for every
+dynamics f_phi^i(s_now^i, s_next^i) toward the next planned state (or, ``inverse_model='vehicle'``,
+steers for it with the vehicle's known limits). Plans are made for every
 running episode (and, decentralised, for every hunter's own view) in one batched network call
 per denoising step, and remade every ``replan_every`` decisions.
 """
@@ -19,11 +20,15 @@ from covert_hunt.learn.features import (
     TargetTracker,
     plan_origin,
     plan_state,
+    planned_relative_positions,
     teammate_observations,
     to_plan_frame,
 )
 from covert_hunt.learn.guidance import CovertGuidance
-from covert_hunt.policies.base import Policy
+from covert_hunt.policies.base import Policy, avoidance, velocity_to_action
+from covert_hunt.policies.decode import decode_hunters
+
+INVERSE_MODELS = ("learned", "vehicle")
 
 
 def make_scheduler(kind: str, config: dict):
@@ -65,7 +70,10 @@ class DiffusionPlanner(Policy):
 
     ``target`` is the condition asked of every plan: [normalised return-to-go] or [return,
     covert fraction]. ``covert_guidance`` > 0 steers every denoising step toward covert
-    formations (D-guided sampling, :mod:`~covert_hunt.learn.guidance`). Plans live in the frame
+    formations (D-guided sampling, :mod:`~covert_hunt.learn.guidance`). ``inverse_model``:
+    ``learned`` acts through f_phi (eq. 23); ``vehicle`` (beyond the paper), while the target is
+    sensed, steers each hunter for the position its plan asks of it at the end of the decision
+    (:func:`vehicle_inverse_dynamics`), f_phi acting while it is not. Plans live in the frame
     of :func:`~covert_hunt.learn.features.to_plan_frame`; the denoiser is conditioned on the
     planning hunter's (normalised) egocentric view of every hunter, and each hunter's inverse
     dynamics reads its own egocentric features.
@@ -75,8 +83,11 @@ class DiffusionPlanner(Policy):
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
                  replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",
                  lookahead: int = 1, frame: str = "target", covert_guidance: float = 0.0,
-                 covert_features: bool = False, clock: bool = True):
+                 covert_features: bool = False, clock: bool = True, inverse_model: str = "learned"):
         super().__init__(cfg)
+        if inverse_model not in INVERSE_MODELS:
+            raise ValueError(f"inverse_model must be one of {INVERSE_MODELS}, got '{inverse_model}'")
+        self.inverse_model = inverse_model
         self.net, self.inv, self.norm, self.plan_norm = net.eval(), inverse_dynamics.eval(), norm.eval(), plan_norm
         self.scheduler = make_scheduler(sampler, scheduler_config)
         self.steps = steps if sampler == "ddim" else scheduler_config["num_train_timesteps"]
@@ -154,6 +165,32 @@ class DiffusionPlanner(Policy):
         now = self.plan_norm(to_plan_frame(state, torch.as_tensor(self.origin), self.frame))
         ego = self.norm(torch.as_tensor(self.encoder(obs, est)))
         with torch.no_grad():
-            act = self.inv(now, torch.as_tensor(nxt), ego).numpy()
+            act = self.inv(now, torch.as_tensor(nxt), ego).numpy().astype(np.float64)
+        if self.inverse_model == "vehicle":
+            rel, _ = planned_relative_positions(torch.as_tensor(nxt)[:, :, None], self.plan_norm,
+                                                torch.as_tensor(self.origin), self.frame)
+            act = vehicle_inverse_dynamics(self.cfg, self.hunter_layout, obs, rel[:, :, 0].double().numpy(),
+                                         est[..., :2], act)
         self.age += 1
-        return act.astype(np.float64)
+        return act
+
+
+def vehicle_inverse_dynamics(cfg, layout, obs: np.ndarray, planned: np.ndarray, target_velocity: np.ndarray,
+                           fallback: np.ndarray, reach: float = 60.0) -> np.ndarray:
+    """Actions (B, M, 2) that take each hunter to its planned position relative to the target,
+    ``planned`` (B, M, 2) [m], at the end of this decision, from the known vehicle limits.
+
+    The target's position then is predicted from the hunters' velocity estimate
+    ``target_velocity`` (B, M, 2) [m/s] (the one the features read); the commanded velocity is the
+    displacement over the decision period, capped at V_max, plus the scripted controllers' obstacle
+    and wall repulsion (:func:`~covert_hunt.policies.base.avoidance`: a plan does not see rocks
+    to the metre). Where the target is unsensed there is nothing to be relative to, and
+    ``fallback`` (the learned inverse dynamics' actions) is returned. Why it exists: a plan's next
+    state is met to a few metres by f_phi only where it looks like the data; D-guided plans do not
+    (docs/amadp.md), and the covert geometry is a matter of metres."""
+    w = cfg.world
+    view = decode_hunters(obs, layout, w.arena_size, w.hunter_max_speed)
+    goal = view.target[:, None] + target_velocity * w.decision_period + planned
+    desired = (goal - view.hunters) / w.decision_period
+    desired = desired + w.hunter_max_speed * avoidance(view.hunters, view.obstacles, w.arena_size, reach)
+    return np.where(view.sensed[:, None, None], velocity_to_action(desired, w.hunter_max_speed), fallback)

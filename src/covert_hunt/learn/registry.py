@@ -102,8 +102,9 @@ def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str
     out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / default
     env_cfg = _changed_env(run, env_overrides) if env_overrides else None
     policy = guarded(load_policy(run, env_cfg, **overrides), guard, **(guard_options or {}))
-    return evaluate_policy(policy, episodes, seed, target, out, figures,
-                           extra={"env_overrides": list(env_overrides)} if env_overrides else None)
+    extra = {**({"env_overrides": list(env_overrides)} if env_overrides else {}),
+             **({"policy_overrides": overrides} if overrides else {})}  # how this evaluation differs
+    return evaluate_policy(policy, episodes, seed, target, out, figures, extra=extra or None)
 
 
 def _changed_env(run: Path, env_overrides: list[str]):
