@@ -262,3 +262,21 @@ def test_guarded_stages_depend_on_the_guard_revision(tmp_path, monkeypatch):
     refs_after = {j.name: j.dir for j in rep._reference_jobs(plan, {}, {"target": "scripted"}, "scripted", tmp_path)}
     assert before.dir == after.dir and before.guard.dir != after.guard.dir  # training kept, +guard redone
     assert refs_before["covert"] == refs_after["covert"] and refs_before["covert+guard"] != refs_after["covert+guard"]
+
+
+def test_sampling_rows_evaluate_the_same_trained_run(tmp_path):
+    row = "amadp@inverse_model=vehicle,covert_guidance=50"
+    plan = tiny_plan(algorithms=("amadp", row))
+    results = reproduce(plan, tmp_path, progress=False)
+    assert [r["algorithm"] for r in results["rows"][:2]] == ["amadp", row]
+    assert len(list((tmp_path / "stages").glob("train-*"))) == 1  # one training, two rows
+    stage = next((tmp_path / "stages").glob("eval-amadp-at-*-s0-*"))
+    recorded = json.loads((stage / "eval" / "metrics.json").read_text())["policy_overrides"]
+    assert recorded["plan_options"] == {"inverse_model": "vehicle", "covert_guidance": "50"}
+    guarded = make_plan("paper", algorithms=(row,), guard="covert").algorithms
+    assert guarded == (row, "amadp+guard@inverse_model=vehicle,covert_guidance=50")
+    for bad, match in (("bc@inverse_model=vehicle", "bc has no sampling options"),
+                       ("amadp@horizon=32", "not sampling option"),
+                       ("amadp@inverse_model=model", "inverse_model"), ("amadp@", "no sampling option")):
+        with pytest.raises(ConfigError, match=match):
+            make_plan("quick", algorithms=(bad,))

@@ -68,7 +68,8 @@ def train_and_evaluate(job: TrainJob) -> dict:
 
 
 def evaluate_guarded(job: GuardJob) -> dict:
-    """Evaluate a finished training stage's run inside the covert guard (a ``+guard`` row)."""
+    """Evaluate a finished training stage's run again: inside the covert guard (a ``+guard`` row)
+    and/or with the sampling options of an ``@`` row."""
     from covert_hunt.learn.registry import evaluate_run
     from covert_hunt.threads import set_threads
 
@@ -79,8 +80,10 @@ def evaluate_guarded(job: GuardJob) -> dict:
     if trained is None:
         raise RuntimeError(f"training stage {job.train_dir} has not finished; rerun reproduce")
     set_threads(job.threads)
+    sampling = {"plan_options": job.plan_options} if job.plan_options else {}
     metrics, _ = evaluate_run(Path(job.train_dir) / "run", job.episodes, job.eval_seed, job.target,
-                              out=folder / "eval", figures=False, guard="covert", guard_options=job.guard_options)
+                              out=folder / "eval", figures=False, guard=job.guard, guard_options=job.guard_options,
+                              **sampling)
     return mark_done(folder, {"algorithm": job.algorithm, "seed": job.seed, "metrics": metrics,
                               "curve": trained["curve"], "train_time_s": trained["train_time_s"],
                               "eval_dir": str(folder / "eval")})

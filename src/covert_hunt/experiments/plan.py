@@ -81,7 +81,8 @@ class DatasetJob:
 
 @dataclass
 class GuardJob:
-    """Evaluate a finished training stage's run inside the covert guard (a ``+guard`` row)."""
+    """Evaluate a finished training stage's run again: inside the covert guard (a ``+guard`` row)
+    and/or with other sampling options (an ``@`` row, ``plan_options``; ``guard`` ``none``)."""
 
     key: dict
     name: str
@@ -94,6 +95,8 @@ class GuardJob:
     guard_options: dict
     eval_seed: int = 0
     threads: int = 1
+    guard: str = "covert"
+    plan_options: dict | None = None
 
 
 @dataclass
@@ -122,6 +125,8 @@ class TrainJob:
     """where the training loop records its step (the runner reports it from Ray workers)"""
     guard: GuardJob | None = None
     """its ``+guard`` row, evaluated by the same worker right after it"""
+    variants: list[GuardJob] | None = None
+    """its ``@`` rows (other sampling options, guarded or not), evaluated once it has finished"""
 
 
 @dataclass

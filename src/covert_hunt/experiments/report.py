@@ -78,7 +78,7 @@ def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
     w = plan.env_config.world
     curves: dict[str, list] = {}
     for job in trained:
-        if "+guard" not in job["algorithm"]:  # a guarded row's curve is its unguarded run's
+        if "+guard" not in job["algorithm"] and "@" not in job["algorithm"]:  # an evaluation row's curve is its run's
             curves.setdefault(job["algorithm"], []).append(job["curve"])
     figures.success_curves_figure(curves, fig_dir / "fig3c_success_rate.png")
 

@@ -27,7 +27,15 @@ from covert_hunt.experiments.plan import (
 from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
 from covert_hunt.jsonio import write_json
-from covert_hunt.learn.registry import ALGORITHMS, parse_variant, split_guard, with_guard
+from covert_hunt.learn.registry import (
+    ALGORITHMS,
+    SAMPLING_MARK,
+    parse_variant,
+    split_guard,
+    split_sampling,
+    trained_name,
+    with_guard,
+)
 from covert_hunt.policies.guard import GUARD_REVISION
 
 PRESETS = {
@@ -66,6 +74,7 @@ def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg"
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
     for name in algorithms:
         parse_variant(name)  # one-line error for an unknown learner or a malformed variant
+        _check_sampling_row(name, PRESETS[preset]["algo_preset"])
     base = PRESETS[preset]
     algorithms, references = list(algorithms), list(base["references"])
     if guard is not None:
@@ -87,10 +96,27 @@ def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg"
     return plan
 
 
+def _check_sampling_row(name: str, algo_preset: str) -> None:
+    """One line, before any work, for an ``@`` row whose options its learner cannot take."""
+    from covert_hunt.learn.registry import learner
+
+    if SAMPLING_MARK not in name:
+        return
+    base, options = parse_variant(name)[0], split_sampling(name)[1]
+    module = learner(base)
+    if not hasattr(module, "with_sampling_options"):
+        raise ConfigError(f"variant '{name}': {base} has no sampling options (the diffusion planners have); "
+                          "drop the @ part")
+    if not options:
+        raise ConfigError(f"variant '{name}': no sampling option after '@', e.g. amadp@inverse_model=vehicle")
+    module.with_sampling_options(module.make_config(algo_preset), options, base.upper())
+
+
 def _with_guard_rows(names: list[str], rows: list[str] | None) -> list[str]:
     """``names`` and, after them, the ``+guard`` row of each unguarded one (of ``rows`` only)."""
     return [*names, *(with_guard(a) for a in names
-                      if not split_guard(a)[1] and (rows is None or a.partition(":")[0] in rows))]
+                      if not split_guard(a)[1] and (rows is None or
+                                                    a.partition(":")[0].partition(SAMPLING_MARK)[0] in rows))]
 
 
 def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None = None,
@@ -137,12 +163,14 @@ def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None
         missing = []
     if stop_after is not None:
         return {"interrupted": True}
-    guard_jobs = [job.guard for job in train_jobs if job.guard and read_done(Path(job.dir)) is not None]
-    # the training jobs evaluated their +guard rows; only a stage trained before its +guard row was
-    # asked for is left to do here
+    guard_jobs = [g for job in train_jobs if read_done(Path(job.dir)) is not None
+                  for g in ([job.guard] if job.guard else []) + (job.variants or [])]
+    # the training jobs evaluated their +guard rows; left to do here are the @ rows and the +guard
+    # rows of stages trained before their row was asked for
     pending = [g for g in guard_jobs if read_done(Path(g.dir)) is None]
     if pending and not report_only:
-        run_jobs(jobs.evaluate_guarded, pending, workers, address, progress=progress, desc="evaluate + guard")
+        run_jobs(jobs.evaluate_guarded, pending, workers, address, progress=progress,
+                 desc="evaluate + guard / sampling options")
     trained += [done for g in guard_jobs if (done := read_done(Path(g.dir))) is not None]
     references = run_jobs(jobs.evaluate_reference, ref_jobs, workers=1, progress=progress, desc="references")
     session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers, "missing": missing}
@@ -158,7 +186,7 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
                 stop_after: int | None, progress: bool) -> list[TrainJob]:
     """One job per (learner, seed), each with its ``+guard`` evaluation where the plan asks for it."""
     made = []
-    trained_names = list(dict.fromkeys(split_guard(a)[0] for a in plan.algorithms))
+    trained_names = list(dict.fromkeys(trained_name(a) for a in plan.algorithms))
     # the slow diffusion learners first, so parallel workers finish together
     for algorithm in sorted(trained_names, key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
         slug = algorithm.replace(":", "-").replace("=", "-").replace(",", "-")
@@ -181,8 +209,24 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
                                      algorithm=with_guard(algorithm), seed=seed, train_dir=job.dir,
                                      episodes=plan.episodes, target=target, guard_options=plan.guard_options,
                                      threads=threads)
+            job.variants = [_variant_job(plan, row, key, job, target, out, threads) for row in plan.algorithms
+                            if SAMPLING_MARK in row and trained_name(row) == algorithm]
             made.append(job)
     return made
+
+
+def _variant_job(plan: Plan, row: str, train_key: dict, job: TrainJob, target: str, out: Path,
+                 threads: int) -> GuardJob:
+    """An ``@`` row of a training job: its run evaluated with the row's sampling options."""
+    guard = split_guard(row)[1]
+    options = split_sampling(row)[1]
+    key = {"train": train_key, "plan_options": options, "guard": "covert" if guard else "none",
+           **({"guard_options": plan.guard_options, "guard_revision": GUARD_REVISION} if guard else {})}
+    slug = row.replace(":", "-").replace("=", "-").replace(",", "-").replace(SAMPLING_MARK, "-at-")
+    return GuardJob(key, name=f"{row}/seed{job.seed}", dir=str(stage_dir(out, f"eval-{slug}-s{job.seed}", key)),
+                    algorithm=row, seed=job.seed, train_dir=job.dir, episodes=plan.episodes, target=target,
+                    guard_options=plan.guard_options if guard else {}, threads=threads,
+                    guard="covert" if guard else "none", plan_options=options)
 
 
 def _reference_jobs(plan: Plan, env: dict, evader: dict, target: str, out: Path) -> list[ReferenceJob]:

@@ -19,7 +19,13 @@ from pathlib import Path
 
 from covert_hunt.data.schema import Dataset
 from covert_hunt.learn import amadp
-from covert_hunt.learn.amadp import AMADPConfig, AMADPLearner, config_from_dict  # noqa: F401 (the protocol)
+from covert_hunt.learn.amadp import (  # noqa: F401 (the protocol)
+    SAMPLING_OPTIONS,
+    AMADPConfig,
+    AMADPLearner,
+    config_from_dict,
+    with_sampling_options,
+)
 from covert_hunt.learn.loop import load_run, train_learner
 
 NAME = "madiff"

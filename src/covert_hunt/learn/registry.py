@@ -39,29 +39,48 @@ def parse_options(items, where: str, example: str) -> dict:
 
 
 GUARD_SUFFIX = "+guard"
+SAMPLING_MARK = "@"
+
+
+def split_sampling(name: str) -> tuple[str, dict]:
+    """``amadp+guard@inverse_model=vehicle,covert_guidance=1000`` -> (``amadp+guard``, its options):
+    an ``@`` row is the same trained planner evaluated with other sampling options (a planner's
+    ``SAMPLING_OPTIONS``, strings typed later by its config)."""
+    base, sep, opts = name.partition(SAMPLING_MARK)
+    if not sep:
+        return name, {}
+    return base, parse_options(filter(None, opts.split(",")), f"variant '{name}':", "amadp@inverse_model=vehicle")
 
 
 def split_guard(name: str) -> tuple[str, bool]:
     """``amadp+guard:attention=off`` -> (``amadp:attention=off``, True): a ``+guard`` row is the
     same trained run (or scripted controller) evaluated inside the covert guard."""
-    base, sep, opts = name.partition(":")
+    name, sep, sampling = name.partition(SAMPLING_MARK)
+    base, colon, opts = name.partition(":")
     if base.endswith(GUARD_SUFFIX):
-        return base[: -len(GUARD_SUFFIX)] + sep + opts, True
-    return name, False
+        return base[: -len(GUARD_SUFFIX)] + colon + opts + sep + sampling, True
+    return name + sep + sampling, False
 
 
 def with_guard(name: str) -> str:
     """The ``+guard`` row of ``name`` (``amadp:attention=off`` -> ``amadp+guard:attention=off``)."""
     if split_guard(name)[1]:
         return name
-    base, sep, opts = name.partition(":")
-    return base + GUARD_SUFFIX + sep + opts
+    head, sep, sampling = name.partition(SAMPLING_MARK)
+    base, colon, opts = head.partition(":")
+    return base + GUARD_SUFFIX + colon + opts + sep + sampling
+
+
+def trained_name(name: str) -> str:
+    """The training run a result row evaluates: ``amadp+guard@inverse_model=vehicle`` -> ``amadp``."""
+    return split_guard(split_sampling(name)[0])[0]
 
 
 def parse_variant(name: str) -> tuple[str, dict]:
-    """Split an algorithm variant ``base[+guard]:key=value,key=value`` (e.g. ``amadp:attention=off``,
-    an ablation) into its learner and its hyper-parameter overrides (typed later by the learner)."""
-    base, _, opts = split_guard(name)[0].partition(":")
+    """Split an algorithm variant ``base[+guard]:key=value,key=value[@...]`` (e.g.
+    ``amadp:attention=off``, an ablation) into its learner and its hyper-parameter overrides
+    (typed later by the learner)."""
+    base, _, opts = trained_name(name).partition(":")
     learner(base)
     return base, parse_options(filter(None, opts.split(",")), f"variant '{name}':", "amadp:attention=off")
 

@@ -72,9 +72,10 @@ def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, 
             mean = np.nanmean(kl[keep], 1)
             lo, hi = np.nanpercentile(kl[keep], 25, 1), np.nanpercentile(kl[keep], 75, 1)
         name, guarded = split_guard(algo.split()[0])  # "bc+guard:top_fraction=0.8", "covert (scripted)"
-        base, _, variant = name.partition(":")
+        head, sampling, _ = name.partition("@")  # an @ row: other sampling options
+        base, _, variant = head.partition(":")
         colour = ALGO_COLOURS.get(base)  # each learner keeps its colour
-        style = ":" if guarded else "--" if variant or "(" in algo else "-"
+        style = ":" if guarded else "--" if variant or sampling or "(" in algo else "-"
         ax.plot(steps, mean, color=colour, lw=1.3, ls=style,
                 label=algo.upper() if algo in ALGO_COLOURS else algo)
         ax.fill_between(steps, lo, hi, color=colour, alpha=0.15)
