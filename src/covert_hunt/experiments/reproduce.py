@@ -43,7 +43,9 @@ PRESETS = {
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
               "episodes": 50, "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
                                                    "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
-                                                   "amadp:top_fraction=1.0"],  # AMADP on all the data
+                                                   "amadp:top_fraction=1.0",  # AMADP on all the data
+                                                   # the same AMADP runs, D-guided plans followed by the vehicle model
+                                                   "amadp@inverse_model=vehicle,covert_guidance=1000"],
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
