@@ -170,13 +170,13 @@ class DiffusionPlanner(Policy):
             rel, _ = planned_relative_positions(torch.as_tensor(nxt)[:, :, None], self.plan_norm,
                                                 torch.as_tensor(self.origin), self.frame)
             act = vehicle_inverse_dynamics(self.cfg, self.hunter_layout, obs, rel[:, :, 0].double().numpy(),
-                                         est[..., :2], act)
+                                           est[..., :2], act)
         self.age += 1
         return act
 
 
 def vehicle_inverse_dynamics(cfg, layout, obs: np.ndarray, planned: np.ndarray, target_velocity: np.ndarray,
-                           fallback: np.ndarray, reach: float = 60.0) -> np.ndarray:
+                             fallback: np.ndarray, reach: float = 60.0) -> np.ndarray:
     """Actions (B, M, 2) that take each hunter to its planned position relative to the target,
     ``planned`` (B, M, 2) [m], at the end of this decision, from the known vehicle limits.
 
