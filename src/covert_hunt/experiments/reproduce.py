@@ -191,7 +191,7 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
     trained_names = list(dict.fromkeys(trained_name(a) for a in plan.algorithms))
     # the slow diffusion learners first, so parallel workers finish together
     for algorithm in sorted(trained_names, key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
-        slug = algorithm.replace(":", "-").replace("=", "-").replace(",", "-")
+        slug = _slug(algorithm)
         for seed in range(plan.seeds):
             overrides = _overrides(plan, algorithm)
             key = {"algorithm": algorithm, "preset": plan.algo_preset, "overrides": overrides,
@@ -220,15 +220,20 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
 def _variant_job(plan: Plan, row: str, train_key: dict, job: TrainJob, target: str, out: Path,
                  threads: int) -> GuardJob:
     """An ``@`` row of a training job: its run evaluated with the row's sampling options."""
-    guard = split_guard(row)[1]
-    options = split_sampling(row)[1]
-    key = {"train": train_key, "plan_options": options, "guard": "covert" if guard else "none",
-           **({"guard_options": plan.guard_options, "guard_revision": GUARD_REVISION} if guard else {})}
-    slug = row.replace(":", "-").replace("=", "-").replace(",", "-").replace(SAMPLING_MARK, "-at-")
-    return GuardJob(key, name=f"{row}/seed{job.seed}", dir=str(stage_dir(out, f"eval-{slug}-s{job.seed}", key)),
+    guarded, options = split_guard(row)[1], split_sampling(row)[1]
+    guard = "covert" if guarded else "none"
+    key = {"train": train_key, "plan_options": options, "guard": guard,
+           **({"guard_options": plan.guard_options, "guard_revision": GUARD_REVISION} if guarded else {})}
+    return GuardJob(key, name=f"{row}/seed{job.seed}",
+                    dir=str(stage_dir(out, f"eval-{_slug(row)}-s{job.seed}", key)),
                     algorithm=row, seed=job.seed, train_dir=job.dir, episodes=plan.episodes, target=target,
-                    guard_options=plan.guard_options if guard else {}, threads=threads,
-                    guard="covert" if guard else "none", plan_options=options)
+                    guard_options=plan.guard_options if guarded else {}, threads=threads,
+                    guard=guard, plan_options=options)
+
+
+def _slug(name: str) -> str:
+    """A row's name as a folder name: ``amadp:attention=off`` -> ``amadp-attention-off``."""
+    return name.replace(":", "-").replace("=", "-").replace(",", "-").replace(SAMPLING_MARK, "-at-")
 
 
 def _reference_jobs(plan: Plan, env: dict, evader: dict, target: str, out: Path) -> list[ReferenceJob]:

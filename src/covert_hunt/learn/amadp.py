@@ -11,7 +11,7 @@ MADiff differs in one place: ``attention_at="bottleneck+skips"`` with ``attentio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import ClassVar
 
@@ -22,7 +22,7 @@ from diffusers import DDPMScheduler
 from covert_hunt.config import ConfigError
 from covert_hunt.data.samplers import TrajectoryWindows
 from covert_hunt.data.schema import Dataset
-from covert_hunt.learn.common import adam, stored_config
+from covert_hunt.learn.common import adam, coerce_option, stored_config
 from covert_hunt.learn.features import (
     _POS,
     PLAN_FEATURES,
@@ -337,10 +337,6 @@ SAMPLING_OPTIONS = ("sampler", "sampling_steps", "guidance", "target_covert", "r
 def with_sampling_options(cfg: AMADPConfig, options: dict | None, name: str = "AMADP") -> AMADPConfig:
     """``cfg`` with sampling options changed (strings typed as the option's default); a one-line
     ConfigError for an option that is not a sampling one or a bad value."""
-    from dataclasses import replace
-
-    from covert_hunt.learn.common import coerce_option
-
     options = dict(options or {})
     bad = sorted(set(options) - set(SAMPLING_OPTIONS))
     if bad:
