@@ -176,6 +176,12 @@ def test_guard_rows_in_reproduce_plans():
     assert "bc+guard" in plan.algorithms and "covert+guard" in plan.references
     assert "bc+guard" not in make_plan("paper", seeds=1, guard="none").algorithms
     assert make_plan("quick", seeds=1, algorithms=["bc", "bc+guard"]).algorithms == ("bc", "bc+guard")
+    # the demo guards the rows it names (variants by their learner), not its @ row
+    demo = make_plan("demo", seeds=1, algorithms=["amadp", "amadp:attention=off", "omar",
+                                                  "amadp@inverse_model=vehicle"])
+    assert {"amadp+guard", "amadp+guard:attention=off"} <= set(demo.algorithms)
+    assert "omar+guard" not in demo.algorithms and "amadp+guard@inverse_model=vehicle" not in demo.algorithms
+    assert "amadp@inverse_model=vehicle,covert_guidance=1000" in make_plan("demo", seeds=1).algorithms
 
 
 def test_simulate_with_the_guard(tmp_path, capsys):

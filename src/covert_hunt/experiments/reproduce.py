@@ -49,8 +49,11 @@ PRESETS = {
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
+    # The headline row (AMADP covert without the guard, docs/amadp.md) is in; guard_rows name rows
+    # without their ':' options, so the @ row gets no +guard twin here.
     "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
              "episodes": 10, "references": ["covert", "greedy"],
+             "algorithms": [*ALGORITHMS, "amadp@inverse_model=vehicle,covert_guidance=1000"],
              "evader": {"steps": 2_000, "seed": 0}, "guard": "covert", "guard_rows": ["amadp", "bc", "covert"]},
     # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
@@ -115,10 +118,15 @@ def _check_sampling_row(name: str, algo_preset: str) -> None:
 
 
 def _with_guard_rows(names: list[str], rows: list[str] | None) -> list[str]:
-    """``names`` and, after them, the ``+guard`` row of each unguarded one (of ``rows`` only)."""
+    """``names`` and, after them, the ``+guard`` row of each unguarded one (of ``rows`` only: row
+    names without their ':' options, ``amadp`` for ``amadp:attention=off``; an ``@`` row keeps its
+    sampling options, ``amadp@inverse_model=vehicle``)."""
+    def row(name: str) -> str:
+        head, sep, sampling = name.partition(SAMPLING_MARK)
+        return head.partition(":")[0] + sep + sampling
+
     return [*names, *(with_guard(a) for a in names
-                      if not split_guard(a)[1] and (rows is None or
-                                                    a.partition(":")[0].partition(SAMPLING_MARK)[0] in rows))]
+                      if not split_guard(a)[1] and (rows is None or row(a) in rows))]
 
 
 def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None = None,

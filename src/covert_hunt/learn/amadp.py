@@ -186,9 +186,10 @@ PRESETS = {
     "paper": {},
     "quick": {"train_steps": 200, "horizon": 16, "dim": 16, "eval_every": 100, "eval_episodes": 4,
               "checkpoint_every": 100, "sampling_steps": 4, "replan_every": 8},
-    # `make demo`: a minute or two per learner on one core, long enough to see a capture.
-    "demo": {"train_steps": 1500, "horizon": 16, "eval_every": 750, "eval_episodes": 4, "checkpoint_every": 500,
-             "sampling_steps": 10, "replan_every": 4},
+    # `make demo`: about two minutes per planner on one core, long enough to see a capture; five
+    # DDIM steps because the demo's evaluations (not its training) are most of a planner's time.
+    "demo": {"train_steps": 1000, "horizon": 16, "eval_every": 500, "eval_episodes": 4, "checkpoint_every": 500,
+             "sampling_steps": 5, "replan_every": 4},
 }
 
 

@@ -70,7 +70,7 @@ class BCConfig(BaseConfig):
     """steps between checkpoints"""
 
 
-PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 4000}}
+PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 3000}}
 
 
 def make_config(preset: str = "paper", **overrides) -> BCConfig:

@@ -98,7 +98,7 @@ class MACQLConfig(BaseConfig):
                             "covert_weight": (0.0, None)})
 
 
-PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 300, "eval_every": 150}}
+PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 300, "eval_every": 150, "batch_size": 256}}
 
 
 def make_config(preset: str = "paper", **overrides) -> MACQLConfig:

@@ -71,7 +71,7 @@ class OMARConfig(MACQLConfig):
                             "omar_mu": (-1.0, 1.0), "omar_sigma": (1e-6, None)})
 
 
-PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 500, "eval_every": 250}}
+PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 500, "eval_every": 250, "batch_size": 256}}
 
 
 def make_config(preset: str = "paper", **overrides) -> OMARConfig:
