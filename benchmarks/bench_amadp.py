@@ -2,6 +2,8 @@
 
     python benchmarks/bench_amadp.py                      # timings with an untrained network
     python benchmarks/bench_amadp.py --run runs/amadp     # plus success rate per sampler setting
+                                                          # and the vehicle-followed, D-guided row
+                                                          # (any AMADP or MADiff run folder)
 
 Timings are medians of repeats; run nothing else meanwhile.
 """
@@ -93,17 +95,26 @@ def main() -> None:
         rows.append(row)
     if args.run:
         from covert_hunt.evaluation.rollout import rollout, summarise
+        from covert_hunt.learn.loop import load_run
         from covert_hunt.policies import make_target_policy
 
-        env = EnvConfig()
+        run = load_run(args.run)
+        if run.algorithm not in ("amadp", "madiff"):
+            raise SystemExit(f"--run: '{args.run}' is a {run.algorithm} run, not a diffusion planner's")
+        # the paper preset's @ row (docs/amadp.md): D-guided plans followed by the vehicle model
+        rows.append({"sampler": run.cfg.sampler, "steps": run.cfg.sampling_steps,
+                     "plan_options": {"inverse_model": "vehicle", "covert_guidance": 1000.0}})
         for row in rows:
-            policy = amadp.load_policy(args.run, sampler=row["sampler"], steps=row["steps"])
+            options = row.get("plan_options")
+            policy = (run.policy(plan_options=options) if options else
+                      run.policy(sampler=row["sampler"], steps=row["steps"]))
             t = time.perf_counter()
-            m = summarise(rollout(policy.cfg, policy, make_target_policy("ddpg", env), args.episodes, seed=0))
+            m = summarise(rollout(policy.cfg, policy, make_target_policy("ddpg", run.env_cfg), args.episodes, seed=0))
             row.update(success_rate=m["success_rate"], violation_rate=m["violation_rate"],
                        eval_wall_s=time.perf_counter() - t)
-            print(f"{row['sampler']}-{row['steps']}: success {m['success_rate']:.1%}, "
-                  f"violations {m['violation_rate']:.1%}, {row['eval_wall_s']:.0f} s")
+            label = f"{row['sampler']}-{row['steps']}" + (" vehicle model, D-guided (w = 1000)" if options else "")
+            print(f"{run.algorithm} {label}: success {m['success_rate']:.1%}, "
+                  f"violations {m['violation_rate']:.1%}, {args.episodes} episodes in {row['eval_wall_s']:.0f} s")
     if args.out:
         with open(args.out, "w") as f:
             json.dump(rows, f, indent=2)
