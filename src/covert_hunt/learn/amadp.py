@@ -187,7 +187,7 @@ PRESETS = {
     "quick": {"train_steps": 200, "horizon": 16, "dim": 16, "eval_every": 100, "eval_episodes": 4,
               "checkpoint_every": 100, "sampling_steps": 4, "replan_every": 8},
     # `make demo`: about two minutes per planner on one core, long enough to see a capture; five
-    # DDIM steps because the demo's evaluations (not its training) are most of a planner's time.
+    # DDIM steps because the demo's evaluations (periodic, final, guarded) are half a planner's time.
     "demo": {"train_steps": 1000, "horizon": 16, "eval_every": 500, "eval_episodes": 4, "checkpoint_every": 500,
              "sampling_steps": 5, "replan_every": 4},
 }
