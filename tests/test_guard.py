@@ -259,7 +259,7 @@ def test_recovery_over_more_decisions_turns_hunters_round():
     """A formation at rest, over the bound, its transmitters facing in and the jammer facing away:
     over two decisions (``recovery=2``) no turn pays off (a 180-degree turn takes about two), so
     that guard held everyone still, decision after decision; judged over five (the default) the
-    transmitters turn round and back off."""
+    transmitters turn round (on the spot: they are at rest) to back off."""
     guard = CovertGuard(Spy(CFG, [[0, 0]] * 3))
     outward = np.deg2rad([120.0, 240.0])
     for recovery in (2, 5):
@@ -273,7 +273,58 @@ def test_recovery_over_more_decisions_turns_hunters_round():
         out = g.act(world.hunter_observations())
         assert not g.met[0]
         heading = np.pi * out[0, 1:, 0]
-        backing = (out[0, 1:, 1] > -1.0) & (np.abs(np.angle(np.exp(1j * (heading - outward)))) < np.deg2rad(30))
+        backing = np.abs(np.angle(np.exp(1j * (heading - outward)))) < np.deg2rad(30)
         assert backing.all() == (recovery == 5), (recovery, out)
     with pytest.raises(ConfigError, match="recovery must be >= 2"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), recovery=1)
+
+
+def test_hunters_at_rest_are_offered_turns_on_the_spot():
+    """A vehicle starts slowly and turns round in about 2.6 decisions: held candidates from rest
+    barely free a hunter facing a wall. At rest (and only then) the half-speed candidates become
+    "turn to the bearing on the spot, then drive at full speed"."""
+    guard = CovertGuard(Spy(CFG, [[0, 0]] * 3))
+    states = np.zeros((1, 3, 8))
+    states[0, 1, U] = CFG.world.hunter_max_speed                         # hunter 1 is moving
+    first, later = guard._candidates(np.zeros((1, 3, 2)), states)
+    H = guard.headings
+    half = slice(2 + H, 2 + 2 * H)
+    assert (first[0, [0, 2], half, 1] == -1.0).all() and (later[0, [0, 2], half, 1] == 1.0).all()
+    assert (first[0, 1, half, 1] == 0.0).all() and (later[0, 1, half, 1] == 0.0).all()
+    np.testing.assert_array_equal(first[..., :2 + H, :], later[..., :2 + H, :])  # the rest are held
+
+
+def test_joint_plans_that_drive_teammates_through_each_other_are_not_offered():
+    """Each candidate is predicted alone, so the search judges joint plans: a hunter may move up
+    to where its teammate is now if the teammate moves off, not if it stays (the world would stop
+    it at contact, and the plan's predicted D would be a fiction)."""
+    guard = CovertGuard(Spy(CFG, [[0, 0]] * 3))
+    start = np.array([[[600.0, 600.0], [600.0, 590.0], [300.0, 300.0]]])
+    pos = np.repeat(start[:, :, None], 2, axis=2)                         # candidate 0: stay
+    pos[0, 0, 1], pos[0, 1, 1] = [600.0, 612.0], [600.0, 598.0]           # candidate 1: both north
+    ok = guard._apart(pos, start).reshape(2, 2, 2)                        # [hunter 0, hunter 1, hunter 2]
+    assert ok[0, 0].all() and ok[1, 0].all() and ok[1, 1].all()
+    assert not ok[0, 1].any()                                             # into the teammate that stays
+
+
+def test_a_pair_pinned_on_a_wall_is_freed():
+    """OMAR, paper preset seed 2, episode 27 (2026-12-18): the jammer and a transmitter at rest 10 m
+    apart on the east wall, facing each other, while the target walks off south along the wall;
+    the guard of 2026-12-18 held them there for 140 decisions (each predicted driving through the
+    other). Now the jammer goes after the target."""
+    world = HuntWorld(CFG, batch_size=1)
+    world.reset(seed=0)
+    world.vehicles[0] = 0.0
+    for i, (x, y, psi) in enumerate([(1198.5, 539.5, -np.pi / 2), (1200.0, 529.6, np.pi / 2),
+                                     (1064.0, 0.0, np.pi), (1200.0, 276.0, -np.pi / 2)]):
+        world.vehicles[0, i, X], world.vehicles[0, i, Y] = x, y
+        world.vehicles[0, i, PSI] = world.vehicles[0, i, PSI_REF] = psi
+    into_wall = np.array([[[0.28, 1.0], [0.26, 0.8], [0.0, 0.7]]])       # what OMAR proposed
+    guard = CovertGuard(Spy(CFG, into_wall))
+    guard.reset(1)
+    guard._reached[:] = True                                             # it had been covert before
+    south = np.array([[-0.5, 1.0]])
+    start = world.hunter_positions()[0, 0].copy()
+    for _ in range(10):
+        world.step(guard.act(world.hunter_observations()), south)
+    assert start[1] - world.hunter_positions()[0, 0, 1] > 15.0, world.hunter_positions()

@@ -13,7 +13,8 @@ learned). Every decision it
    case for a target ``target_uncertainty`` metres off its prediction (:meth:`CovertGuard.divergence`);
 3. if D <= ``margin`` * 2 eps^2, returns the proposal untouched. Otherwise it searches joint
    actions: for each hunter the proposal, "stop" and ``headings`` bearings at full and half
-   speed, each predicted with the vehicle model for two decisions (held); it returns the
+   speed (a hunter at rest: turned to on the spot, then at full speed), each predicted with the
+   vehicle model for two decisions; it returns the
    combination with the fewest changed hunters and, among those, the smallest change (heading
    difference / pi plus speed difference / V_1) whose worst-case D stays under the budget at the
    end of this decision and of the next. Candidates that end within ``clearance`` of an obstacle
@@ -29,8 +30,10 @@ learned). Every decision it
 
 Candidates that would end in a teammate (within ``min_separation`` + ``clearance`` of where it
 is now, and nearer than now) are not offered: the world stops a hunter at a teammate, which
-the one-hunter-at-a-time prediction cannot see. ``viability=True`` also steps in when a covert
-proposal leads where no next action keeps the step after under the bound.
+the one-hunter-at-a-time prediction cannot see; nor are joint combinations in which two hunters'
+predicted ends come within ``min_separation`` of each other, nearer than now, at any decision
+judged (:meth:`CovertGuard._apart`). ``viability=True`` also steps in when a covert proposal
+leads where no next action keeps the step after under the bound.
 
 It reads only the hunters' observations (eq. 14) — never the world — so it runs as the hunters
 could. While the target is unsensed it dead-reckons the last sensed position with the velocity
@@ -72,6 +75,9 @@ TARGET_FILTERS = ("exponential", "kalman")
 #: a changed hunter costs this much more than any change of heading and speed, so the guard
 #: first changes as few hunters as it can, then changes them as little as it can.
 _CHANGE_COST = 10.0
+
+#: a hunter slower than this [m/s] (a tenth of V_1 = 0.3 m/s) is at rest: it is offered turns on the spot
+_AT_REST = 0.03
 
 
 class CovertGuard(Policy):
@@ -216,15 +222,23 @@ class CovertGuard(Policy):
         (b, ..., 2), among ``obstacles`` (b, K, 3) when given (:meth:`advance`)."""
         return self.advance(states, actions, obstacles)[..., [X, Y]]
 
-    def _candidates(self, proposed: np.ndarray) -> np.ndarray:
-        """(B, M, C, 2) actions: the proposal, stop, then each bearing at full and half speed."""
+    def _candidates(self, proposed: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The candidates' actions for this decision and for the next ones, (B, M, C, 2) each: the
+        proposal, stop, each bearing at full speed, and each bearing at half speed — or, for a
+        hunter at rest (``states`` (B, M, 8)), each bearing turned to in place and then driven
+        at full speed. Held for every decision but that last kind: a vehicle starts slowly
+        (a = 0.01 m/s^2) and turns round only in about 2.6 decisions, so a hunter stopped facing
+        a wall or a teammate found no held candidate that freed it within the lookahead; from
+        rest it turns on the spot (the reference's acceleration cap is u_ref r_ref)."""
         B, M = proposed.shape[:2]
         H = self.headings
-        heading = np.linspace(-1.0, 1.0, H, endpoint=False)
-        fixed = np.concatenate([np.stack([heading, np.ones(H)], -1), np.stack([heading, np.zeros(H)], -1)])
-        stop = np.stack([proposed[..., 0], -np.ones((B, M))], -1)
-        return np.concatenate([proposed[:, :, None], stop[:, :, None],
-                               np.broadcast_to(fixed, (B, M) + fixed.shape)], 2)
+        heading = np.broadcast_to(np.linspace(-1.0, 1.0, H, endpoint=False), (B, M, H))
+        full, half, still = (np.stack([heading, np.full((B, M, H), v)], -1) for v in (1.0, 0.0, -1.0))
+        rest = (np.hypot(states[..., U], states[..., V]) < _AT_REST)[..., None, None]
+        stop = np.stack([proposed[..., 0], -np.ones((B, M))], -1)[:, :, None]
+        first = np.concatenate([proposed[:, :, None], stop, full, np.where(rest, still, half)], 2)
+        later = np.concatenate([proposed[:, :, None], stop, full, np.where(rest, full, half)], 2)
+        return first, later
 
     def _room(self, pos: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
         """Distance [m] from positions (b, ..., 2) to the nearest wall or obstacle surface."""
@@ -305,10 +319,10 @@ class CovertGuard(Policy):
         bound itself for both; else, forming, the cheapest no less covert than now, once covert,
         the least D. Returns actions (b, M, 2), whether the budget was met (b,), the choice's D (b,)."""
         b, M = proposed.shape[:2]
-        cand = self._candidates(proposed)                                    # (b, M, C, 2)
+        cand, later = self._candidates(proposed, states)                     # (b, M, C, 2) each
         C = cand.shape[2]
         one = self.advance(states[:, :, None], cand, obstacles)              # (b, M, C, 8)
-        two = self.advance(one, cand, obstacles)
+        two = self.advance(one, later, obstacles)
         step = vel * self.cfg.world.decision_period
         D1 = self._joint_divergence(one[..., [X, Y]], now + step, 1)
         D2 = self._joint_divergence(two[..., [X, Y]], now + 2 * step, 2)
@@ -319,7 +333,8 @@ class CovertGuard(Policy):
         cost = np.where(blocked & (np.arange(C) > 0), np.inf, cost)
         total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
         total = np.broadcast_to(total, D1.shape[:1] + (C,) * M).reshape(b, -1)
-        open_ = np.isfinite(total)
+        start = states[..., [X, Y]]
+        open_ = np.isfinite(total) & self._apart(one[..., [X, Y]], start) & self._apart(two[..., [X, Y]], start)
         met = (D1 <= self.budget) & (D2 <= self.budget) & open_
         # Under the bound itself (worst case, both decisions) when the margin cannot be kept: the
         # cheapest again. Without this tier a formation that sits between margin and bound was
@@ -337,10 +352,13 @@ class CovertGuard(Policy):
         stuck = np.flatnonzero(reached & ~near.any(axis=1))
         if self.recovery > 2 and len(stuck):
             ahead, total_d = two[stuck], D1[stuck] + D2[stuck]
+            apart = open_[stuck]
             for k in range(3, self.recovery + 1):
-                ahead = self.advance(ahead, cand[stuck], obstacles[stuck])
+                ahead = self.advance(ahead, later[stuck], obstacles[stuck])
                 total_d = total_d + self._joint_divergence(ahead[..., [X, Y]], now[stuck] + k * step[stuck], k)
-            fallback[stuck] = total_d / self.budget
+                apart &= self._apart(ahead[..., [X, Y]], start[stuck])
+            # a plan that drives two hunters through each other is one the world stops: judged last
+            fallback[stuck] = total_d / self.budget + np.where(apart, 0.0, 1e5)
         score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
                                                                           np.where(open_, 2e6, 3e6) + fallback)))
         pick = np.argmin(score, axis=1)
@@ -348,11 +366,28 @@ class CovertGuard(Policy):
         choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
         return choice, met.any(axis=1), D1[np.arange(b), pick]
 
+    def _apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """(b, C**M) whether every pair of hunters in a joint combination of candidate positions
+        ``pos`` (b, M, C, 2) stays ``min_separation`` apart, or no nearer than it is now at
+        ``start`` (b, M, 2). Each candidate is predicted alone; two that pass through each other
+        are a plan the world stops at contact, so their predicted D is a fiction."""
+        b, M, C = pos.shape[:3]
+        sep = self.cfg.world.min_separation
+        ok = np.ones((b,) + (C,) * M, bool)
+        for i in range(M):
+            for j in range(i + 1, M):
+                gap = np.linalg.norm(pos[:, i, :, None] - pos[:, j, None, :], axis=-1)     # (b, C, C)
+                now = np.linalg.norm(start[:, i] - start[:, j], axis=-1)[:, None, None]
+                shape = [b] + [1] * M
+                shape[1 + i] = shape[1 + j] = C
+                ok &= ((gap >= sep) | (gap >= now - 0.5)).reshape(shape)
+        return ok.reshape(b, -1)
+
     def _viable(self, states, proposed, target, obstacles) -> np.ndarray:
         """(b,) whether some joint candidate from vehicle ``states`` (b, M, 8) keeps the step after
         under the bound itself, worst case for a target predicted at ``target`` (b, 2) two
         decisions ahead (the ``viability`` option)."""
-        cand = self._candidates(proposed)
+        cand, _ = self._candidates(proposed, states)
         two = self.advance(states[:, :, None], cand, obstacles)
         bound = self.budget / self.margin
         return self._joint_divergence(two[..., [X, Y]], target, 2).min(axis=1) <= bound
@@ -386,7 +421,7 @@ GUARDS = ("none", "covert")
 #: the guard's behaviour, dated: part of every guarded stage's key in ``covert-hunt reproduce``, so a
 #: changed guard re-evaluates the ``+guard`` rows instead of reusing the former guard's. Bump it
 #: with any change to what the guard returns.
-GUARD_REVISION = "2026-12-18"
+GUARD_REVISION = "2026-12-19"
 
 
 def guard_options(items: dict[str, str] | None) -> dict:
