@@ -59,15 +59,16 @@ class BCConfig(BaseConfig):
     """the policy is an exponential moving average of the actor's weights with this decay (Polyak
     averaging, as the diffusion planners' denoiser); 0: the last weights"""
 
-    def __post_init__(self):
-        super().__post_init__()
-        check_ranges(self, {"top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0), "ema_decay": (0.0, 1.0)})
     train_steps: int = 20_000
     """gradient steps"""
     eval_every: int = 2000
     """steps between success-rate evaluations (0: never)"""
     checkpoint_every: int = 2000
     """steps between checkpoints"""
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_ranges(self, {"top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0), "ema_decay": (0.0, 1.0)})
 
 
 PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 3000}}

@@ -291,6 +291,7 @@ def _integrate(states, commands, vmax, amax, current, active, p, dt, substeps,
 _integrate_kernel = numba.njit(cache=True, parallel=True, fastmath=_FASTMATH)(_integrate)
 
 _NO_OBSTACLES = np.zeros((1, 0, 3))
+_NO_OBSTACLES.flags.writeable = False             # as every caller's obstacles (_read_only)
 _NO_HIT, _NO_DEPTH = np.zeros(0, dtype=np.bool_), np.zeros(0)
 
 
@@ -344,6 +345,7 @@ class VehicleDynamics:
         vehicle, whether it touched anything and its deepest penetration [m] before being put
         back, and per episode the closest hunter pair [m]; without it the vehicles fly free."""
         substeps = int(round(duration / self.cfg.dt))
+        commands, vmax, amax, current, active = map(_read_only, (commands, vmax, amax, current, active))
         if contacts is None:
             _integrate_kernel(states, commands, vmax, amax, current, active, self.params,
                               duration / substeps, substeps, 1, 0, _NO_OBSTACLES, 0.0, 0.0, _NO_HIT, _NO_DEPTH,
@@ -357,7 +359,7 @@ class VehicleDynamics:
         hit, depth = np.zeros(states.shape[0], dtype=np.bool_), np.zeros(states.shape[0])
         closest = np.full(contacts.obstacles.shape[0], np.inf)
         _integrate_kernel(states, commands, vmax, amax, current, active, self.params, duration / substeps,
-                          substeps, group, contacts.hunters, contacts.obstacles, contacts.arena_size,
+                          substeps, group, contacts.hunters, _read_only(contacts.obstacles), contacts.arena_size,
                           contacts.min_separation, hit, depth, closest)
         return hit, depth, closest
 
@@ -365,6 +367,15 @@ class VehicleDynamics:
         """Closed-loop state derivative of one vehicle (for tests and analysis)."""
         return _rates_array(np.asarray(state, dtype=float), float(command[0]), float(command[1]),
                             float(vmax), float(amax), float(current[0]), float(current[1]), self.params)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only C-contiguous view of ``a``: numba compiles a kernel once per argument type, and
+    read-only is part of the type (``np.broadcast_to`` views are read-only, the core's arrays are
+    not), so the kernel's inputs always come read-only — one 40-s build instead of several."""
+    view = np.ascontiguousarray(a).view()
+    view.flags.writeable = False
+    return view
 
 
 def _flat(a, lead, width=None, dtype=float):
