@@ -81,6 +81,28 @@ def test_loss_ignores_padding(tiny_dataset):
     assert none["train/diffusion_loss"] == 0.0 and none["train/inverse_loss"] == 0.0
 
 
+def test_inverse_pairs_is_the_full_inverse_loss_on_a_subset_of_pairs(tiny_dataset):
+    """inverse_pairs draws pairs per window: every pair, in order, gives the full loss exactly; a
+    random draw changes the inverse-dynamics term only."""
+    cfg = amadp.make_config("quick", horizon=16, dim=8, inverse_pairs=3)
+    learner = amadp.make_learner(cfg, tiny_dataset.config)
+    learner.attach(tiny_dataset)
+    parts = learner.net, learner.inv, learner.norm, learner.plan_norm, learner.scheduler
+    batch = learner.sample(8, np.random.default_rng(0))
+    assert batch["pairs"].shape == (8, 3) and int(batch["pairs"].max()) < 15
+    torch.manual_seed(0)
+    _, sub = amadp.loss_fn(*parts, batch, cfg)
+    full_batch = {k: v for k, v in batch.items() if k != "pairs"}
+    torch.manual_seed(0)
+    _, full = amadp.loss_fn(*parts, full_batch, cfg)
+    batch["pairs"] = torch.arange(15).repeat(8, 1)
+    torch.manual_seed(0)
+    _, every = amadp.loss_fn(*parts, batch, cfg)
+    assert every["train/inverse_loss"] == pytest.approx(full["train/inverse_loss"], rel=1e-6)
+    assert sub["train/diffusion_loss"] == pytest.approx(full["train/diffusion_loss"], rel=1e-6)
+    assert sub["train/inverse_loss"] != pytest.approx(full["train/inverse_loss"], rel=1e-6)
+
+
 def test_tiny_model_overfits_toy_trajectories():
     """Two fixed joint trajectories: the denoiser's loss falls well below its start."""
     torch.manual_seed(0)

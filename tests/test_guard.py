@@ -181,7 +181,7 @@ def test_guard_rows_in_reproduce_plans():
                                                   "amadp@inverse_model=vehicle"])
     assert {"amadp+guard", "amadp+guard:attention=off"} <= set(demo.algorithms)
     assert "omar+guard" not in demo.algorithms and "amadp+guard@inverse_model=vehicle" not in demo.algorithms
-    assert "amadp@inverse_model=vehicle,covert_guidance=1000" in make_plan("demo", seeds=1).algorithms
+    assert "amadp@inverse_model=learned,covert_guidance=0" in make_plan("demo", seeds=1).algorithms
 
 
 def test_simulate_with_the_guard(tmp_path, capsys):

@@ -44,16 +44,17 @@ PRESETS = {
               "episodes": 50, "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
                                                    "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
                                                    "amadp:top_fraction=1.0",  # AMADP on all the data
-                                                   # the same AMADP runs, D-guided plans followed by the vehicle model
-                                                   "amadp@inverse_model=vehicle,covert_guidance=1000"],
+                                                   # the same AMADP runs executed as the paper's: the
+                                                   # learned inverse dynamics on unguided plans
+                                                   "amadp@inverse_model=learned,covert_guidance=0"],
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
-    # The headline row (AMADP covert without the guard, docs/amadp.md) is in; guard_rows name rows
-    # without their ':' options, so the @ row gets no +guard twin here.
+    # AMADP as shipped (D-guided plans, the vehicle model) beside the paper's execution (the @ row);
+    # guard_rows name rows without their ':' options, so the @ row gets no +guard twin here.
     "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
              "episodes": 10, "references": ["covert", "greedy"],
-             "algorithms": [*ALGORITHMS, "amadp@inverse_model=vehicle,covert_guidance=1000"],
+             "algorithms": [*ALGORITHMS, "amadp@inverse_model=learned,covert_guidance=0"],
              "evader": {"steps": 2_000, "seed": 0}, "guard": "covert", "guard_rows": ["amadp", "bc", "covert"]},
     # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},

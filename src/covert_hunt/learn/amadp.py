@@ -48,7 +48,8 @@ class AMADPConfig:
     """Hyper-parameters; defaults are the paper preset (Table I) where the paper gives them."""
 
     ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0, "min_covert_share": 0.0, "features": "egocentric",
-                                     "time_feature": True, "inverse_model": "learned"}
+                                     "time_feature": True, "inverse_model": "learned", "inverse_pairs": 0,
+                                     "covert_guidance": 0.0}
     """options added after runs were written, with the value those runs were trained with"""
 
     diffusion_steps: int = 200
@@ -115,6 +116,10 @@ class AMADPConfig:
     (False: always 0; learn/features.py)"""
     inverse_hidden: int = 256
     """units per hidden layer of each hunter's inverse dynamics"""
+    inverse_pairs: int = 8
+    """consecutive-state pairs per window the inverse dynamics trains on at each step, drawn at
+    random (the same loss of eq. 24 in expectation; its 256-unit MLP on all H - 1 = 39 pairs of
+    every window was a fifth of a training step, docs/amadp.md); 0: all of them, as until 2026-12-19"""
     plan_frame: str = "relative"
     """positions in the plan: target (relative to the target at each step), displacement (since
     the plan began) or relative (the target-frame position's change since the plan began: a
@@ -128,14 +133,18 @@ class AMADPConfig:
     inverse_noise: float = 0.0
     """std of Gaussian noise (normalised units) on the s_{t+j} the inverse dynamics trains on, so it
     weighs a sampled plan against its own egocentric features"""
-    covert_guidance: float = 0.0
+    covert_guidance: float = 1000.0
     """D-guided sampling (beyond the paper): step [m^2 per unit ln D] down the gradient of a
-    penalty on the planned formations' D at every denoising step (learn/guidance.py); 0: off"""
-    inverse_model: str = "learned"
-    """how a hunter acts toward its planned next state: learned (f_phi, eq. 23) or vehicle (beyond
-    the paper: while the target is sensed, steer for the planned position relative to the
-    target's predicted one within the vehicle's speed, with the scripted controllers' obstacle
-    repulsion; f_phi, still trained, acts while it is not; learn/planner.py)"""
+    penalty on the planned formations' D at every denoising step (learn/guidance.py); 0: off,
+    the paper's sampling. With ``inverse_model=vehicle`` (the default since 2026-12-19) it makes
+    the planner covert without a guard: 1.5 % of the steps after the first covert one violate
+    the bound against 39.9 % for the paper's execution (docs/amadp.md)"""
+    inverse_model: str = "vehicle"
+    """how a hunter acts toward its planned next state: learned (f_phi, eq. 23: the paper's) or
+    vehicle (beyond the paper, the default since 2026-12-19: while the target is sensed, steer
+    for the planned position relative to the target's predicted one within the vehicle's speed,
+    with the scripted controllers' obstacle repulsion; f_phi, still trained, acts while it is
+    not; learn/planner.py)"""
     sampler: str = "ddim"
     """evaluation sampler: ddpm (all K steps) or ddim"""
     sampling_steps: int = 20
@@ -165,7 +174,7 @@ class AMADPConfig:
                             "guidance": (0.0, None), "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
                             "target_covert": (0.0, 1.0), "top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0),
                             "action_weight": (0.0, None),
-                            "inverse_hidden": (1, None), "covert_guidance": (0.0, None),
+                            "inverse_hidden": (1, None), "inverse_pairs": (0, None), "covert_guidance": (0.0, None),
                             "inverse_lookahead": (1, None), "inverse_noise": (0.0, None), "sampling_steps": (1, None),
                             "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
                             "checkpoint_every": (1, None)})
@@ -317,8 +326,11 @@ def loss_fn(net, inv, norm, plan_norm, scheduler, batch: dict, cfg: AMADPConfig)
     s, s1 = x0[:, :, :-j].transpose(1, 2), x0[:, :, j:].transpose(1, 2)   # (B, H-j, M, F)
     if cfg.inverse_noise > 0:  # the planned s_{t+j} is a sample, not the truth: do not trust it blindly
         s1 = s1 + cfg.inverse_noise * batch["inverse_noise"][:, :s1.shape[1]]
-    inverse = inverse_loss(inv, s, s1, ego[:, :, :-j].transpose(1, 2),
-                           batch["actions"][:, :, :-j].transpose(1, 2), pair)
+    parts = s, s1, ego[:, :, :-j].transpose(1, 2), batch["actions"][:, :, :-j].transpose(1, 2), pair
+    if "pairs" in batch:  # inverse_pairs: a random subset of each window's pairs, the same loss in expectation
+        t = batch["pairs"]
+        parts = [x.gather(1, t.view(*t.shape, *[1] * (x.dim() - 2)).expand(-1, -1, *x.shape[2:])) for x in parts]
+    inverse = inverse_loss(inv, *parts)
     return diffusion + inverse, {"train/diffusion_loss": diffusion.item(), "train/inverse_loss": inverse.item()}
 
 
@@ -397,6 +409,9 @@ class AMADPLearner:
         batch["keep"] = torch.as_tensor(rng.random(batch_size) >= self.cfg.condition_dropout, dtype=torch.float32)
         if self.weights is not None:
             batch["weights"] = self.weights
+        if self.cfg.inverse_pairs > 0:
+            pairs = self.cfg.horizon - self.cfg.inverse_lookahead
+            batch["pairs"] = torch.as_tensor(rng.integers(pairs, size=(batch_size, self.cfg.inverse_pairs)))
         if self.cfg.inverse_noise > 0:
             batch["inverse_noise"] = torch.randn(batch["plan"].shape[0], self.cfg.horizon, batch["plan"].shape[1],
                                                  PLAN_FEATURES)
