@@ -68,11 +68,19 @@ def main() -> None:
             learner.opt = opt
             times[kind].append(_median_time(lambda: [train_step() for _ in range(5)], repeats=1) / 5)
     learner.opt = fused_opt
+    # the inverse dynamics on every pair of each window (the default until 2026-12-19), interleaved too
+    every = amadp.make_learner(amadp.make_config("paper", inverse_pairs=0), env_cfg)
+    every.attach(ds)
+    times["all pairs"] = []
+    for _ in range(5):
+        times["all pairs"].append(_median_time(
+            lambda: [every.update(every.sample(cfg.batch_size, rng), 0) for _ in range(5)], repeats=1) / 5)
     step = statistics.median(times["fused"])
     unfused = statistics.median(times["per-tensor"])
+    all_pairs = statistics.median(times["all pairs"])
     print(f"train step (batch {cfg.batch_size}, sampling included): {step * 1e3:.0f} ms -> {cfg.train_steps} steps "
           f"in {step * cfg.train_steps / 60:.1f} min (per-tensor Adam: {unfused * 1e3:.0f} ms, "
-          f"{unfused / step:.2f}x)")
+          f"{unfused / step:.2f}x; inverse dynamics on all pairs: {all_pairs * 1e3:.0f} ms, {all_pairs / step:.2f}x)")
     net.eval()
     plans = args.episodes * M  # decentralised: one joint plan per hunter per episode
     first = torch.zeros(plans, M, FEATURES)
