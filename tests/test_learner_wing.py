@@ -39,6 +39,7 @@ def test_every_learner_trains_through_the_loop_and_resumes_exactly(name, tiny_da
     algo, cfg = learner(name), tiny_config(name)
     algo.train(tiny_dataset, cfg, tmp_path / "a", target="scripted", progress=False)
     algo.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False, stop_after=5)
+    evaluated = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["extra"]["eval_time_s"]
     algo.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False)
     sa = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
     sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
@@ -52,6 +53,8 @@ def test_every_learner_trains_through_the_loop_and_resumes_exactly(name, tiny_da
     meta = json.loads((tmp_path / "a" / "config.json").read_text())
     assert meta["algorithm"] == name and meta["hyperparameters"]["train_steps"] == 8   # one key, every learner
     assert sb["extra"]["train_time_s"] > 0                                            # kept across sessions
+    clock = json.loads((tmp_path / "b" / "train_time.json").read_text())  # the evaluations at 4 and 8, apart
+    assert 0 < evaluated < clock["periodic_evaluation_s_total"] < clock["wall_time_s_total"]
     assert json.loads((tmp_path / "b" / "progress.json").read_text()) == {"step": 8, "train_steps": 8}
     run = load_run(tmp_path / "a")
     assert run.algorithm == name and run.cfg == cfg

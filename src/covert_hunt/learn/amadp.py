@@ -57,8 +57,10 @@ class AMADPConfig:
     learning_rate: float = 1e-3
     """Adam learning rate (Table I: 1e-4; 1e-3 halves the planned-position error at 3 000 steps
     of this small denoiser, docs/amadp.md)"""
-    train_steps: int = 20_000
-    """gradient steps (Table I)"""
+    train_steps: int = 10_000
+    """gradient steps (Table I: 20 000, at its learning rate of 1e-4; at this preset's 1e-3 three
+    seeds of 10 000 steps hunt and stay covert as 20 000 did, in half the time: ≤ 20 min on 2
+    cores, docs/amadp.md, 2026-12-19)"""
     batch_size: int = 32
     """windows per batch (Table I)"""
     gamma: float = 0.9
@@ -153,8 +155,8 @@ class AMADPConfig:
     """decisions between replans (8 x 20 s = 160 s of a 800 s plan)"""
     decentralised: bool = True
     """CTDE: each hunter plans from its own observation"""
-    eval_every: int = 4000
-    """steps between success-rate evaluations (0: never)"""
+    eval_every: int = 2500
+    """steps between success-rate evaluations (0: never): four points of the convergence curve"""
     eval_episodes: int = 10
     """episodes per periodic evaluation"""
     checkpoint_every: int = 1000

@@ -107,6 +107,10 @@ def _check_resume(meta_path: Path, meta: dict, added: dict) -> None:
 PROGRESS_FILE = "progress.json"
 
 
+#: the loop's own clocks in a checkpoint's extra (not the learner's)
+_CLOCKS = ("train_time_s", "eval_time_s")
+
+
 def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str = "ddpg", progress: bool = True,
                   stop_after: int | None = None, device: str = "cpu") -> Path:
     """Train (or resume) ``make_learner(cfg, env_cfg)`` on ``ds`` in ``out``; returns the
@@ -131,7 +135,7 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
         learner = make_learner(cfg, env_cfg)
         learner.attach(ds)
         rng = np.random.default_rng(cfg.seed)
-        step, trained_s = 0, 0.0
+        step, trained_s, evaluated_s = 0, 0.0, 0.0
         logger = RunLogger(out)
         if ckpt.exists():
             try:
@@ -140,7 +144,8 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
                 raise ConfigError(f"cannot resume from '{ckpt}' ({type(err).__name__}): it is truncated or from "
                                   "another version; delete it to start over, or restore it") from None
             step, trained_s = state["step"], state["extra"].get("train_time_s", 0.0)
-            learner.extra.update({k: v for k, v in state["extra"].items() if k != "train_time_s"})
+            evaluated_s = state["extra"].get("eval_time_s", 0.0)
+            learner.extra.update({k: v for k, v in state["extra"].items() if k not in _CLOCKS})
             logger.truncate_after(step)
         else:
             write_json(meta_path, {**meta, "extra": learner.extra, "provenance": provenance()})
@@ -155,6 +160,7 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
             if step % 50 == 0 or step == cfg.train_steps:
                 logger.log(step, scalars)
             if cfg.eval_every and step % cfg.eval_every == 0:
+                t_eval = time.perf_counter()
                 _move(learner, "cpu")   # policies act on the CPU, batched over episodes
                 m = summarise(rollout(env_cfg, learner.policy(env_cfg), make_target_policy(target, env_cfg),
                                       cfg.eval_episodes, seed=10_000 + step))
@@ -164,17 +170,21 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
                         module.train()
                 logger.log(step, {"eval/success_rate": m["success_rate"], "eval/violation_rate": m["violation_rate"]})
                 bar.set_postfix(success=f"{m['success_rate']:.2f}")
+                evaluated_s += time.perf_counter() - t_eval
             if step % cfg.checkpoint_every == 0 or step == end:
                 _move(learner, "cpu")
                 save_checkpoint(ckpt, step, learner.modules, rng,
-                                {**learner.extra, "train_time_s": trained_s + time.perf_counter() - start})
+                                {**learner.extra, "train_time_s": trained_s + time.perf_counter() - start,
+                                 "eval_time_s": evaluated_s})
                 _move(learner, dev)
                 # what a parallel runner reports while it waits (experiments/runner.py)
                 write_json(out / PROGRESS_FILE, {"step": step, "train_steps": cfg.train_steps})
         bar.close()
         _move(learner, "cpu")
+        # the periodic evaluations' share, so the training steps' own cost can be read apart
         write_json(out / "train_time.json", {"steps": step, "wall_time_s_this_session": time.perf_counter() - start,
-                                             "wall_time_s_total": trained_s + time.perf_counter() - start})
+                                             "wall_time_s_total": trained_s + time.perf_counter() - start,
+                                             "periodic_evaluation_s_total": evaluated_s})
     return ckpt
 
 
@@ -233,5 +243,5 @@ def load_run(run: str | Path, env_cfg=None, expect: str | None = None) -> Loaded
     except (KeyError, RuntimeError, ValueError) as err:
         raise ConfigError(f"checkpoint '{ckpt}' does not fit its config.json ({str(err).splitlines()[0][:120]}); "
                           "retrain the run") from None
-    learner.extra.update({k: v for k, v in state.get("extra", {}).items() if k != "train_time_s"})
+    learner.extra.update({k: v for k, v in state.get("extra", {}).items() if k not in _CLOCKS})
     return LoadedRun(meta["algorithm"], cfg, env_cfg, learner, folder)
