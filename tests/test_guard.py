@@ -7,6 +7,7 @@ from covert_hunt.cli import main
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.experiments.reproduce import make_plan
 from covert_hunt.learn.registry import parse_variant, split_guard, with_guard
+from covert_hunt.physics.covert import covert_bound
 from covert_hunt.physics.dynamics import PSI, PSI_REF, U_REF, U, X, Y
 from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.policies.base import Policy
@@ -328,3 +329,18 @@ def test_a_pair_pinned_on_a_wall_is_freed():
     for _ in range(10):
         world.step(guard.act(world.hunter_observations()), south)
     assert start[1] - world.hunter_positions()[0, 0, 1] > 15.0, world.hunter_positions()
+
+
+def test_no_formation_is_covert_against_a_target_no_hunter_senses():
+    """docs/guard.md, blind steps: an unsensed target is beyond R_1 of the jammer, and there every
+    transmitter would need to be farther from it than most of the arena allows."""
+    cfg = EnvConfig()
+    r1 = cfg.world.sensing_radius
+    assert scenario.CovertRadius(cfg)(r1) > 0.8 * np.sqrt(2) * cfg.world.arena_size
+    phi = np.linspace(0.0, 2 * np.pi, 72, endpoint=False)
+    for spread in (30.0, 120.0, 600.0):            # transmitters north and south of the jammer
+        hunters = np.array([[0.0, 0.0], [0.0, spread], [0.0, -spread]])
+        target = (r1 + spread) * np.c_[np.cos(phi), np.sin(phi)]   # >= R_1 from every hunter
+        d = scenario.step_divergence(np.linalg.norm(target[:, None] - hunters, axis=-1), cfg)
+        assert np.linalg.norm(target[:, None] - hunters, axis=-1).min() >= r1 - 1e-9
+        assert d.min() > 5 * covert_bound(cfg.covert.epsilon)
