@@ -7,7 +7,7 @@ more than R_1 (``world.sensing_radius``) from every hunter, its position is unkn
 formation is safe only if it is covert wherever the target may be. This scans formations — the
 jammer at the centre, the M - 1 transmitters evenly round it at ``spread`` metres — against
 targets on rings at R_1 and beyond from the nearest hunter, every 1 degree, and prints the least
-D over the directions (in bounds) and the share of directions that are covert. The channel is
+D over the directions (in multiples of the bound) and the share of directions that are covert. The channel is
 the configuration's (world.scenario.step_divergence, eq. 8-11); no simulation.
 
 The short form of the same answer comes first: an unsensed target is more than R_1 from the
