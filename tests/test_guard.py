@@ -341,6 +341,6 @@ def test_no_formation_is_covert_against_a_target_no_hunter_senses():
     for spread in (30.0, 120.0, 600.0):            # transmitters north and south of the jammer
         hunters = np.array([[0.0, 0.0], [0.0, spread], [0.0, -spread]])
         target = (r1 + spread) * np.c_[np.cos(phi), np.sin(phi)]   # >= R_1 from every hunter
-        d = scenario.step_divergence(np.linalg.norm(target[:, None] - hunters, axis=-1), cfg)
-        assert np.linalg.norm(target[:, None] - hunters, axis=-1).min() >= r1 - 1e-9
-        assert d.min() > 5 * covert_bound(cfg.covert.epsilon)
+        distances = np.linalg.norm(target[:, None] - hunters, axis=-1)
+        assert distances.min() >= r1 - 1e-9
+        assert scenario.step_divergence(distances, cfg).min() > 5 * covert_bound(cfg.covert.epsilon)
