@@ -176,6 +176,8 @@ def test_guard_rows_in_reproduce_plans():
     plan = make_plan("paper", seeds=1)
     assert "bc+guard" in plan.algorithms and "covert+guard" in plan.references
     assert "bc+guard" not in make_plan("paper", seeds=1, guard="none").algorithms
+    # the attention ablation is a row of the paper's table, without a +guard twin
+    assert "amadp:attention=off" in plan.algorithms and "amadp+guard:attention=off" not in plan.algorithms
     assert make_plan("quick", seeds=1, algorithms=["bc", "bc+guard"]).algorithms == ("bc", "bc+guard")
     # the demo guards the rows it names (variants by their learner), not its @ row
     demo = make_plan("demo", seeds=1, algorithms=["amadp", "amadp:attention=off", "omar",

@@ -43,10 +43,11 @@ PRESETS = {
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
               "episodes": 50, "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
                                                    "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
-                                                   "amadp:top_fraction=1.0",  # AMADP on all the data
                                                    # the same AMADP runs executed as the paper's: the
                                                    # learned inverse dynamics on unguided plans
                                                    "amadp@inverse_model=learned,covert_guidance=0"],
+              # claim 3, the attention ablation: rows of the same table without +guard twins
+              "ablations": ["amadp:attention=self", "amadp:attention=off"],
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
@@ -69,16 +70,18 @@ def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg"
               guard_options: dict | None = None) -> Plan:
     """The resolved experiment: everything that decides its results (and so its stage hashes).
 
-    ``algorithms`` default to the preset's (every learner; the paper preset adds %BC).
+    ``algorithms`` default to the preset's (every learner; the paper preset adds %BC, BC on the
+    covert-seeking episodes, the paper's execution of AMADP and the attention ablation).
     ``guard`` (default: the preset's; paper and demo ``covert``) adds a ``+guard`` row for every
     learner and scripted reference: the same policy evaluated inside the covert guard."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown reproduce preset '{preset}'; choose one of {', '.join(PRESETS)}")
+    ablations = list(PRESETS[preset].get("ablations", [])) if algorithms is None else []
     if algorithms is None:
         algorithms = PRESETS[preset].get("algorithms", ALGORITHMS)
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
-    for name in algorithms:
+    for name in [*algorithms, *ablations]:
         parse_variant(name)  # one-line error for an unknown learner or a malformed variant
         _check_sampling_row(name, PRESETS[preset]["algo_preset"])
     base = PRESETS[preset]
@@ -92,6 +95,7 @@ def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg"
     if chosen == "covert":  # a +guard row beside each (the preset's guard_rows: those only)
         rows = base.get("guard_rows") if guard is None else None
         algorithms, references = _with_guard_rows(algorithms, rows), _with_guard_rows(references, rows)
+    algorithms += ablations
     dataset = DatasetSpec(**{**base["dataset"], **({} if dataset_episodes is None else {"episodes": dataset_episodes})})
     plan = Plan(preset=preset, seeds=seeds, algorithms=tuple(dict.fromkeys(algorithms)),
                 references=tuple(dict.fromkeys(references)), target=target,
