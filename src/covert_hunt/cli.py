@@ -7,6 +7,7 @@ overrides; a bad key, type or value ends with one line on stderr naming it and e
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
 import time
@@ -74,11 +75,19 @@ def _guard(args) -> tuple[str, dict]:
 def cmd_config(args) -> int:
     """Print every config key with its default and meaning."""
     cfg = _load_config(args)
-    if args.yaml:
-        import yaml
-        print(yaml.safe_dump(cfg.to_dict(), sort_keys=False), end="")
-        return 0
     values = {f"{s}.{k}": v for s, sec in cfg.to_dict().items() for k, v in sec.items()}
+    if args.yaml:  # a file `--config` reads back, each key's meaning beside it as a comment
+        import yaml
+
+        section = None
+        for key, _, doc in describe():
+            head, name = key.split(".", 1)
+            if head != section:
+                print(f"{head}:")
+                section = head
+            value = yaml.safe_dump(values[key], default_flow_style=True).removesuffix("\n...\n").strip()
+            print(f"  {name}: {value}  # {doc}")
+        return 0
     for key, _, doc in describe():
         print(f"{key:42s} {values[key]!s:>10}  {doc}")
     return 0
@@ -470,6 +479,9 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, DatasetError) as exc:
         print(f"covert-hunt: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (`covert-hunt config | head`): nothing to report
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # so the exit's flush is quiet too
+        return 0
     except OSError as exc:
         print(f"covert-hunt: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "),
               file=sys.stderr)
