@@ -8,6 +8,7 @@ import sys
 from dataclasses import dataclass
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
 
 from covert_hunt.cli import main
@@ -280,3 +281,16 @@ def test_sampling_rows_evaluate_the_same_trained_run(tmp_path):
                        ("amadp@inverse_model=model", "inverse_model"), ("amadp@", "no sampling option")):
         with pytest.raises(ConfigError, match=match):
             make_plan("quick", algorithms=(bad,))
+
+
+def test_fig3b_puts_guarded_rows_in_a_panel_of_their_own(tmp_path):
+    import matplotlib.image
+
+    from covert_hunt.viz.figures import kl_comparison_figure
+
+    kl, active = np.full((30, 4), 0.01), np.ones((30, 4), bool)
+    traces = {"bc": (kl, active), "covert (scripted)": (kl / 10, active)}
+    kl_comparison_figure(traces, 0.0032, 20.0, tmp_path / "one.png")
+    kl_comparison_figure({**traces, "bc+guard": (kl / 5, active)}, 0.0032, 20.0, tmp_path / "two.png")
+    one, two = (matplotlib.image.imread(tmp_path / name) for name in ("one.png", "two.png"))
+    assert two.shape[1] > 1.8 * one.shape[1]  # side by side: as they act | inside the guard

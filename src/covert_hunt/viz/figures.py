@@ -62,30 +62,35 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
 def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, path: str | Path,
                          title: str = "Per-step D averaged over evaluation episodes"):
     """Fig. 3b: ``traces[algorithm] = (kl (T, B), active (T, B))``; mean over running episodes,
-    25-75 % band, and the 2 eps^2 bound."""
-    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=150)
-    for algo, (kl, active) in traces.items():
-        kl = np.where(active, kl, np.nan)
-        keep = np.isfinite(kl).sum(1) > 0
-        steps = np.arange(1, kl.shape[0] + 1)[keep]
-        with np.errstate(all="ignore"):
-            mean = np.nanmean(kl[keep], 1)
-            lo, hi = np.nanpercentile(kl[keep], 25, 1), np.nanpercentile(kl[keep], 75, 1)
-        name, guarded = split_guard(algo.split()[0])  # "bc+guard:top_fraction=0.8", "covert (scripted)"
-        head, sampling, _ = name.partition("@")  # an @ row: other sampling options
-        base, _, variant = head.partition(":")
-        colour = ALGO_COLOURS.get(base)  # each learner keeps its colour
-        style = ":" if guarded else "--" if variant or sampling or "(" in algo else "-"
-        ax.plot(steps, mean, color=colour, lw=1.3, ls=style,
-                label=algo.upper() if algo in ALGO_COLOURS else algo)
-        ax.fill_between(steps, lo, hi, color=colour, alpha=0.15)
-    ax.axhline(kl_bound, color="r", ls="--", lw=1.5, label=r"bound $2\epsilon^2$")
-    ax.set_yscale("log")
-    ax.set_xlabel(f"decision step (x {decision_period:g} s)")
-    ax.set_ylabel(r"$D(Q_0\|Q_1)$ [nats]")
-    ax.set_title(title)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path)
+    25-75 % band, and the 2 eps^2 bound. Guarded rows (``+guard``), when there are any, get a
+    panel of their own beside the policies as they act, on the same axes, so neither hides the other."""
+    panels = {False: {}, True: {}}
+    for algo, trace in traces.items():
+        panels[split_guard(algo.split()[0])[1]][algo] = trace
+    shown = [(guarded, rows) for guarded, rows in panels.items() if rows]
+    fig, axes = plt.subplots(1, len(shown), figsize=(6.4 * len(shown), 4.4), dpi=150, sharey=True, squeeze=False)
+    for ax, (guarded, rows) in zip(axes[0], shown, strict=True):
+        for algo, (kl, active) in rows.items():
+            kl = np.where(active, kl, np.nan)
+            keep = np.isfinite(kl).sum(1) > 0
+            steps = np.arange(1, kl.shape[0] + 1)[keep]
+            with np.errstate(all="ignore"):
+                mean = np.nanmean(kl[keep], 1)
+                lo, hi = np.nanpercentile(kl[keep], 25, 1), np.nanpercentile(kl[keep], 75, 1)
+            name = split_guard(algo.split()[0])[0]  # "bc+guard:top_fraction=0.8", "covert (scripted)"
+            head, sampling, _ = name.partition("@")  # an @ row: other sampling options
+            base, _, variant = head.partition(":")
+            colour = ALGO_COLOURS.get(base)  # each learner keeps its colour
+            style = "--" if variant or sampling else ":" if "(" in algo else "-"
+            ax.plot(steps, mean, color=colour, lw=1.3, ls=style,
+                    label=algo.upper() if algo in ALGO_COLOURS else algo)
+            ax.fill_between(steps, lo, hi, color=colour, alpha=0.08)
+        ax.axhline(kl_bound, color="r", ls="--", lw=1.5, label=r"bound $2\epsilon^2$")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"decision step (x {decision_period:g} s)")
+        ax.set_title(f"{title}, inside the covert guard" if guarded else title, fontsize=10)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.14))
+    axes[0][0].set_ylabel(r"$D(Q_0\|Q_1)$ [nats]")
+    fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
