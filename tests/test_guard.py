@@ -282,6 +282,23 @@ def test_recovery_over_more_decisions_turns_hunters_round():
         CovertGuard(Spy(CFG, [[0, 0]] * 3), recovery=1)
 
 
+def test_forming_keep_leaves_an_opening_it_cannot_make_covert_to_the_policy():
+    """A formation that has never been covert, three times over the bound, its transmitters
+    closing in (D rises): no candidate brings it under the bound this decision. ``forming=calm``
+    (the default) swaps the proposal for the cheapest one no less covert than now;
+    ``forming=keep`` leaves the policy's own way to the formation untouched."""
+    guard = CovertGuard(Spy(CFG, [[0, 0]] * 3))
+    for forming in ("calm", "keep"):
+        world, inward = formation(radius_where(guard, 6.0, jammer=60.0), CFG.world.hunter_max_speed, jammer=60.0)
+        g = CovertGuard(Spy(CFG, inward), forming=forming)
+        g.reset(1)
+        out = g.act(world.hunter_observations())
+        assert not g.met[0] and g.proposed_divergence[0] > g.budget / g.margin
+        assert np.array_equal(out, inward) == (forming == "keep"), forming
+    with pytest.raises(ConfigError, match="forming must be one of calm, keep"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), forming="wait")
+
+
 def test_hunters_at_rest_are_offered_turns_on_the_spot():
     """A vehicle starts slowly and turns round in about 2.6 decisions: held candidates from rest
     barely free a hunter facing a wall. At rest (and only then) the half-speed candidates become

@@ -72,6 +72,10 @@ MAX_COMBINATIONS = 50_000
 #: Kalman filter of position and velocity for a known sensing noise (``target_noise``)
 TARGET_FILTERS = ("exponential", "kalman")
 
+#: what the guard does while the formation has never been covert and nothing meets the bound:
+#: ``calm``, the cheapest combination no less covert than now; ``keep``, the proposal untouched
+FORMING = ("calm", "keep")
+
 #: a changed hunter costs this much more than any change of heading and speed, so the guard
 #: first changes as few hunters as it can, then changes them as little as it can.
 _CHANGE_COST = 10.0
@@ -95,7 +99,7 @@ class CovertGuard(Policy):
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
                  target_noise: float = 0.0, target_filter: str = "exponential", viability: bool = True,
-                 recovery: int = 5, seed: int = 0):
+                 recovery: int = 5, forming: str = "calm", seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -115,6 +119,9 @@ class CovertGuard(Policy):
         if recovery < 2:
             raise ConfigError(f"guard recovery must be >= 2 decisions, got {recovery}")
         self.recovery = recovery
+        if forming not in FORMING:
+            raise ConfigError(f"guard forming must be one of {', '.join(FORMING)}, got '{forming}'")
+        self.forming = forming
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -362,6 +369,8 @@ class CovertGuard(Policy):
         score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
                                                                           np.where(open_, 2e6, 3e6) + fallback)))
         pick = np.argmin(score, axis=1)
+        if self.forming == "keep":  # forming, nothing under the bound: the policy's own way there
+            pick = np.where(~reached & ~near.any(axis=1), 0, pick)  # joint index 0: every proposal
         idx = np.stack(np.unravel_index(pick, (C,) * M), 1)                  # (b, M)
         choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
         return choice, met.any(axis=1), D1[np.arange(b), pick]
@@ -414,7 +423,7 @@ class CovertGuard(Policy):
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
                  "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
-                 "viability": bool, "recovery": int, "seed": int}
+                 "viability": bool, "recovery": int, "forming": str, "seed": int}
 
 GUARDS = ("none", "covert")
 
