@@ -284,9 +284,9 @@ def test_recovery_over_more_decisions_turns_hunters_round():
 
 def test_forming_keep_leaves_an_opening_it_cannot_make_covert_to_the_policy():
     """A formation that has never been covert, three times over the bound, its transmitters
-    closing in (D rises): no candidate brings it under the bound this decision. ``forming=calm``
-    (the default) swaps the proposal for the cheapest one no less covert than now;
-    ``forming=keep`` leaves the policy's own way to the formation untouched."""
+    closing in (D rises): no candidate brings it under the bound this decision. ``forming=keep``
+    (the default since 2026-12-20) leaves the policy's own way to the formation untouched;
+    ``forming=calm`` swaps the proposal for the cheapest one no less covert than now."""
     guard = CovertGuard(Spy(CFG, [[0, 0]] * 3))
     for forming in ("calm", "keep"):
         world, inward = formation(radius_where(guard, 6.0, jammer=60.0), CFG.world.hunter_max_speed, jammer=60.0)
@@ -295,7 +295,7 @@ def test_forming_keep_leaves_an_opening_it_cannot_make_covert_to_the_policy():
         out = g.act(world.hunter_observations())
         assert not g.met[0] and g.proposed_divergence[0] > g.budget / g.margin
         assert np.array_equal(out, inward) == (forming == "keep"), forming
-    with pytest.raises(ConfigError, match="forming must be one of calm, keep"):
+    with pytest.raises(ConfigError, match="forming must be one of keep, calm"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), forming="wait")
 
 

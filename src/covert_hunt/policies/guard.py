@@ -23,9 +23,11 @@ learned). Every decision it
    by themselves, because D falls with both.
 4. When no candidate meets the budget, the cheapest whose worst-case D stays under the bound
    itself for both decisions. When none does (the formation cannot be mended in one decision): while
-   the formation has not yet been covert (the co-located start) the cheapest combination that
-   does not make the step less covert than it is now, so the formation opens as fast as the
-   proposal opens it and the hunt goes on; once it has been covert, the fastest way back (least D
+   the formation has not yet been covert (the co-located start) the proposal untouched
+   (``forming="keep"``, since 2026-12-20), so the policy opens the formation its own way and the
+   guard steps in first at a decision it can make covert; ``forming="calm"`` (before) took the
+   cheapest combination no less covert than now, which made the first covert step later than the
+   policy's on 13 of 24 learner runs. Once it has been covert, the fastest way back (least D
    summed over ``recovery`` decisions, the candidates held: long enough to see a hunter turn round).
 
 Candidates that would end in a teammate (within ``min_separation`` + ``clearance`` of where it
@@ -73,8 +75,8 @@ MAX_COMBINATIONS = 50_000
 TARGET_FILTERS = ("exponential", "kalman")
 
 #: what the guard does while the formation has never been covert and nothing meets the bound:
-#: ``calm``, the cheapest combination no less covert than now; ``keep``, the proposal untouched
-FORMING = ("calm", "keep")
+#: ``keep`` (the default), the proposal untouched; ``calm``, the cheapest combination no less covert than now
+FORMING = ("keep", "calm")
 
 #: a changed hunter costs this much more than any change of heading and speed, so the guard
 #: first changes as few hunters as it can, then changes them as little as it can.
@@ -99,7 +101,7 @@ class CovertGuard(Policy):
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
                  target_noise: float = 0.0, target_filter: str = "exponential", viability: bool = True,
-                 recovery: int = 5, forming: str = "calm", seed: int = 0):
+                 recovery: int = 5, forming: str = "keep", seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -323,7 +325,8 @@ class CovertGuard(Policy):
     def _search(self, proposed, states, now, vel, d_now, obstacles, reached):
         """The joint candidate for b guarded episodes, in tiers: the cheapest whose worst-case D
         stays under the budget this decision and (held) the next; else the cheapest under the
-        bound itself for both; else, forming, the cheapest no less covert than now, once covert,
+        bound itself for both; else, forming, the proposal (``keep``) or the cheapest no less covert
+        than now (``calm``), once covert,
         the least D. Returns actions (b, M, 2), whether the budget was met (b,), the choice's D (b,)."""
         b, M = proposed.shape[:2]
         cand, later = self._candidates(proposed, states)                     # (b, M, C, 2) each
@@ -430,7 +433,7 @@ GUARDS = ("none", "covert")
 #: the guard's behaviour, dated: part of every guarded stage's key in ``covert-hunt reproduce``, so a
 #: changed guard re-evaluates the ``+guard`` rows instead of reusing the former guard's. Bump it
 #: with any change to what the guard returns.
-GUARD_REVISION = "2026-12-19"
+GUARD_REVISION = "2026-12-20"
 
 
 def guard_options(items: dict[str, str] | None) -> dict:
