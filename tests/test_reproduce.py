@@ -294,3 +294,13 @@ def test_fig3b_puts_guarded_rows_in_a_panel_of_their_own(tmp_path):
     kl_comparison_figure({**traces, "bc+guard": (kl / 5, active)}, 0.0032, 20.0, tmp_path / "two.png")
     one, two = (matplotlib.image.imread(tmp_path / name) for name in ("one.png", "two.png"))
     assert two.shape[1] > 1.8 * one.shape[1]  # side by side: as they act | inside the guard
+
+
+def test_variants_of_one_learner_never_share_a_line_style():
+    from covert_hunt.viz.figures import variant_styles
+
+    styles = variant_styles(["amadp", "madiff", "amadp", "amadp", "bc", "bc"],
+                            [False, False, True, True, False, True])
+    assert styles[0] == styles[1] == styles[4] == "-"  # a learner's own row is solid
+    assert len({styles[0], styles[2], styles[3]}) == 3  # AMADP, attention=self, attention=off
+    assert styles[5] == styles[2]  # the first variant of each learner: the same dash

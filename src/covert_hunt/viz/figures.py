@@ -13,6 +13,23 @@ from covert_hunt.viz.plots import plt
 ALGO_COLOURS = {"amadp": "tab:red", "madiff": "tab:blue", "omar": "tab:green", "macql": "tab:orange",
                 "bc": "tab:gray", "covert": "k", "greedy": "tab:purple"}
 ALGO_MARKERS = {"amadp": "o", "madiff": "s", "omar": "^", "macql": "v", "bc": "D"}  # overlapping curves stay visible
+VARIANT_STYLES = ("--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)))  # the k-th variant of one learner
+
+
+def variant_styles(bases: list[str], variants: list[bool]) -> list:
+    """Line styles that tell a learner's variants apart: its own row solid, its k-th variant
+    (an option or an @ sampling row) the k-th of VARIANT_STYLES, in the order given, so two
+    variants of one colour never share a dash."""
+    seen: dict[str, int] = {}
+    styles = []
+    for base, variant in zip(bases, variants, strict=True):
+        if not variant:
+            styles.append("-")
+            continue
+        k = seen.get(base, 0)
+        seen[base] = k + 1
+        styles.append(VARIANT_STYLES[k % len(VARIANT_STYLES)])
+    return styles
 
 
 def mean_ci95(values) -> tuple[float, float]:
@@ -32,20 +49,22 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
     """Fig. 3c: ``curves[algorithm]`` is a list over seeds of [(step, success_rate), ...]."""
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=150)
     all_steps = [s for per_seed in curves.values() for c in per_seed for s, _ in c]
-    for algo, per_seed in curves.items():
-        per_seed = [c for c in per_seed if c]
-        if not per_seed:
-            continue
+    curves = {algo: [c for c in per_seed if c] for algo, per_seed in curves.items()}
+    curves = {algo: per_seed for algo, per_seed in curves.items() if per_seed}
+    heads = [algo.partition(":") for algo in curves]
+    styles = variant_styles([b for b, _, _ in heads], [bool(v) for _, _, v in heads])
+    for (algo, per_seed), style in zip(curves.items(), styles, strict=True):
         steps = sorted({s for c in per_seed for s, _ in c})
         table = np.array([[dict(c).get(s, np.nan) for s in steps] for c in per_seed])
         stats = [mean_ci95(table[:, j]) for j in range(len(steps))]
         mean = np.array([m for m, _ in stats])
         half = np.nan_to_num(np.array([h for _, h in stats]))
-        base, _, variant = algo.partition(":")  # a variant keeps its learner's colour, dashed
+        base, _, variant = algo.partition(":")  # a variant keeps its learner's colour
         colour = ALGO_COLOURS.get(base)
-        ax.plot(steps, mean, "-" if not variant else "--", marker=ALGO_MARKERS.get(base, "o"), mfc="none",
+        ax.plot(steps, mean, ls=style, marker=ALGO_MARKERS.get(base, "o"), mfc="none",
                 color=colour, ms=5, label=f"{base.upper()}{':' + variant if variant else ''} ({len(per_seed)} seeds)")
-        ax.fill_between(steps, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1), color=colour, alpha=0.2)
+        ax.fill_between(steps, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1), color=colour,
+                        alpha=0.15 if style == "-" else 0.05)  # variants' bands fainter: the learners' stay readable
     if all_steps and max(all_steps) > 20 * min(all_steps):  # learners train for different step counts
         ax.set_xscale("log")
     ax.set_xlabel("training step (gradient updates)")
@@ -53,9 +72,8 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
     ax.set_ylim(-0.02, 1.02)
     ax.set_title(title)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
+    ax.legend(fontsize=7, ncol=2, loc="upper center", bbox_to_anchor=(0.5, -0.14))  # below: curves stay visible
+    fig.savefig(path, bbox_inches="tight")
     plt.close(fig)
 
 
@@ -70,18 +88,19 @@ def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, 
     shown = [(guarded, rows) for guarded, rows in panels.items() if rows]
     fig, axes = plt.subplots(1, len(shown), figsize=(6.4 * len(shown), 4.4), dpi=150, sharey=True, squeeze=False)
     for ax, (guarded, rows) in zip(axes[0], shown, strict=True):
-        for algo, (kl, active) in rows.items():
+        names = [split_guard(algo.split()[0])[0] for algo in rows]  # "bc+guard:top_fraction=0.8", "covert (scripted)"
+        heads = [name.partition("@")[0].partition(":") for name in names]
+        styles = variant_styles([b for b, _, _ in heads],
+                                [bool(v) or "@" in n for (_, _, v), n in zip(heads, names, strict=True)])
+        for (algo, (kl, active)), (base, _, _), style in zip(rows.items(), heads, styles, strict=True):
             kl = np.where(active, kl, np.nan)
             keep = np.isfinite(kl).sum(1) > 0
             steps = np.arange(1, kl.shape[0] + 1)[keep]
             with np.errstate(all="ignore"):
                 mean = np.nanmean(kl[keep], 1)
                 lo, hi = np.nanpercentile(kl[keep], 25, 1), np.nanpercentile(kl[keep], 75, 1)
-            name = split_guard(algo.split()[0])[0]  # "bc+guard:top_fraction=0.8", "covert (scripted)"
-            head, sampling, _ = name.partition("@")  # an @ row: other sampling options
-            base, _, variant = head.partition(":")
             colour = ALGO_COLOURS.get(base)  # each learner keeps its colour
-            style = "--" if variant or sampling else ":" if "(" in algo else "-"
+            style = ":" if style == "-" and "(" in algo else style  # scripted rows dotted
             ax.plot(steps, mean, color=colour, lw=1.3, ls=style,
                     label=algo.upper() if algo in ALGO_COLOURS else algo)
             ax.fill_between(steps, lo, hi, color=colour, alpha=0.08)
