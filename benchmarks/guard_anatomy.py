@@ -42,7 +42,8 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--guard-opt", nargs="*", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--guard-opt", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
+                    help="guard options; repeat the flag or list several (as `covert-hunt evaluate --guard-opt`)")
     ap.add_argument("--trace", action="store_true", help="print the worst episode's violations decision by decision")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)

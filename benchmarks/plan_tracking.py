@@ -53,7 +53,8 @@ def main() -> None:
     ap.add_argument("run", help="a trained AMADP or MADiff run folder")
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="planner sampling options")
+    ap.add_argument("--set", nargs="+", action="extend", default=[], metavar="KEY=VALUE",
+                    help="planner sampling options; repeat the flag or list several")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     overrides = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.set)}
