@@ -61,13 +61,14 @@ def main() -> None:
     guard.reset(args.episodes)
     target.reset(args.episodes)
     bound = world.kl_bound
-    rec = {k: [] for k in ("kl", "active", "pred", "met", "tgt_pred", "tgt_true", "hunters")}
+    rec = {k: [] for k in ("kl", "active", "pred", "met", "tgt_pred", "tgt_true", "hunters", "once")}
     while not world.done.all():
         obs = world.hunter_observations()
         act = guard.act(obs)
         tgt_pred = guard.predicted_target.copy()
         rec["pred"].append(guard.predicted_divergence.copy())
         rec["met"].append(guard.met.copy())
+        rec["once"].append(guard.covert_once)
         _, _, _, info = world.step(act, target.act(world.target_observation()))
         rec["kl"].append(info.kl)
         rec["active"].append(info.active)
@@ -100,7 +101,8 @@ def main() -> None:
               f"median D / bound {np.median(r['kl'][missed]) / bound:.2f}")
     if foreseen.any():
         print(f"  foreseen: median D / bound {np.median(r['kl'][foreseen]) / bound:.2f}; "
-              f"episodes with any {int(foreseen.any(0).sum())}")
+              f"episodes with any {int(foreseen.any(0).sum())}; the guard still counting the formation "
+              f"as forming (never covert by its own estimate) at {(foreseen & ~r['once']).sum()} of them")
         runs = []
         for b in np.flatnonzero(foreseen.any(0)):
             t = np.flatnonzero(foreseen[:, b])

@@ -103,6 +103,7 @@ def test_a_covert_proposal_is_returned_as_it_is():
     out = guard.act(obs)
     assert guard.predicted_divergence[0] <= guard.budget
     np.testing.assert_array_equal(out, inward)
+    assert guard.covert_once[0]  # a covert formation is covert once, by the guard's own estimate
 
 
 def test_a_violating_formation_is_made_covert_as_predicted_and_as_played():
@@ -295,6 +296,7 @@ def test_forming_keep_leaves_an_opening_it_cannot_make_covert_to_the_policy():
         out = g.act(world.hunter_observations())
         assert not g.met[0] and g.proposed_divergence[0] > g.budget / g.margin
         assert np.array_equal(out, inward) == (forming == "keep"), forming
+        assert not g.covert_once[0]  # what step 6 read: still forming
     with pytest.raises(ConfigError, match="forming must be one of keep, calm"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), forming="wait")
 

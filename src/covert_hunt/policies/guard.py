@@ -226,6 +226,12 @@ class CovertGuard(Policy):
                                    w.decision_period, contacts=Contacts(rocks, 0, w.arena_size, 0.0))
         return flat.reshape(run.shape)
 
+    @property
+    def covert_once(self) -> np.ndarray | None:
+        """(B,) whether each episode's formation has met the bound, by the guard's own estimate of
+        the target (what step 6 reads: a formation not yet covert is "forming"); None before a decision."""
+        return None if self._reached is None else self._reached.copy()
+
     def predict(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
         """Positions [m] (b, ..., 2) after one decision from ``states`` (b, ..., 8) under ``actions``
         (b, ..., 2), among ``obstacles`` (b, K, 3) when given (:meth:`advance`)."""
