@@ -78,10 +78,13 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
 
 
 def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, path: str | Path,
-                         title: str = "Per-step D averaged over evaluation episodes"):
-    """Fig. 3b: ``traces[algorithm] = (kl (T, B), active (T, B))``; mean over running episodes,
-    25-75 % band, and the 2 eps^2 bound. Guarded rows (``+guard``), when there are any, get a
-    panel of their own beside the policies as they act, on the same axes, so neither hides the other."""
+                         title: str = "Per-step D, median over evaluation episodes"):
+    """Fig. 3b: ``traces[algorithm] = (kl (T, B), active (T, B))``; median over the episodes still
+    running, 25-75 % band, and the 2 eps^2 bound. The median, not the mean: late in an episode few
+    are still running, and one that never became covert would pull a mean over the bound
+    (AMADP seed 0 at decision 350: mean 5.3x the bound over 4 episodes, median 0.24x). Guarded
+    rows (``+guard``), when there are any, get a panel of their own beside the policies as they
+    act, on the same axes, so neither hides the other."""
     panels = {False: {}, True: {}}
     for algo, trace in traces.items():
         panels[split_guard(algo.split()[0])[1]][algo] = trace
@@ -97,11 +100,10 @@ def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, 
             keep = np.isfinite(kl).sum(1) > 0
             steps = np.arange(1, kl.shape[0] + 1)[keep]
             with np.errstate(all="ignore"):
-                mean = np.nanmean(kl[keep], 1)
-                lo, hi = np.nanpercentile(kl[keep], 25, 1), np.nanpercentile(kl[keep], 75, 1)
+                lo, mid, hi = np.nanpercentile(kl[keep], [25, 50, 75], axis=1)
             colour = ALGO_COLOURS.get(base)  # each learner keeps its colour
             style = ":" if style == "-" and "(" in algo else style  # scripted rows dotted
-            ax.plot(steps, mean, color=colour, lw=1.3, ls=style,
+            ax.plot(steps, mid, color=colour, lw=1.3, ls=style,
                     label=algo.upper() if algo in ALGO_COLOURS else algo)
             ax.fill_between(steps, lo, hi, color=colour, alpha=0.08)
         ax.axhline(kl_bound, color="r", ls="--", lw=1.5, label=r"bound $2\epsilon^2$")
