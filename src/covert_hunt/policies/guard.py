@@ -229,7 +229,8 @@ class CovertGuard(Policy):
     @property
     def covert_once(self) -> np.ndarray | None:
         """(B,) whether each episode's formation has met the bound, by the guard's own estimate of
-        the target (what step 6 reads: a formation not yet covert is "forming"); None before a decision."""
+        the target: what the ``forming`` tier reads (step 4 above; docs/guard.md's step 6), a
+        formation not yet covert being "forming"; None before the first decision."""
         return None if self._reached is None else self._reached.copy()
 
     def predict(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
@@ -332,8 +333,8 @@ class CovertGuard(Policy):
         """The joint candidate for b guarded episodes, in tiers: the cheapest whose worst-case D
         stays under the budget this decision and (held) the next; else the cheapest under the
         bound itself for both; else, forming, the proposal (``keep``) or the cheapest no less covert
-        than now (``calm``), once covert,
-        the least D. Returns actions (b, M, 2), whether the budget was met (b,), the choice's D (b,)."""
+        than now (``calm``); once covert, the least D. Returns actions (b, M, 2), whether the budget
+        was met (b,), the choice's D (b,)."""
         b, M = proposed.shape[:2]
         cand, later = self._candidates(proposed, states)                     # (b, M, C, 2) each
         C = cand.shape[2]

@@ -53,14 +53,13 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
     curves = {algo: per_seed for algo, per_seed in curves.items() if per_seed}
     heads = [algo.partition(":") for algo in curves]
     styles = variant_styles([b for b, _, _ in heads], [bool(v) for _, _, v in heads])
-    for (algo, per_seed), style in zip(curves.items(), styles, strict=True):
+    for per_seed, (base, _, variant), style in zip(curves.values(), heads, styles, strict=True):
         steps = sorted({s for c in per_seed for s, _ in c})
         table = np.array([[dict(c).get(s, np.nan) for s in steps] for c in per_seed])
         stats = [mean_ci95(table[:, j]) for j in range(len(steps))]
         mean = np.array([m for m, _ in stats])
         half = np.nan_to_num(np.array([h for _, h in stats]))
-        base, _, variant = algo.partition(":")  # a variant keeps its learner's colour
-        colour = ALGO_COLOURS.get(base)
+        colour = ALGO_COLOURS.get(base)  # a variant keeps its learner's colour
         ax.plot(steps, mean, ls=style, marker=ALGO_MARKERS.get(base, "o"), mfc="none",
                 color=colour, ms=5, label=f"{base.upper()}{':' + variant if variant else ''} ({len(per_seed)} seeds)")
         ax.fill_between(steps, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1), color=colour,
