@@ -205,3 +205,27 @@ def test_heading_features_make_due_west_one_action(tiny_dataset, tmp_path):
     macql.train(tiny_dataset, cfg, tmp_path / "run", target="scripted", progress=False)
     policy = macql.load_policy(tmp_path / "run")
     assert policy.act(np.asarray(tiny_dataset["observations"][:5])).shape == (5, 3, 2)
+
+
+def test_bc_mixture_head_acts_at_the_commonest_behaviour_not_the_average():
+    """Two behaviours in one state, due east (70 %) and due north (30 %): the MSE regression acts
+    between them, the gmm head at the commonest one; its config refuses a heading on a line."""
+    torch.manual_seed(0)
+    obs = torch.zeros(512, 1, 4)
+    north = torch.rand(512, 1) < 0.3
+    act = torch.stack([torch.where(north, 0.5, 0.0), torch.ones(512, 1)], -1)   # theta = pi a_0
+    batch = bc.Batch(obs, act, torch.zeros(512, 1), obs, torch.zeros(512))
+    headings = {}
+    for head in ("mse", "gmm"):
+        cfg = bc.make_config("paper", head=head, hidden_dim=16, learning_rate=1e-2)
+        learner = bc.BCLearner(cfg, 1, 4, 2, np.zeros(4), np.ones(4))
+        for step in range(400):
+            learner.update(batch, step)
+        with torch.no_grad():
+            headings[head] = learner.actor(obs[:1]).numpy()[0, 0]
+    assert 0.05 < headings["mse"][0] < 0.3                   # between east (0) and north (0.5)
+    assert abs(headings["gmm"][0]) < 0.03 and headings["gmm"][1] == pytest.approx(1.0, abs=0.03)
+    with pytest.raises(ConfigError, match="heading_features"):
+        bc.make_config("paper", head="gmm", heading_features=False)
+    with pytest.raises(ConfigError, match="head"):
+        bc.make_config("paper", head="mdn")

@@ -164,10 +164,13 @@ def test_guard_options_and_errors_are_one_line():
         guarded(Spy(CFG, [[0, 0]] * 3), "none", margin=0.3)
     with pytest.raises(ConfigError, match="unknown guard 'shield'"):
         guarded(Spy(CFG, [[0, 0]] * 3), "shield")
-    with pytest.raises(ConfigError, match="target_filter must be one of exponential, kalman"):
+    with pytest.raises(ConfigError, match="target_filter must be one of auto, exponential, kalman"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), target_filter="kalmann", target_noise=10.0)
     with pytest.raises(ConfigError, match="give target_noise > 0"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), target_filter="kalman")
+    # auto: the Kalman filter exactly when the guard is told of sensing noise
+    assert CovertGuard(Spy(CFG, [[0, 0]] * 3)).target_filter == "exponential"
+    assert CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0).target_filter == "kalman"
 
 
 def test_guard_rows_in_reproduce_plans():

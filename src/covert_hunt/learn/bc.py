@@ -1,29 +1,37 @@
 """Behaviour cloning: each hunter's own MLP regresses the dataset's actions from its observation.
 
 The lower reference of the offline baselines: it imitates the whole mixture (including its
-random episodes), so it can do no better than the average behaviour. Same actor network as
-MACQL and OMAR (:func:`~covert_hunt.learn.mlp.make_actor`), MSE on the tanh output.
+random episodes). Same actor network as MACQL and OMAR (:func:`~covert_hunt.learn.mlp.make_actor`),
+MSE on the action features; or, with ``head=gmm``, the maximum-likelihood fit of a Gaussian
+mixture over them (:class:`MixtureActor`), which imitates the mixture's dominant behaviour in
+each state instead of the average of its behaviours.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
 import torch
+from torch import distributions as D
+from torch.nn import functional as F
 
+from covert_hunt.config import ConfigError
 from covert_hunt.learn.common import adam, stored_config
 from covert_hunt.learn.loop import load_run, train_learner
 from covert_hunt.learn.mlp import (
     DEMO,
     QUICK,
+    AgentMLP,
     BaseConfig,
     Batch,
     MLPHunterPolicy,
     MLPLearner,
     ObsNorm,
     action_features,
+    check_choices,
     check_ranges,
     make_actor,
     make_dataclass_config,
@@ -41,7 +49,8 @@ class BCConfig(BaseConfig):
     one network per hunter, on the egocentric features with the heading as (cos, sin)."""
 
     # options added after runs were written, at the value those runs had (learn.common.added_options)
-    ADDED_OPTIONS: ClassVar[dict] = {"min_covert_share": 0.0, "ema_decay": 0.0, "time_feature": True}
+    ADDED_OPTIONS: ClassVar[dict] = {"min_covert_share": 0.0, "ema_decay": 0.0, "time_feature": True,
+                                     "head": "mse", "components": 5}
     learning_rate: float = 1e-3
     """Adam learning rate (the usual 1e-3; not tuned)"""
     hidden_dim: int = 256
@@ -54,6 +63,15 @@ class BCConfig(BaseConfig):
     min_covert_share: float = 0.0
     """first imitate only the episodes that are covert in at least this share of their steps from
     their first covert step on (a covert filter beside %BC's; beyond the paper); 0: every episode"""
+
+    head: str = "mse"
+    """what the actor fits to the action features (cos theta, sin theta, a_1): mse (their mean
+    given the features, the plain regression) or gmm (a mixture of ``components`` diagonal
+    Gaussians by maximum likelihood, Bishop's mixture density network as in robomimic's BC-GMM;
+    it acts with the mean of the most probable component, so where the data's behaviours
+    disagree it follows the commonest one instead of their average; needs heading_features)"""
+    components: int = 5
+    """Gaussians of the gmm head (robomimic's BC-GMM: 5)"""
 
     ema_decay: float = 0.0
     """the policy is an exponential moving average of the actor's weights with this decay (Polyak
@@ -68,7 +86,11 @@ class BCConfig(BaseConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        check_ranges(self, {"top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0), "ema_decay": (0.0, 1.0)})
+        check_ranges(self, {"top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0), "ema_decay": (0.0, 1.0),
+                            "components": (1, None)})
+        check_choices(self, {"head": ("mse", "gmm")})
+        if self.head == "gmm" and not self.heading_features:
+            raise ConfigError("BC option head=gmm models the heading as (cos, sin): it needs heading_features=true")
 
 
 PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 3000}}
@@ -78,13 +100,47 @@ def make_config(preset: str = "paper", **overrides) -> BCConfig:
     return make_dataclass_config(BCConfig, PRESETS, preset, overrides, "BC")
 
 
+class MixtureActor(AgentMLP):
+    """``n`` actors that output a mixture of K diagonal Gaussians over the action features
+    (cos theta, sin theta, a_1) (Bishop 1994), and act with the mean of the most probable one.
+
+    The output layer holds K logits, K means and K softplus scales (floored at ``min_std``: the
+    speed command sits exactly at 1 in a third of the mixed data, a point a free scale would
+    collapse onto)."""
+
+    def __init__(self, n: int, inp: int, components: int, hidden: int = 64, layers: int = 2,
+                 shared: bool = False, min_std: float = 0.01):
+        super().__init__(n, inp, 7 * components, hidden, layers, shared=shared)
+        self.K, self.min_std = components, min_std
+
+    def mixture(self, x: torch.Tensor, nets: slice = slice(None)) -> D.MixtureSameFamily:
+        h = AgentMLP.forward(self, x, nets)
+        K = self.K
+        mean = h[..., K:4 * K].unflatten(-1, (K, 3))
+        std = F.softplus(h[..., 4 * K:].unflatten(-1, (K, 3))) + self.min_std
+        return D.MixtureSameFamily(D.Categorical(logits=h[..., :K]), D.Independent(D.Normal(mean, std), 1))
+
+    def forward(self, x: torch.Tensor, nets: slice = slice(None)) -> torch.Tensor:
+        mix = self.mixture(x, nets)
+        means = mix.component_distribution.base_dist.loc                       # (..., K, 3)
+        # the heaviest component's mean (the likeliest of the K means instead: fewer captures,
+        # docs/baselines.md)
+        best = mix.mixture_distribution.logits.argmax(-1)
+        m = means.gather(-2, best[..., None, None].expand(*best.shape, 1, 3))[..., 0, :]
+        return torch.stack([torch.atan2(m[..., 1], m[..., 0]) / math.pi, m[..., 2].clamp(-1.0, 1.0)], -1)
+
+
 class BCLearner:
-    """min_pi sum_i E ||pi_i(o_i) - a_i||^2 over the dataset."""
+    """min_pi sum_i E ||pi_i(o_i) - a_i||^2 over the dataset (``head=gmm``: max_pi sum_i E log pi_i(a_i | o_i))."""
 
     def __init__(self, cfg: BCConfig, num_agents: int, obs_dim: int, act_dim: int, obs_mean, obs_std):
         self.cfg, self.M = cfg, num_agents
         self.norm = ObsNorm(obs_mean, obs_std)
-        self.actor = make_actor(cfg, num_agents, obs_dim, act_dim, linear_speed=True)  # regressed, not maximised
+        if cfg.head == "gmm":
+            self.actor = MixtureActor(num_agents, obs_dim, cfg.components, cfg.hidden_dim, cfg.hidden_layers,
+                                      shared=cfg.share_actor)
+        else:  # regressed, not maximised: a linear speed reaches full speed
+            self.actor = make_actor(cfg, num_agents, obs_dim, act_dim, linear_speed=True)
         self.opt = adam(self.actor.parameters(), cfg.learning_rate)
         self.modules = {"norm": self.norm, "actor": self.actor, "actor_opt": self.opt}
         self.ema = None
@@ -100,6 +156,8 @@ class BCLearner:
 
     def loss(self, b: Batch) -> torch.Tensor:
         x, h = self.norm(b.obs), self.cfg.heading_features
+        if self.cfg.head == "gmm":
+            return per_agent_mean(-self.actor.mixture(x).log_prob(action_features(b.act, True))) / self.M
         # with heading features the error is on (cos, sin) of the heading, not across +-1 (due west)
         pred = self.actor.circular(x) if h else self.actor(x)
         act = action_features(b.act, h)

@@ -42,8 +42,9 @@ could. While the target is unsensed it dead-reckons the last sensed position wit
 estimate for ``memory`` decisions, then stops guarding (without a target position D is unknown;
 with R_1 = 800 m in the 1.2 km arena the target is nearly always sensed). ``target_noise`` adds
 Gaussian noise of that many metres to every target position it uses (robustness studies);
-``target_filter="kalman"`` then filters position and velocity with that noise known
-(:mod:`~covert_hunt.policies.target_filter`) instead of differencing the noisy positions.
+the guard then filters position and velocity with that noise known (``target_filter="auto"``,
+the default: a Kalman filter, :mod:`~covert_hunt.policies.target_filter`, since 2026-12-20b)
+instead of differencing the noisy positions (``"exponential"``, the noise-free filter).
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
 vehicle's internal reference filter and the current are not observed), the target's next
@@ -71,8 +72,9 @@ from covert_hunt.world import scenario
 MAX_COMBINATIONS = 50_000
 
 #: how the guard estimates the target's motion: the hunters' exponential velocity filter, or a
-#: Kalman filter of position and velocity for a known sensing noise (``target_noise``)
-TARGET_FILTERS = ("exponential", "kalman")
+#: Kalman filter of position and velocity for a known sensing noise (``target_noise``); ``auto``:
+#: the Kalman filter when there is sensing noise, the exponential one (exact) when there is none
+TARGET_FILTERS = ("auto", "exponential", "kalman")
 
 #: what the guard does while the formation has never been covert and nothing meets the bound:
 #: ``keep`` (the default), the proposal untouched; ``calm``, the cheapest combination no less covert than now
@@ -100,7 +102,7 @@ class CovertGuard(Policy):
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
-                 target_noise: float = 0.0, target_filter: str = "exponential", viability: bool = True,
+                 target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
                  recovery: int = 5, forming: str = "keep", seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
@@ -131,6 +133,8 @@ class CovertGuard(Policy):
         per_hunter = int(math.floor(MAX_COMBINATIONS ** (1.0 / M) + 1e-9))
         self.headings = max(2, min(headings, (per_hunter - 2) // 2))
         self.budget = margin * covert.covert_bound(self.cfg.covert.epsilon)
+        if target_filter == "auto":
+            target_filter = "kalman" if target_noise > 0 else "exponential"
         self.target_noise, self.target_filter = target_noise, target_filter
         self._kalman = None
         self.rng = np.random.default_rng(seed)
@@ -440,7 +444,7 @@ GUARDS = ("none", "covert")
 #: the guard's behaviour, dated: part of every guarded stage's key in ``covert-hunt reproduce``, so a
 #: changed guard re-evaluates the ``+guard`` rows instead of reusing the former guard's. Bump it
 #: with any change to what the guard returns.
-GUARD_REVISION = "2026-12-20"
+GUARD_REVISION = "2026-12-20b"   # b: the Kalman filter by default under sensing noise
 
 
 def guard_options(items: dict[str, str] | None) -> dict:
