@@ -4,7 +4,8 @@ The lower reference of the offline baselines: it imitates the whole mixture (inc
 random episodes). Same actor network as MACQL and OMAR (:func:`~covert_hunt.learn.mlp.make_actor`),
 MSE on the action features; or, with ``head=gmm``, the maximum-likelihood fit of a Gaussian
 mixture over them (:class:`MixtureActor`), which imitates the mixture's dominant behaviour in
-each state instead of the average of its behaviours.
+each state instead of the average of its behaviours (on the mixed tier it captures far less
+than the MSE head: docs/baselines.md).
 """
 
 from __future__ import annotations
@@ -69,7 +70,8 @@ class BCConfig(BaseConfig):
     given the features, the plain regression) or gmm (a mixture of ``components`` diagonal
     Gaussians by maximum likelihood, Bishop's mixture density network as in robomimic's BC-GMM;
     it acts with the mean of the most probable component, so where the data's behaviours
-    disagree it follows the commonest one instead of their average; needs heading_features)"""
+    disagree it follows the commonest one instead of their average; needs heading_features;
+    on the mixed tier 37 % success against mse's 83 %, docs/baselines.md)"""
     components: int = 5
     """Gaussians of the gmm head (robomimic's BC-GMM: 5)"""
 
