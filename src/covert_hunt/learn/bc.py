@@ -10,7 +10,6 @@ than the MSE head: docs/baselines.md).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -32,6 +31,7 @@ from covert_hunt.learn.mlp import (
     MLPLearner,
     ObsNorm,
     action_features,
+    action_from_features,
     check_choices,
     check_ranges,
     make_actor,
@@ -127,9 +127,8 @@ class MixtureActor(AgentMLP):
         means = mix.component_distribution.base_dist.loc                       # (..., K, 3)
         # the heaviest component's mean (the likeliest of the K means instead: fewer captures,
         # docs/baselines.md)
-        best = mix.mixture_distribution.logits.argmax(-1)
-        m = means.gather(-2, best[..., None, None].expand(*best.shape, 1, 3))[..., 0, :]
-        return torch.stack([torch.atan2(m[..., 1], m[..., 0]) / math.pi, m[..., 2].clamp(-1.0, 1.0)], -1)
+        best = mix.mixture_distribution.logits.argmax(-1)[..., None, None]
+        return action_from_features(torch.take_along_dim(means, best, dim=-2)[..., 0, :])
 
 
 class BCLearner:

@@ -172,6 +172,12 @@ def action_features(act: torch.Tensor, heading: bool) -> torch.Tensor:
     return torch.cat([torch.cos(theta), torch.sin(theta), act[..., 1:]], -1)
 
 
+def action_from_features(h: torch.Tensor) -> torch.Tensor:
+    """The normalised action (..., 2) of action features (u, v, s) (..., 3), the inverse of
+    :func:`action_features` with heading: (atan2(v, u) / pi, s clipped to [-1, 1])."""
+    return torch.stack([torch.atan2(h[..., 1], h[..., 0]) / math.pi, h[..., 2].clamp(-1.0, 1.0)], -1)
+
+
 class HeadingActor(AgentMLP):
     """``n`` actors whose raw output (u, v, s) is the action (atan2(v, u) / pi, tanh(s)): the
     heading lives on the circle, so no bound of a tanh sits at due west."""
@@ -190,8 +196,7 @@ class HeadingActor(AgentMLP):
         return torch.cat([h[..., :2], h[..., 2:] if self.linear_speed else torch.tanh(h[..., 2:])], -1)
 
     def forward(self, x: torch.Tensor, nets: slice = slice(None)) -> torch.Tensor:
-        h = self.circular(x, nets)
-        return torch.stack([torch.atan2(h[..., 1], h[..., 0]) / math.pi, h[..., 2].clamp(-1.0, 1.0)], -1)
+        return action_from_features(self.circular(x, nets))
 
 
 class TwinCritic(nn.Module):
