@@ -171,6 +171,16 @@ def test_guard_options_and_errors_are_one_line():
     # auto: the Kalman filter exactly when the guard is told of sensing noise
     assert CovertGuard(Spy(CFG, [[0, 0]] * 3)).target_filter == "exponential"
     assert CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0).target_filter == "kalman"
+    # k fused measurements a decision: the guard reads their mean, sigma / sqrt(k)
+    fused = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sensors=4)
+    assert fused.sensing_sigma == pytest.approx(5.0)
+    assert fused.target_accel == pytest.approx(CFG.world.target_max_accel / 16)  # calibrated default
+    with pytest.raises(ConfigError, match="target_sensors must be >= 1"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sensors=0)
+    with pytest.raises(ConfigError, match="target_accel must be >= 0"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_accel=-1.0)
+    assert guard_options({"target_sensors": "3", "target_accel": "0.002"}) == {"target_sensors": 3,
+                                                                              "target_accel": 0.002}
 
 
 def test_guard_rows_in_reproduce_plans():

@@ -36,7 +36,7 @@ from covert_hunt.learn.registry import (
     trained_name,
     with_guard,
 )
-from covert_hunt.policies.guard import GUARD_REVISION
+from covert_hunt.policies.guard import GUARD_REVISION, NOISY_REVISION
 
 PRESETS = {
     # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
@@ -217,8 +217,7 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
                            progress=progress,
                            progress_file=str(folder / "run" / "progress.json"))  # loop.PROGRESS_FILE
             if with_guard(algorithm) in plan.algorithms:
-                gkey = {"train": key, "guard": "covert", "guard_options": plan.guard_options,
-                        "guard_revision": GUARD_REVISION}
+                gkey = {"train": key, "guard": "covert", **_guard_key(plan)}
                 job.guard = GuardJob(gkey, name=f"{with_guard(algorithm)}/seed{seed}",
                                      dir=str(stage_dir(out, f"guard-{slug}-s{seed}", gkey)),
                                      algorithm=with_guard(algorithm), seed=seed, train_dir=job.dir,
@@ -236,12 +235,22 @@ def _variant_job(plan: Plan, row: str, train_key: dict, job: TrainJob, target: s
     guarded, options = split_guard(row)[1], split_sampling(row)[1]
     guard = "covert" if guarded else "none"
     key = {"train": train_key, "plan_options": options, "guard": guard,
-           **({"guard_options": plan.guard_options, "guard_revision": GUARD_REVISION} if guarded else {})}
+           **(_guard_key(plan) if guarded else {})}
     return GuardJob(key, name=f"{row}/seed{job.seed}",
                     dir=str(stage_dir(out, f"eval-{_slug(row)}-s{job.seed}", key)),
                     algorithm=row, seed=job.seed, train_dir=job.dir, episodes=plan.episodes, target=target,
                     guard_options=plan.guard_options if guarded else {}, threads=threads,
                     guard=guard, plan_options=options)
+
+
+def _guard_key(plan: Plan) -> dict:
+    """What a guarded stage's result depends on beyond its policy: the guard's options and revisions
+    (the noisy revision only where the target is sensed with noise, so a change to the noise filter
+    re-evaluates those stages alone)."""
+    key = {"guard_options": plan.guard_options, "guard_revision": GUARD_REVISION}
+    if float(plan.guard_options.get("target_noise", 0.0)) > 0:
+        key["noisy_revision"] = NOISY_REVISION
+    return key
 
 
 def _slug(name: str) -> str:
@@ -255,8 +264,7 @@ def _reference_jobs(plan: Plan, env: dict, evader: dict, target: str, out: Path)
     for hunters in plan.references:
         key = {"hunters": hunters, "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0}
         if split_guard(hunters)[1]:
-            key["guard_options"] = plan.guard_options
-            key["guard_revision"] = GUARD_REVISION
+            key.update(_guard_key(plan))
         ref_jobs.append(ReferenceJob(key, name=hunters, dir=str(stage_dir(out, f"reference-{hunters}", key)),
                                      hunters=hunters, episodes=plan.episodes, target=target,
                                      guard_options=key.get("guard_options", {})))

@@ -44,7 +44,10 @@ with R_1 = 800 m in the 1.2 km arena the target is nearly always sensed). ``targ
 Gaussian noise of that many metres to every target position it uses (robustness studies);
 the guard then filters position and velocity with that noise known (``target_filter="auto"``,
 the default: a Kalman filter, :mod:`~covert_hunt.policies.target_filter`, since 2026-12-20b)
-instead of differencing the noisy positions (``"exponential"``, the noise-free filter).
+instead of differencing the noisy positions (``"exponential"``, the noise-free filter); its typical
+acceleration ``target_accel`` defaults to 1/16 of the target's limit, calibrated on the evader's tracks
+(2026-12-20c). ``target_sensors`` = k fuses k independent measurements a decision, each with that noise
+(each hunter's sonar sensing the target, the hunters sharing them): the guard reads their mean.
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
 vehicle's internal reference filter and the current are not observed), the target's next
@@ -76,6 +79,10 @@ MAX_COMBINATIONS = 50_000
 #: the Kalman filter when there is sensing noise, the exponential one (exact) when there is none
 TARGET_FILTERS = ("auto", "exponential", "kalman")
 
+#: the Kalman filter's typical target acceleration as a fraction of the target's limit: least position
+#: error on the mixed tier's 400 target tracks under sigma = 10 m (7.3 m RMS, against 8.6 m at 1/4)
+KALMAN_ACCEL_FRACTION = 1 / 16
+
 #: what the guard does while the formation has never been covert and nothing meets the bound:
 #: ``keep`` (the default), the proposal untouched; ``calm``, the cheapest combination no less covert than now
 FORMING = ("keep", "calm")
@@ -103,7 +110,8 @@ class CovertGuard(Policy):
                  headings: int = 16, clearance: float = 5.0, memory: int = 15,
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
                  target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
-                 recovery: int = 5, forming: str = "keep", seed: int = 0):
+                 recovery: int = 5, forming: str = "keep", target_sensors: int = 1,
+                 target_accel: float | None = None, seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -119,7 +127,16 @@ class CovertGuard(Policy):
         if target_filter == "kalman" and target_noise <= 0:
             raise ConfigError("guard target_filter=kalman filters sensing noise: give target_noise > 0 "
                               "(without noise the exponential filter is exact)")
+        if target_sensors < 1:
+            raise ConfigError(f"guard target_sensors must be >= 1 measurement per decision, got {target_sensors}")
+        if target_accel is not None and target_accel < 0:
+            raise ConfigError(f"guard target_accel must be >= 0 m/s^2 (or left out: calibrated), got {target_accel}")
         self.target_uncertainty, self.smoothing, self.viability = target_uncertainty, smoothing, viability
+        self.target_sensors = target_sensors
+        # the Kalman filter's typical target acceleration: calibrated on the evader's tracks in the
+        # mixed tier (benchmarks/target_filter_calibration.py: least position error at 1/16 of the limit)
+        self.target_accel = self.cfg.world.target_max_accel * KALMAN_ACCEL_FRACTION if target_accel is None \
+            else target_accel
         if recovery < 2:
             raise ConfigError(f"guard recovery must be >= 2 decisions, got {recovery}")
         self.recovery = recovery
@@ -155,10 +172,8 @@ class CovertGuard(Policy):
             self._reached = np.zeros(batch_size, bool)
             if self.target_filter == "kalman":
                 w = self.cfg.world
-                # the target accelerates now and then, not at its limit every decision: a quarter of
-                # it as the model's typical acceleration (tests/test_target_filter.py measures it)
-                self._kalman = TargetKalman(batch_size, w.decision_period, self.target_noise,
-                                            w.target_max_accel / 4, w.target_max_speed)
+                self._kalman = TargetKalman(batch_size, w.decision_period, self.sensing_sigma,
+                                            self.target_accel, w.target_max_speed)
         else:
             mask = np.asarray(mask, bool)
             self._vel[mask], self._prev[mask], self._last[mask], self._age[mask] = 0.0, np.nan, np.nan, 10**9
@@ -166,12 +181,18 @@ class CovertGuard(Policy):
             if self._kalman is not None:
                 self._kalman.reset(mask)
 
+    @property
+    def sensing_sigma(self) -> float:
+        """The noise [m] of the target position the guard reads: ``target_noise`` per measurement,
+        the mean of ``target_sensors`` independent ones (each hunter's sonar, shared) sigma / sqrt(k)."""
+        return self.target_noise / math.sqrt(self.target_sensors)
+
     def _target(self, view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The target now [m] and its estimated velocity [m/s], (B, 2) each, and whether it is known."""
         w = self.cfg.world
         seen = view.target
         if self.target_noise > 0:
-            seen = seen + self.rng.normal(0.0, self.target_noise, size=seen.shape)
+            seen = seen + self.rng.normal(0.0, self.sensing_sigma, size=seen.shape)
         if self.target_filter == "kalman":  # filtered position and velocity, the noise known
             seen, self._vel = self._kalman.step(seen, view.sensed)
         else:
@@ -437,7 +458,8 @@ class CovertGuard(Policy):
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
                  "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
-                 "viability": bool, "recovery": int, "forming": str, "seed": int}
+                 "viability": bool, "recovery": int, "forming": str, "target_sensors": int,
+                 "target_accel": float, "seed": int}
 
 GUARDS = ("none", "covert")
 
@@ -445,6 +467,10 @@ GUARDS = ("none", "covert")
 #: changed guard re-evaluates the ``+guard`` rows instead of reusing the former guard's. Bump it
 #: with any change to what the guard returns.
 GUARD_REVISION = "2026-12-20b"   # b: the Kalman filter by default under sensing noise
+
+#: the revision of what the guard does under sensing noise alone (``target_noise`` > 0): part of the
+#: key of noisy guarded stages only, so a change to the filter leaves the noise-free rows' stages valid
+NOISY_REVISION = "2026-12-20c"   # c: the Kalman filter's acceleration calibrated (1/16 of the limit)
 
 
 def guard_options(items: dict[str, str] | None) -> dict:
