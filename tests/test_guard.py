@@ -12,6 +12,7 @@ from covert_hunt.physics.dynamics import PSI, PSI_REF, U_REF, U, X, Y
 from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.policies.base import Policy
 from covert_hunt.policies.guard import CovertGuard, guard_options, guarded
+from covert_hunt.policies.target_filter import TargetKalman
 from covert_hunt.world import HuntWorld, scenario
 
 CFG = EnvConfig().override(["world.num_obstacles=0"])
@@ -175,6 +176,12 @@ def test_guard_options_and_errors_are_one_line():
     fused = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sensors=4)
     assert fused.sensing_sigma == pytest.approx(5.0)
     assert fused.target_accel == pytest.approx(CFG.world.target_max_accel / 16)  # calibrated default
+    widened = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=2.0)
+    spread = TargetKalman(1, CFG.world.decision_period, 10.0, widened.target_accel,
+                          CFG.world.target_max_speed).steady_prediction_std()
+    assert widened.target_uncertainty == pytest.approx(np.hypot(3.0, 2.0 * spread))
+    with pytest.raises(ConfigError, match="target_sigmas widens the worst case by the Kalman filter"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=1.0, target_filter="exponential")
     with pytest.raises(ConfigError, match="target_sensors must be >= 1"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sensors=0)
     with pytest.raises(ConfigError, match="target_accel must be >= 0"):

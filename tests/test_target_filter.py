@@ -1,6 +1,7 @@
 """The guard's Kalman filter of a noisily sensed target: better than the raw measurements."""
 
 import numpy as np
+import pytest
 
 from covert_hunt.policies.target_filter import TargetKalman
 
@@ -47,3 +48,21 @@ def test_an_unsensed_target_is_dead_reckoned_and_an_unseen_one_stays_unknown():
     np.testing.assert_allclose(pos[0], before + 20.0 * vel[0])
     np.testing.assert_allclose(vel[0], [0.1, 0.0], atol=0.01)
     assert np.isnan(pos[1]).all()
+
+
+def test_the_settled_prediction_error_is_what_the_filter_makes_on_its_own_model():
+    """steady_prediction_std, the guard's target_sigmas scale, against the measured one-decision
+    prediction error (per axis) on tracks that follow the filter's model: white-noise acceleration."""
+    sigma, accel, T, n = 10.0, 0.00125, 20.0, 2000
+    rng = np.random.default_rng(0)
+    kf = TargetKalman(n, decision_period=T, sigma=sigma, accel=accel, max_speed=100.0)  # no speed cap
+    pos, vel = rng.uniform(200, 1000, (n, 2)), np.zeros((n, 2))
+    errors = []
+    for t in range(150):
+        est, v = kf.step(pos + rng.normal(0.0, sigma, pos.shape), np.ones(n, bool))
+        a = rng.normal(0.0, accel, (n, 2))
+        pos, vel = pos + vel * T + a * T ** 2 / 2, vel + a * T
+        if t >= 50:
+            errors.append(est + v * T - pos)
+    measured = np.sqrt(np.mean(np.square(errors)))
+    assert kf.steady_prediction_std() == pytest.approx(measured, rel=0.05)

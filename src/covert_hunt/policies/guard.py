@@ -48,6 +48,8 @@ instead of differencing the noisy positions (``"exponential"``, the noise-free f
 acceleration ``target_accel`` defaults to 1/16 of the target's limit, calibrated on the evader's tracks
 (2026-12-20c). ``target_sensors`` = k fuses k independent measurements a decision, each with that noise
 (each hunter's sonar sensing the target, the hunters sharing them): the guard reads their mean.
+``target_sigmas`` = z widens the worst case to hypot(``target_uncertainty``, z sigma_pred), sigma_pred
+the Kalman filter's settled one-decision prediction error per axis (6.1 m for sigma = 10 m).
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
 vehicle's internal reference filter and the current are not observed), the target's next
@@ -111,7 +113,7 @@ class CovertGuard(Policy):
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
                  target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
                  recovery: int = 5, forming: str = "keep", target_sensors: int = 1,
-                 target_accel: float | None = None, seed: int = 0):
+                 target_accel: float | None = None, target_sigmas: float = 0.0, seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -129,6 +131,8 @@ class CovertGuard(Policy):
                               "(without noise the exponential filter is exact)")
         if target_sensors < 1:
             raise ConfigError(f"guard target_sensors must be >= 1 measurement per decision, got {target_sensors}")
+        if target_sigmas < 0:
+            raise ConfigError(f"guard target_sigmas must be >= 0 standard deviations, got {target_sigmas}")
         if target_accel is not None and target_accel < 0:
             raise ConfigError(f"guard target_accel must be >= 0 m/s^2 (or left out: calibrated), got {target_accel}")
         self.target_uncertainty, self.smoothing, self.viability = target_uncertainty, smoothing, viability
@@ -152,8 +156,17 @@ class CovertGuard(Policy):
         self.budget = margin * covert.covert_bound(self.cfg.covert.epsilon)
         if target_filter == "auto":
             target_filter = "kalman" if target_noise > 0 else "exponential"
-        self.target_noise, self.target_filter = target_noise, target_filter
+        self.target_noise, self.target_filter, self.target_sigmas = target_noise, target_filter, target_sigmas
         self._kalman = None
+        if target_sigmas > 0 and target_filter != "kalman":
+            raise ConfigError("guard target_sigmas widens the worst case by the Kalman filter's error: give "
+                              "target_noise > 0 and target_filter auto or kalman")
+        if target_sigmas > 0:
+            # the worst case also covers target_sigmas standard deviations of the filter's settled
+            # one-decision prediction error, in quadrature with the noise-free target_uncertainty
+            spread = TargetKalman(1, w.decision_period, self.sensing_sigma, self.target_accel,
+                                  w.target_max_speed).steady_prediction_std()
+            self.target_uncertainty = math.hypot(target_uncertainty, target_sigmas * spread)
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
@@ -459,7 +472,7 @@ class CovertGuard(Policy):
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
                  "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
                  "viability": bool, "recovery": int, "forming": str, "target_sensors": int,
-                 "target_accel": float, "seed": int}
+                 "target_accel": float, "target_sigmas": float, "seed": int}
 
 GUARDS = ("none", "covert")
 

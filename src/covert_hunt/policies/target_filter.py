@@ -37,6 +37,16 @@ class TargetKalman:
         self.vel = np.zeros((batch_size, 2))
         self.P = np.zeros((batch_size, 2, 2))
 
+    def steady_prediction_std(self, decisions: int = 500) -> float:
+        """The standard deviation [m] per axis of the one-decision-ahead predicted position of a
+        track sensed every decision, once the filter has settled (the Riccati recursion iterated):
+        how far the target the guard scores against is from the true one, typically."""
+        P = np.diag([self.R, self.max_speed ** 2])                    # a track's start, as in step
+        for _ in range(decisions):
+            P = self.F @ P @ self.F.T + self.Q                          # predict
+            P = P - np.outer(P[:, 0] / (P[0, 0] + self.R), P[0])        # update
+        return float(np.sqrt((self.F @ P @ self.F.T + self.Q)[0, 0]))
+
     def reset(self, mask: np.ndarray) -> None:
         self.pos[mask], self.vel[mask], self.P[mask] = np.nan, 0.0, 0.0
 
