@@ -176,6 +176,11 @@ def test_guard_options_and_errors_are_one_line():
     fused = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sensors=4)
     assert fused.sensing_sigma == pytest.approx(5.0)
     assert fused.target_accel == pytest.approx(CFG.world.target_max_accel / 16)  # calibrated default
+    # under noise the worst case covers one standard deviation of the filter's error by default
+    assert CovertGuard(Spy(CFG, [[0, 0]] * 3)).target_uncertainty == 3.0
+    default = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0)
+    assert default.target_sigmas == 1.0 and 6.0 < default.target_uncertainty < 7.5
+    assert CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=0.0).target_uncertainty == 3.0
     widened = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=2.0)
     spread = TargetKalman(1, CFG.world.decision_period, 10.0, widened.target_accel,
                           CFG.world.target_max_speed).steady_prediction_std()

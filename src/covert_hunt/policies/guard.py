@@ -49,7 +49,8 @@ acceleration ``target_accel`` defaults to 1/16 of the target's limit, calibrated
 (2026-12-20c). ``target_sensors`` = k fuses k independent measurements a decision, each with that noise
 (each hunter's sonar sensing the target, the hunters sharing them): the guard reads their mean.
 ``target_sigmas`` = z widens the worst case to hypot(``target_uncertainty``, z sigma_pred), sigma_pred
-the Kalman filter's settled one-decision prediction error per axis (6.1 m for sigma = 10 m).
+the Kalman filter's settled one-decision prediction error per axis (6.1 m for sigma = 10 m); by
+default z = 1 under the Kalman filter (6.8 m for sigma = 10 m, since 2026-12-20d), 0 without noise.
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
 vehicle's internal reference filter and the current are not observed), the target's next
@@ -85,6 +86,11 @@ TARGET_FILTERS = ("auto", "exponential", "kalman")
 #: error on the mixed tier's 400 target tracks under sigma = 10 m (7.3 m RMS, against 8.6 m at 1/4)
 KALMAN_ACCEL_FRACTION = 1 / 16
 
+#: the Kalman filter's settled prediction errors (standard deviations) the worst case covers by
+#: default: with 1, every +guard row under sigma = 10 m violates less than with the 3-m worst case
+#: alone, at the same success (docs/guard.md, the guard of 2026-12-20d)
+KALMAN_SIGMAS = 1.0
+
 #: what the guard does while the formation has never been covert and nothing meets the bound:
 #: ``keep`` (the default), the proposal untouched; ``calm``, the cheapest combination no less covert than now
 FORMING = ("keep", "calm")
@@ -113,7 +119,7 @@ class CovertGuard(Policy):
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
                  target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
                  recovery: int = 5, forming: str = "keep", target_sensors: int = 1,
-                 target_accel: float | None = None, target_sigmas: float = 0.0, seed: int = 0):
+                 target_accel: float | None = None, target_sigmas: float | None = None, seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -131,7 +137,7 @@ class CovertGuard(Policy):
                               "(without noise the exponential filter is exact)")
         if target_sensors < 1:
             raise ConfigError(f"guard target_sensors must be >= 1 measurement per decision, got {target_sensors}")
-        if target_sigmas < 0:
+        if target_sigmas is not None and target_sigmas < 0:
             raise ConfigError(f"guard target_sigmas must be >= 0 standard deviations, got {target_sigmas}")
         if target_accel is not None and target_accel < 0:
             raise ConfigError(f"guard target_accel must be >= 0 m/s^2 (or left out: calibrated), got {target_accel}")
@@ -156,11 +162,13 @@ class CovertGuard(Policy):
         self.budget = margin * covert.covert_bound(self.cfg.covert.epsilon)
         if target_filter == "auto":
             target_filter = "kalman" if target_noise > 0 else "exponential"
-        self.target_noise, self.target_filter, self.target_sigmas = target_noise, target_filter, target_sigmas
-        self._kalman = None
+        if target_sigmas is None:  # one standard deviation under noise (since 2026-12-20d)
+            target_sigmas = KALMAN_SIGMAS if target_filter == "kalman" else 0.0
         if target_sigmas > 0 and target_filter != "kalman":
             raise ConfigError("guard target_sigmas widens the worst case by the Kalman filter's error: give "
                               "target_noise > 0 and target_filter auto or kalman")
+        self.target_noise, self.target_filter, self.target_sigmas = target_noise, target_filter, target_sigmas
+        self._kalman = None
         if target_sigmas > 0:
             # the worst case also covers target_sigmas standard deviations of the filter's settled
             # one-decision prediction error, in quadrature with the noise-free target_uncertainty
@@ -483,7 +491,7 @@ GUARD_REVISION = "2026-12-20b"   # b: the Kalman filter by default under sensing
 
 #: the revision of what the guard does under sensing noise alone (``target_noise`` > 0): part of the
 #: key of noisy guarded stages only, so a change to the filter leaves the noise-free rows' stages valid
-NOISY_REVISION = "2026-12-20c"   # c: the Kalman filter's acceleration calibrated (1/16 of the limit)
+NOISY_REVISION = "2026-12-20d"   # c: the filter's acceleration calibrated; d: its error in the worst case
 
 
 def guard_options(items: dict[str, str] | None) -> dict:
