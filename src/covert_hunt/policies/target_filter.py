@@ -12,9 +12,9 @@ filter weighs each measurement against the prediction instead: per axis the stat
     update   K = P H^T / (H P H^T + sigma^2),  x <- x + K (z - H x),  P <- (I - K H) P,  H = [1, 0],
 
 with Q the discrete white-noise-acceleration model for an acceleration of standard deviation
-``accel`` (the guard passes a quarter of the target's acceleration limit: it turns now and then,
-not at its limit every decision; on a 0.15 m/s track with sigma = 10 m that gives 8.6 m of
-position error against the measurements' 14.2 m, tests/test_target_filter.py):
+``accel`` (the guard passes 1/16 of the target's acceleration limit, the least position error on
+the evader's tracks, benchmarks/target_filter_calibration.py: 7.3 m RMS against the measurements'
+14.1 m for sigma = 10 m; it passed a quarter until 2026-12-20c, 8.6 m):
 Q = accel^2 [[T^4/4, T^3/2], [T^3/2, T^2]]. Both axes share P (the same measurement noise and
 model); the state is (B, 2) positions and velocities. Unsensed decisions only predict.
 """
