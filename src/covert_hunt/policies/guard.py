@@ -88,7 +88,7 @@ KALMAN_ACCEL_FRACTION = 1 / 16
 
 #: the Kalman filter's settled prediction errors (standard deviations) the worst case covers by
 #: default: with 1, every +guard row under sigma = 10 m violates less than with the 3-m worst case
-#: alone, at the same success (docs/guard.md, the guard of 2026-12-20d)
+#: alone, at the same or higher success but MACQL's (docs/guard.md, the guard of 2026-12-20d)
 KALMAN_SIGMAS = 1.0
 
 #: what the guard does while the formation has never been covert and nothing meets the bound:
@@ -172,8 +172,7 @@ class CovertGuard(Policy):
         if target_sigmas > 0:
             # the worst case also covers target_sigmas standard deviations of the filter's settled
             # one-decision prediction error, in quadrature with the noise-free target_uncertainty
-            spread = TargetKalman(1, w.decision_period, self.sensing_sigma, self.target_accel,
-                                  w.target_max_speed).steady_prediction_std()
+            spread = self._new_kalman(1).steady_prediction_std()
             self.target_uncertainty = math.hypot(target_uncertainty, target_sigmas * spread)
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
@@ -192,15 +191,19 @@ class CovertGuard(Policy):
             self._age = np.full(batch_size, 10**9)
             self._reached = np.zeros(batch_size, bool)
             if self.target_filter == "kalman":
-                w = self.cfg.world
-                self._kalman = TargetKalman(batch_size, w.decision_period, self.sensing_sigma,
-                                            self.target_accel, w.target_max_speed)
+                self._kalman = self._new_kalman(batch_size)
         else:
             mask = np.asarray(mask, bool)
             self._vel[mask], self._prev[mask], self._last[mask], self._age[mask] = 0.0, np.nan, np.nan, 10**9
             self._reached[mask] = False
             if self._kalman is not None:
                 self._kalman.reset(mask)
+
+    def _new_kalman(self, batch_size: int) -> TargetKalman:
+        """The guard's Kalman filter of the target for ``batch_size`` episodes (its noise and model)."""
+        w = self.cfg.world
+        return TargetKalman(batch_size, w.decision_period, self.sensing_sigma, self.target_accel,
+                            w.target_max_speed)
 
     @property
     def sensing_sigma(self) -> float:
