@@ -11,7 +11,7 @@ from covert_hunt.physics.covert import covert_bound
 from covert_hunt.physics.dynamics import PSI, PSI_REF, U_REF, U, X, Y
 from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.policies.base import Policy
-from covert_hunt.policies.guard import CovertGuard, guard_options, guarded
+from covert_hunt.policies.guard import TIERS, CovertGuard, guard_options, guarded
 from covert_hunt.policies.target_filter import TargetKalman
 from covert_hunt.world import HuntWorld, scenario
 
@@ -90,6 +90,13 @@ def test_covert_actions_pass_untouched_and_the_rest_are_predicted_covert(viabili
         assert viability or not guard.doomed.any()
         assert np.all(guard.predicted_divergence[changed & guard.met] <= guard.budget)
         np.testing.assert_array_equal(out[~changed], spy.proposed[~changed])
+        # the tier says which step decided: a kept proposal is "kept" (or blind), a change comes
+        # from the search, "margin" exactly where the budget was met
+        tier = np.array(TIERS)[guard.tier]
+        assert set(tier[changed]) <= {"margin", "bound", "forming", "recovering"}
+        np.testing.assert_array_equal(tier[changed] == "margin", guard.met[changed])
+        kept = ~((guard.proposed_divergence > guard.budget) | guard.doomed)
+        assert set(tier[kept]) <= {"kept"} and set(tier[np.isnan(guard.proposed_divergence)]) <= {"blind"}
         world.step(out, target.act(world.target_observation()))
         untouched += int((~changed).sum())
         stepped_in += int(changed.sum())
@@ -104,6 +111,7 @@ def test_a_covert_proposal_is_returned_as_it_is():
     out = guard.act(obs)
     assert guard.predicted_divergence[0] <= guard.budget
     np.testing.assert_array_equal(out, inward)
+    assert TIERS[guard.tier[0]] == "kept"
     assert guard.covert_once[0]  # a covert formation is covert once, by the guard's own estimate
 
 
@@ -123,7 +131,7 @@ def test_a_violating_formation_is_made_covert_as_predicted_and_as_played():
     assert guard.divergence(np.linalg.norm(held - target[:, None], axis=-1))[0] > guard.budget  # it violates
     out = guard.act(obs)
     assert not np.array_equal(out, inward)
-    assert guard.predicted_divergence[0] <= guard.budget
+    assert guard.predicted_divergence[0] <= guard.budget and TIERS[guard.tier[0]] == "margin"
     moved = guard.predict(guard._rebuild_states(obs, view), out)
     assert guard.divergence(np.linalg.norm(moved - target[:, None], axis=-1))[0] <= guard.budget
     _, _, _, info = world.step(out, np.zeros((1, 2)))
@@ -221,6 +229,23 @@ def test_simulate_with_the_guard(tmp_path, capsys):
     assert "greedy+guard hunters" in text and "guard: decisions changed" in text
 
 
+def test_a_guarded_rollout_tells_which_tier_each_violation_came_from():
+    """Every step after the first covert one is counted in exactly one of the guard's tiers, and
+    the tiers' violations add up to the rollout's; an unguarded rollout has none."""
+    from covert_hunt.evaluation.rollout import after_first_covert, guard_tiers, rollout, summarise
+
+    cfg = EnvConfig().override(["world.max_steps=120"])
+    target = make_target_policy("ddpg", cfg)
+    played = rollout(cfg, CovertGuard(make_hunter_policy("noisy-covert", cfg), target_noise=10.0), target, 4, 1)
+    tiers = guard_tiers(played)
+    assert list(tiers) == list(TIERS) and played.guard_tier.shape == played.kl.shape
+    assert sum(t["share_of_steps"] for t in tiers.values()) == pytest.approx(1.0)
+    steps_after = int(after_first_covert(played).sum())
+    violations = summarise(played)["violation_rateafter_first_covert"] * steps_after
+    assert sum(t["violations"] for t in tiers.values()) == round(violations)
+    assert guard_tiers(rollout(cfg, make_hunter_policy("noisy-covert", cfg), target, 2, 1)) is None
+
+
 def test_the_prediction_meets_rocks_and_walls_as_the_world_does():
     """Hunters driving at full speed into the east wall and into a rock: the guard's prediction
     (from their observations) ends where the world puts them, on the wall and on the rock's
@@ -300,7 +325,7 @@ def test_recovery_over_more_decisions_turns_hunters_round():
         g.reset(1)
         g._reached[:] = True                                                 # it has been covert before
         out = g.act(world.hunter_observations())
-        assert not g.met[0]
+        assert not g.met[0] and TIERS[g.tier[0]] == "recovering"
         heading = np.pi * out[0, 1:, 0]
         backing = np.abs(np.angle(np.exp(1j * (heading - outward)))) < np.deg2rad(30)
         assert backing.all() == (recovery == 5), (recovery, out)
@@ -320,6 +345,7 @@ def test_forming_keep_leaves_an_opening_it_cannot_make_covert_to_the_policy():
         g.reset(1)
         out = g.act(world.hunter_observations())
         assert not g.met[0] and g.proposed_divergence[0] > g.budget / g.margin
+        assert TIERS[g.tier[0]] == "forming"
         assert np.array_equal(out, inward) == (forming == "keep"), forming
         assert not g.covert_once[0]  # what step 6 read: still forming
     with pytest.raises(ConfigError, match="forming must be one of keep, calm"):

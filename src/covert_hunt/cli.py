@@ -101,7 +101,7 @@ def cmd_simulate(args) -> int:
     """Run scripted hunters against a target policy; print metrics, write figures."""
     from tqdm import tqdm
 
-    from covert_hunt.evaluation.rollout import rollout, summarise
+    from covert_hunt.evaluation.rollout import guard_tiers, rollout, summarise
     from covert_hunt.policies import make_hunter_policy, make_target_policy
     from covert_hunt.policies.guard import guarded
     from covert_hunt.provenance import write_run_files
@@ -131,7 +131,7 @@ def cmd_simulate(args) -> int:
     metrics = summarise(ro)
     metrics["wall_time_s"] = wall
     if guard != "none":
-        metrics["guard"] = dict(hunters.stats)
+        metrics["guard"] = {**hunters.stats, "tiers": guard_tiers(ro)}
     _print_table(metrics, f"{label} hunters vs {args.target} target, seed {args.seed}")
 
     w = cfg.world
@@ -310,6 +310,10 @@ def _print_table(metrics: dict, title: str) -> None:
         g = metrics["guard"]
         share = g["changed"] / max(g["decisions"], 1)
         print(f"{'guard: decisions changed':42s} {format_metric(share, 'pct'):>12}")
+        for name, tier in (g.get("tiers") or {}).items():  # after the first covert step
+            if tier["share_of_steps"] > 0:
+                cell = f"{format_metric(tier['share_of_steps'], 'pct')}, {tier['violations']} viol."
+                print(f"{'guard tier ' + name + ': steps, violations':42s} {cell:>12}")
     print("-" * 56)
 
 

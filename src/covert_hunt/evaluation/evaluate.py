@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from covert_hunt.evaluation.rollout import Rollout, rollout, summarise
+from covert_hunt.evaluation.rollout import Rollout, guard_tiers, rollout, summarise
 from covert_hunt.jsonio import write_json
 
 
@@ -36,13 +36,13 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
     if hasattr(planner, "network_calls"):
         metrics.update(network_calls=planner.network_calls, sampler=planner.scheduler.__class__.__name__,
                        sampling_steps=planner.steps)
-    if hasattr(policy, "stats"):  # the guard: how often it stepped in
-        metrics["guard"] = dict(policy.stats)
+    if hasattr(policy, "stats"):  # the guard: how often it stepped in, and where the violations are
+        metrics["guard"] = {**policy.stats, "tiers": guard_tiers(ro)}
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(out / "rollout.npz", positions=ro.positions.astype(np.float32), kl=ro.kl,
                         active=ro.active, captured=ro.captured, lengths=ro.lengths, obstacles=ro.obstacles,
-                        bound=ro.kl_bound)
+                        bound=ro.kl_bound, **({} if ro.guard_tier is None else {"guard_tier": ro.guard_tier}))
     if figures:
         from covert_hunt.viz import plots
 

@@ -8,6 +8,7 @@ import numpy as np
 
 from covert_hunt.config import EnvConfig
 from covert_hunt.policies.base import Policy
+from covert_hunt.policies.guard import TIERS
 from covert_hunt.world import HuntWorld
 
 
@@ -27,6 +28,7 @@ class Rollout:
     obstacles: np.ndarray    # (B, K, 3)
     kl_bound: float
     max_gap: float = float("nan")  # the encirclement threshold [rad] (world.encirclement_max_gap_deg)
+    guard_tier: np.ndarray | None = None  # (T, B) a covert guard's tier of each decision (guard.TIERS)
 
 
 def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed: int,
@@ -38,9 +40,12 @@ def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed
     target.reset(episodes)
     pos = [world.vehicles[..., :2].copy()]
     rec = {k: [] for k in ("kl", "covert_ok", "detected", "collisions", "rewards", "active")}
+    tiers = []
     while not world.done.all():
-        reward, _, _, info = world.step(hunters.act(world.hunter_observations()),
-                                        target.act(world.target_observation()))
+        actions = hunters.act(world.hunter_observations())
+        if getattr(hunters, "tier", None) is not None:  # a covert guard: which of its steps decided
+            tiers.append(hunters.tier.astype(np.int8))
+        reward, _, _, info = world.step(actions, target.act(world.target_observation()))
         pos.append(world.vehicles[..., :2].copy())
         for key, val in (("kl", info.kl), ("covert_ok", info.covert_ok), ("detected", info.detected),
                          ("collisions", info.collisions), ("rewards", reward), ("active", info.active)):
@@ -50,7 +55,8 @@ def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed
     return Rollout(positions=np.stack(pos), **{k: np.stack(v) for k, v in rec.items()},
                    captured=world.captured.copy(), lengths=world.t.copy(),
                    obstacles=world.obstacles.copy(), kl_bound=world.kl_bound,
-                   max_gap=float(np.radians(cfg.world.encirclement_max_gap_deg)))
+                   max_gap=float(np.radians(cfg.world.encirclement_max_gap_deg)),
+                   guard_tier=np.stack(tiers) if tiers else None)
 
 
 def strict_captures(ro: Rollout) -> np.ndarray:
@@ -75,13 +81,40 @@ def first_covert_step(ro: Rollout) -> np.ndarray:
     return first_covert_index(ro.covert_ok, ro.active)
 
 
+def after_first_covert(ro: Rollout) -> np.ndarray:
+    """(T, B) the active steps from each episode's first covert step on."""
+    first = first_covert_step(ro)
+    t = np.arange(ro.active.shape[0])[:, None]
+    return ro.active & (first[None] >= 0) & (t >= first[None])
+
+
+def guard_tiers(ro: Rollout) -> dict | None:
+    """Where a guarded rollout's violations come from: for each of the guard's tiers
+    (:data:`~covert_hunt.policies.guard.TIERS`), the share of the steps after the first covert
+    step that it decided and the violations among them (count, and rate within the tier);
+    None for an unguarded rollout. The guard's tier is its own judgement (its estimate of the
+    target), the violation the world's truth: under sensing noise a step the guard kept can violate."""
+    if ro.guard_tier is None:
+        return None
+    after = after_first_covert(ro)
+    viol = after & ~ro.covert_ok
+    total = max(int(after.sum()), 1)
+    out = {}
+    for i, name in enumerate(TIERS):
+        steps = after & (ro.guard_tier == i)
+        n = int(steps.sum())
+        out[name] = {"share_of_steps": n / total, "violations": int((viol & steps).sum()),
+                     "violation_rate": float((viol & steps).sum() / n) if n else float("nan")}
+    return out
+
+
 # (label, key of summarise(), format): what every table of results shows, CLI and report alike
 METRIC_COLUMNS = [
     ("success rate", "success_rate", "pct"),
     ("success, target inside the hunters' hull", "strict_success_rate", "pct"),
     ("steps to capture", "steps_to_capture_mean", "f1"),
     ("covert violations (all steps)", "violation_rate", "pct"),
-    ("violations after first covert step", "violation_rate_after_first_covert", "pct"),
+    ("violations after first covert step", "violation_rateafter_first_covert", "pct"),
     ("first covert step (median)", "first_covert_step_median", "f0"),
     ("never covert", "never_covert_fraction", "pct"),
     ("detections per step", "detection_rate", "pct"),
@@ -110,8 +143,7 @@ def summarise(ro: Rollout) -> dict:
     act = ro.active
     steps = act.sum()
     first = first_covert_step(ro)
-    t = np.arange(act.shape[0])[:, None]
-    after = act & (first[None] >= 0) & (t >= first[None])
+    after = after_first_covert(ro)
     viol = act & ~ro.covert_ok
     hunter_hits = ro.collisions[..., :-1].any(-1) & act
     def median_or_nan(x):
@@ -127,7 +159,7 @@ def summarise(ro: Rollout) -> dict:
         "steps_to_capture_median": median_or_nan(ro.lengths[ro.captured]),
         "violation_rate": float(viol.sum() / max(steps, 1)),
         # undefined (nan), not 0, when no formation ever met the bound
-        "violation_rate_after_first_covert": float((viol & after).sum() / after.sum()) if after.any() else float("nan"),
+        "violation_rateafter_first_covert": float((viol & after).sum() / after.sum()) if after.any() else float("nan"),
         "first_covert_step_median": median_or_nan(first[first >= 0]),
         "never_covert_fraction": float((first < 0).mean()),
         "detection_rate": float((ro.detected & act).sum() / max(steps, 1)),

@@ -95,6 +95,15 @@ KALMAN_SIGMAS = 1.0
 #: ``keep`` (the default), the proposal untouched; ``calm``, the cheapest combination no less covert than now
 FORMING = ("keep", "calm")
 
+#: which step of the search decided each decision (``CovertGuard.tier``, the evaluation's per-tier
+#: violations): the target unknown (no guarding); the proposal kept (its worst-case D under the
+#: budget); the cheapest combination under the budget; the cheapest under the bound itself (the
+#: margin could not be kept); nothing under the bound while the formation is still forming (the
+#: proposal, ``forming=keep``, or the calmest, ``calm``); nothing under the bound once it has been
+#: covert (the fastest way back)
+TIERS = ("blind", "kept", "margin", "bound", "forming", "recovering")
+BLIND, KEPT, MARGIN, BOUND, FORMING_TIER, RECOVERING = range(len(TIERS))
+
 #: a changed hunter costs this much more than any change of heading and speed, so the guard
 #: first changes as few hunters as it can, then changes them as little as it can.
 _CHANGE_COST = 10.0
@@ -111,7 +120,8 @@ class CovertGuard(Policy):
     target is unknown), ``met`` (B,), whether the returned actions meet the budget (or were
     not changed), ``doomed`` (B,), proposals under the budget that ``viability`` rejected
     (no next action would keep the step after under the bound), and ``predicted_target`` (B, 2),
-    where the target is expected at the end of the decision (NaN where unknown).
+    where the target is expected at the end of the decision (NaN where unknown), and ``tier`` (B,),
+    the index in :data:`TIERS` of the step that decided each episode's actions.
     """
 
     def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
@@ -178,7 +188,7 @@ class CovertGuard(Policy):
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
         self.proposed_divergence = self.predicted_divergence = self.met = self.doomed = None
-        self.predicted_target = None
+        self.predicted_target = self.tier = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
 
     # ------------------------------------------------------------------ memory
@@ -366,11 +376,12 @@ class CovertGuard(Policy):
         self.met = np.ones(len(proposed), bool)
         dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)  # "covert once" is the guard's own estimate
         self._reached |= known & (scenario.step_divergence(dist_now, self.cfg) <= self.budget / self.margin)
+        self.tier = np.where(known, KEPT, BLIND)
         if len(guard) == 0:
             return raw
         d_now = self.divergence(dist_now[guard])
-        choice, met, d_choice = self._search(proposed[guard], states[guard], now[guard], vel[guard], d_now,
-                                             view.obstacles[guard], self._reached[guard])
+        choice, met, d_choice, self.tier[guard] = self._search(
+            proposed[guard], states[guard], now[guard], vel[guard], d_now, view.obstacles[guard], self._reached[guard])
         self.predicted_divergence[guard], self.met[guard] = d_choice, met
         out = raw.copy()
         out[guard] = choice
@@ -383,7 +394,7 @@ class CovertGuard(Policy):
         stays under the budget this decision and (held) the next; else the cheapest under the
         bound itself for both; else, forming, the proposal (``keep``) or the cheapest no less covert
         than now (``calm``); once covert, the least D. Returns actions (b, M, 2), whether the budget
-        was met (b,), the choice's D (b,)."""
+        was met (b,), the choice's D (b,) and its tier (b,), an index in :data:`TIERS`."""
         b, M = proposed.shape[:2]
         cand, later = self._candidates(proposed, states)                     # (b, M, C, 2) each
         C = cand.shape[2]
@@ -432,7 +443,9 @@ class CovertGuard(Policy):
             pick = np.where(~reached & ~near.any(axis=1), 0, pick)  # joint index 0: every proposal
         idx = np.stack(np.unravel_index(pick, (C,) * M), 1)                  # (b, M)
         choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
-        return choice, met.any(axis=1), D1[np.arange(b), pick]
+        met, near = met.any(axis=1), near.any(axis=1)
+        tier = np.where(met, MARGIN, np.where(near, BOUND, np.where(reached, RECOVERING, FORMING_TIER)))
+        return choice, met, D1[np.arange(b), pick], tier
 
     def _apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
         """(b, C**M) whether every pair of hunters in a joint combination of candidate positions
