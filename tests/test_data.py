@@ -491,7 +491,7 @@ def test_normaliser_from_saved_stats(written):
 # --------------------------------------------------------------------------- the card
 CARD_KEYS = {"file", "tier", "env_id", "target_policy", "seed", "episodes", "transitions", "success_rate",
              "return_mean", "return_p10_p50_p90", "steps_to_capture_mean", "violation_rate",
-             "violation_rateafter_first_covert", "first_covert_step_median", "detection_rate",
+             "violation_rate_after_first_covert", "first_covert_step_median", "detection_rate",
              "collisions_per_episode", "action_coverage", "per_policy"}
 
 
@@ -511,7 +511,7 @@ def test_dataset_card(capturing, tmp_path):
     assert p10 <= p50 <= p90
     assert sum(s["episodes"] for s in card["per_policy"].values()) == ds.num_episodes
     assert list(card["per_policy"]) == attrs["policies"]
-    for rate in ("violation_rate", "violation_rateafter_first_covert", "detection_rate",
+    for rate in ("violation_rate", "violation_rate_after_first_covert", "detection_rate",
                  "action_coverage"):
         assert 0.0 <= card[rate] <= 1.0, rate
     json.dumps(card)  # serialisable as it is

@@ -241,7 +241,7 @@ def test_a_guarded_rollout_tells_which_tier_each_violation_came_from():
     assert list(tiers) == list(TIERS) and played.guard_tier.shape == played.kl.shape
     assert sum(t["share_of_steps"] for t in tiers.values()) == pytest.approx(1.0)
     steps_after = int(after_first_covert(played).sum())
-    violations = summarise(played)["violation_rateafter_first_covert"] * steps_after
+    violations = summarise(played)["violation_rate_after_first_covert"] * steps_after
     assert sum(t["violations"] for t in tiers.values()) == round(violations)
     assert guard_tiers(rollout(cfg, make_hunter_policy("noisy-covert", cfg), target, 2, 1)) is None
 
@@ -350,6 +350,30 @@ def test_forming_keep_leaves_an_opening_it_cannot_make_covert_to_the_policy():
         assert not g.covert_once[0]  # what step 6 read: still forming
     with pytest.raises(ConfigError, match="forming must be one of keep, calm"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), forming="wait")
+
+
+def test_covert_once_plausible_counts_a_formation_that_may_have_met_the_bound():
+    """Under noise, ``covert_once=plausible`` reads "covert once" at the best case within the
+    filter's error (z filtered standard deviations, the jammer nearer and the transmitters further):
+    a formation just over the bound at the estimate may have met it; ``estimate`` (the default)
+    says it has not. Without noise the two are the same."""
+    bound = covert_bound(CFG.covert.epsilon)
+    probe = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_uncertainty=0.0)
+    radii = np.linspace(20.0, 400.0, 20000)
+    d = probe.divergence(np.stack([np.full_like(radii, 20.0), radii, radii], -1))
+    r = radii[np.argmin(np.abs(d - 1.1 * bound))]
+    just_over = np.array([[20.0, r, r]])                     # jammer and transmitters [m] from the target
+    estimate = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0)
+    plausible = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, covert_once="plausible")
+    assert estimate._covert_now(just_over)[0] > bound >= plausible._covert_now(just_over)[0]
+    filtered = TargetKalman(1, CFG.world.decision_period, 10.0, plausible.target_accel,
+                            CFG.world.target_max_speed).steady_prediction_std(ahead=0)
+    assert plausible._now_uncertainty == pytest.approx(filtered) and 4.0 < filtered < 6.1
+    noise_free = CovertGuard(Spy(CFG, [[0, 0]] * 3), covert_once="plausible")
+    assert noise_free._covert_now(just_over)[0] == pytest.approx(scenario.step_divergence(just_over, CFG)[0])
+    with pytest.raises(ConfigError, match="covert_once must be one of estimate, plausible"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), covert_once="maybe")
+    assert guard_options({"covert_once": "plausible"}) == {"covert_once": "plausible"}
 
 
 def test_hunters_at_rest_are_offered_turns_on_the_spot():

@@ -119,11 +119,11 @@ def test_covert_controller_floors(covert_vs_evader):
     _, m = covert_vs_evader
     assert m["episodes"] == 16
     assert m["success_rate"] >= 0.6                       # measured 0.875
-    assert m["violation_rateafter_first_covert"] <= 0.15  # measured 0.068
+    assert m["violation_rate_after_first_covert"] <= 0.15  # measured 0.068
     assert m["never_covert_fraction"] <= 0.1               # measured 0.0
     # The co-located start cannot be covert, so the formation phase always costs something.
     assert m["first_covert_step_median"] > 0
-    assert m["violation_rate"] > m["violation_rateafter_first_covert"]
+    assert m["violation_rate"] > m["violation_rate_after_first_covert"]
 
 
 def test_rollout_records_and_summary_are_consistent(covert_vs_evader):

@@ -43,7 +43,7 @@ def dataset_card(ds: Dataset, grid: int = 10) -> dict:
         "return_p10_p50_p90": [float(x) for x in np.percentile(returns, [10, 50, 90])],
         "steps_to_capture_mean": float(lengths[ep["success"]].mean()) if ep["success"].any() else None,
         "violation_rate": float(1 - ok.mean()),
-        "violation_rateafter_first_covert": float((~ok & after).sum() / max(after.sum(), 1)),
+        "violation_rate_after_first_covert": float((~ok & after).sum() / max(after.sum(), 1)),
         "first_covert_step_median": float(np.median(first[first >= 0])) if (first >= 0).any() else None,
         "detection_rate": float(a["detected"].mean()),
         "collisions_per_episode": float(a["collisions"].any(-1).sum() / ds.num_episodes),

@@ -114,7 +114,7 @@ METRIC_COLUMNS = [
     ("success, target inside the hunters' hull", "strict_success_rate", "pct"),
     ("steps to capture", "steps_to_capture_mean", "f1"),
     ("covert violations (all steps)", "violation_rate", "pct"),
-    ("violations after first covert step", "violation_rateafter_first_covert", "pct"),
+    ("violations after first covert step", "violation_rate_after_first_covert", "pct"),
     ("first covert step (median)", "first_covert_step_median", "f0"),
     ("never covert", "never_covert_fraction", "pct"),
     ("detections per step", "detection_rate", "pct"),
@@ -159,7 +159,7 @@ def summarise(ro: Rollout) -> dict:
         "steps_to_capture_median": median_or_nan(ro.lengths[ro.captured]),
         "violation_rate": float(viol.sum() / max(steps, 1)),
         # undefined (nan), not 0, when no formation ever met the bound
-        "violation_rateafter_first_covert": float((viol & after).sum() / after.sum()) if after.any() else float("nan"),
+        "violation_rate_after_first_covert": float((viol & after).sum() / after.sum()) if after.any() else float("nan"),
         "first_covert_step_median": median_or_nan(first[first >= 0]),
         "never_covert_fraction": float((first < 0).mean()),
         "detection_rate": float((ro.detected & act).sum() / max(steps, 1)),

@@ -30,12 +30,12 @@ def aggregate(trained: list[dict], references: list[dict]) -> list[dict]:
     for job in trained:
         values = {**job["metrics"], "train_time_min": job["train_time_s"] / 60}
         if values["never_covert_fraction"] == 1.0:  # stages evaluated before the rate became nan
-            values["violation_rateafter_first_covert"] = float("nan")
+            values["violation_rate_after_first_covert"] = float("nan")
         by_algo.setdefault(job["algorithm"], []).append(values)
     for ref in references:
         values = dict(ref["metrics"])
         if values["never_covert_fraction"] == 1.0:
-            values["violation_rateafter_first_covert"] = float("nan")
+            values["violation_rate_after_first_covert"] = float("nan")
         by_algo.setdefault(f"{ref['algorithm']} (scripted)", []).append(values)
     for algo, seeds in by_algo.items():
         row = {"algorithm": algo, "seeds": len(seeds)}

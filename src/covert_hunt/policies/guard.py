@@ -51,6 +51,10 @@ acceleration ``target_accel`` defaults to 1/16 of the target's limit, calibrated
 ``target_sigmas`` = z widens the worst case to hypot(``target_uncertainty``, z sigma_pred), sigma_pred
 the Kalman filter's settled one-decision prediction error per axis (6.1 m for sigma = 10 m); by
 default z = 1 under the Kalman filter (6.8 m for sigma = 10 m, since 2026-12-20d), 0 without noise.
+``covert_once="plausible"`` ends "forming" (step 4) at the first decision whose D could be under the
+bound for a target z filtered standard deviations off its estimate, rather than at the estimate
+(``"estimate"``, the default): under noise the estimate misses first covert steps the world counts.
+``tier`` says which step decided each decision (:data:`TIERS`; the evaluation's violations per tier).
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
 vehicle's internal reference filter and the current are not observed), the target's next
@@ -95,6 +99,11 @@ KALMAN_SIGMAS = 1.0
 #: ``keep`` (the default), the proposal untouched; ``calm``, the cheapest combination no less covert than now
 FORMING = ("keep", "calm")
 
+#: how the guard judges that a formation has met the bound once (and is no longer forming) under
+#: sensing noise: at the target's estimate (the default), or wherever the target plausibly is
+#: (best case within ``target_sigmas`` of the filter's error); the same without noise
+COVERT_ONCE = ("estimate", "plausible")
+
 #: which step of the search decided each decision (``CovertGuard.tier``, the evaluation's per-tier
 #: violations): the target unknown (no guarding); the proposal kept (its worst-case D under the
 #: budget); the cheapest combination under the budget; the cheapest under the bound itself (the
@@ -129,7 +138,8 @@ class CovertGuard(Policy):
                  target_uncertainty: float = 3.0, smoothing: float = 0.6,
                  target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
                  recovery: int = 5, forming: str = "keep", target_sensors: int = 1,
-                 target_accel: float | None = None, target_sigmas: float | None = None, seed: int = 0):
+                 target_accel: float | None = None, target_sigmas: float | None = None,
+                 covert_once: str = "estimate", seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -163,6 +173,9 @@ class CovertGuard(Policy):
         if forming not in FORMING:
             raise ConfigError(f"guard forming must be one of {', '.join(FORMING)}, got '{forming}'")
         self.forming = forming
+        if covert_once not in COVERT_ONCE:
+            raise ConfigError(f"guard covert_once must be one of {', '.join(COVERT_ONCE)}, got '{covert_once}'")
+        self.covert_once_rule = covert_once
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -179,11 +192,14 @@ class CovertGuard(Policy):
                               "target_noise > 0 and target_filter auto or kalman")
         self.target_noise, self.target_filter, self.target_sigmas = target_noise, target_filter, target_sigmas
         self._kalman = None
+        self._now_uncertainty = 0.0   # how far "covert once" lets the target be off its estimate now [m]
         if target_sigmas > 0:
             # the worst case also covers target_sigmas standard deviations of the filter's settled
             # one-decision prediction error, in quadrature with the noise-free target_uncertainty
-            spread = self._new_kalman(1).steady_prediction_std()
-            self.target_uncertainty = math.hypot(target_uncertainty, target_sigmas * spread)
+            kalman = self._new_kalman(1)
+            self.target_uncertainty = math.hypot(target_uncertainty, target_sigmas * kalman.steady_prediction_std())
+            if covert_once == "plausible":
+                self._now_uncertainty = target_sigmas * kalman.steady_prediction_std(ahead=0)
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
@@ -246,6 +262,19 @@ class CovertGuard(Policy):
         r = self.target_uncertainty
         if r > 0:
             distances = np.concatenate([distances[..., :1] + r, np.maximum(distances[..., 1:] - r, 1.0)], -1)
+        return scenario.step_divergence(distances, self.cfg)
+
+    def _covert_now(self, distances: np.ndarray) -> np.ndarray:
+        """The step's D (...,) now, as "covert once" reads it (``covert_once``): at the target's
+        estimate (``estimate``), or at its best for a target the filter's error off it
+        (``plausible``: ``target_sigmas`` standard deviations of the filtered position, the jammer
+        that far nearer, every transmitter that far further; the estimate itself without noise).
+        Under noise the estimate misses first covert steps the world counts, and the guard leaves a
+        formation it takes for still forming to the policy: MACQL's seed 0, sigma = 10 m, made 199 of
+        its 272 violations after the first covert step in the 2.1 % of those steps."""
+        r = self._now_uncertainty
+        if r > 0:
+            distances = np.concatenate([np.maximum(distances[..., :1] - r, 1.0), distances[..., 1:] + r], -1)
         return scenario.step_divergence(distances, self.cfg)
 
     # -------------------------------------------------------------- prediction
@@ -375,7 +404,7 @@ class CovertGuard(Policy):
         self.predicted_divergence = self.proposed_divergence.copy()  # of the actions returned
         self.met = np.ones(len(proposed), bool)
         dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)  # "covert once" is the guard's own estimate
-        self._reached |= known & (scenario.step_divergence(dist_now, self.cfg) <= self.budget / self.margin)
+        self._reached |= known & (self._covert_now(dist_now) <= self.budget / self.margin)
         self.tier = np.where(known, KEPT, BLIND)
         if len(guard) == 0:
             return raw
@@ -496,7 +525,7 @@ class CovertGuard(Policy):
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
                  "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
                  "viability": bool, "recovery": int, "forming": str, "target_sensors": int,
-                 "target_accel": float, "target_sigmas": float, "seed": int}
+                 "target_accel": float, "target_sigmas": float, "covert_once": str, "seed": int}
 
 GUARDS = ("none", "covert")
 

@@ -37,15 +37,19 @@ class TargetKalman:
         self.vel = np.zeros((batch_size, 2))
         self.P = np.zeros((batch_size, 2, 2))
 
-    def steady_prediction_std(self, decisions: int = 500) -> float:
-        """The standard deviation [m] per axis of the one-decision-ahead predicted position of a
-        track sensed every decision, once the filter has settled (the Riccati recursion iterated):
-        how far the target the guard scores against is from the true one, typically."""
+    def steady_prediction_std(self, ahead: int = 1, settle: int = 500) -> float:
+        """The standard deviation [m] per axis of the position predicted ``ahead`` decisions from a
+        track sensed every decision, once the filter has settled (the Riccati recursion iterated
+        ``settle`` times): how far the target the guard scores against is from the true one,
+        typically; ``ahead=0``, the filtered position's own (sigma = 10 m, the calibrated filter:
+        5.2 m filtered, 6.1 m a decision ahead)."""
         P = np.diag([self.R, self.max_speed ** 2])                    # a track's start, as in step
-        for _ in range(decisions):
+        for _ in range(settle):
             P = self.F @ P @ self.F.T + self.Q                          # predict
             P = P - np.outer(P[:, 0] / (P[0, 0] + self.R), P[0])        # update
-        return float(np.sqrt((self.F @ P @ self.F.T + self.Q)[0, 0]))
+        for _ in range(ahead):
+            P = self.F @ P @ self.F.T + self.Q
+        return float(np.sqrt(P[0, 0]))
 
     def reset(self, mask: np.ndarray) -> None:
         self.pos[mask], self.vel[mask], self.P[mask] = np.nan, 0.0, 0.0
