@@ -440,3 +440,31 @@ def test_no_formation_is_covert_against_a_target_no_hunter_senses():
         distances = np.linalg.norm(target[:, None] - hunters, axis=-1)
         assert distances.min() >= r1 - 1e-9
         assert scenario.step_divergence(distances, cfg).min() > 5 * covert_bound(cfg.covert.epsilon)
+
+
+def test_a_blind_guard_waits_or_guards_against_the_worst_unsensed_place():
+    """Hunters bunched in one corner, the target in the opposite one, unsensed for longer than the
+    guard's memory: ``blind=wait`` (the default) leaves the target unknown and the proposal alone;
+    ``blind=worst`` scores the step at the grid point, beyond R_1 of every hunter, where D is highest."""
+    cfg = EnvConfig().override(["world.num_obstacles=0"])
+    world = HuntWorld(cfg, batch_size=1)
+    world.reset(seed=0)
+    world.vehicles[0] = 0.0
+    world.vehicles[0, :3, X] = world.vehicles[0, :3, Y] = [60.0, 100.0, 140.0]
+    world.vehicles[0, 3, X] = world.vehicles[0, 3, Y] = 1150.0
+    still = np.tile([[0.0, -1.0]], (1, 3, 1))
+    for blind in ("wait", "worst"):
+        g = CovertGuard(Spy(cfg, still), blind=blind, memory=0)
+        g.reset(1)
+        out = g.act(world.hunter_observations())
+        if blind == "wait":
+            assert np.isnan(g.predicted_target).all() and TIERS[g.tier[0]] == "blind"
+            np.testing.assert_array_equal(out, still)
+            continue
+        where = g.predicted_target[0]
+        hunters = world.vehicles[0, :3, :2]
+        assert np.linalg.norm(hunters - where, axis=-1).min() >= cfg.world.sensing_radius
+        assert np.isfinite(g.proposed_divergence[0]) and TIERS[g.tier[0]] != "blind"
+        assert g.stats["blind"] == 1  # still counted as a decision without a sensed target
+    with pytest.raises(ConfigError, match="blind must be one of wait, worst"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), blind="guess")

@@ -39,8 +39,10 @@ leads where no next action keeps the step after under the bound.
 
 It reads only the hunters' observations (eq. 14) — never the world — so it runs as the hunters
 could. While the target is unsensed it dead-reckons the last sensed position with the velocity
-estimate for ``memory`` decisions, then stops guarding (without a target position D is unknown;
-with R_1 = 800 m in the 1.2 km arena the target is nearly always sensed). ``target_noise`` adds
+estimate for ``memory`` decisions, then stops guarding (``blind="wait"``, the default: without a
+target position D is unknown; with R_1 = 800 m in the 1.2 km arena the target is nearly always
+sensed), or (``blind="worst"``, since 2026-12-22) guards as if the target were at the point of the
+arena beyond R_1 of every hunter where D is highest (a 50-m grid). ``target_noise`` adds
 Gaussian noise of that many metres to every target position it uses (robustness studies);
 the guard then filters position and velocity with that noise known (``target_filter="auto"``,
 the default: a Kalman filter, :mod:`~covert_hunt.policies.target_filter`, since 2026-12-20b)
@@ -104,6 +106,11 @@ FORMING = ("keep", "calm")
 #: (best case within ``target_sigmas`` of the filter's error); the same without noise
 COVERT_ONCE = ("estimate", "plausible")
 
+#: what the guard does while no hunter senses the target (after ``memory`` decisions of dead
+#: reckoning): ``wait``, nothing (D is unknown; the default), or ``worst``, guard as if the target
+#: were where an unsensed target would hear the transmissions best
+BLIND_RULES = ("wait", "worst")
+
 #: which step of the search decided each decision (``CovertGuard.tier``, the evaluation's per-tier
 #: violations): the target unknown (no guarding); the proposal kept (its worst-case D under the
 #: budget); the cheapest combination under the budget; the cheapest under the bound itself (the
@@ -139,7 +146,7 @@ class CovertGuard(Policy):
                  target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
                  recovery: int = 5, forming: str = "keep", target_sensors: int = 1,
                  target_accel: float | None = None, target_sigmas: float | None = None,
-                 covert_once: str = "estimate", seed: int = 0):
+                 covert_once: str = "estimate", blind: str = "wait", seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -176,6 +183,9 @@ class CovertGuard(Policy):
         if covert_once not in COVERT_ONCE:
             raise ConfigError(f"guard covert_once must be one of {', '.join(COVERT_ONCE)}, got '{covert_once}'")
         self.covert_once_rule = covert_once
+        if blind not in BLIND_RULES:
+            raise ConfigError(f"guard blind must be one of {', '.join(BLIND_RULES)}, got '{blind}'")
+        self.blind = blind
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -263,6 +273,18 @@ class CovertGuard(Policy):
         if r > 0:
             distances = np.concatenate([distances[..., :1] + r, np.maximum(distances[..., 1:] - r, 1.0)], -1)
         return scenario.step_divergence(distances, self.cfg)
+
+    def _worst_unsensed(self, hunters: np.ndarray) -> np.ndarray:
+        """For episodes whose target is unknown, hunters (b, M, 2): the point of the arena, on a
+        50-m grid, where a target no hunter senses (every hunter at least R_1 from it) would hear
+        the hunters' transmissions best (the highest D there); NaN where no grid point is unsensed."""
+        w = self.cfg.world
+        axis = np.arange(25.0, w.arena_size, 50.0)
+        grid = np.stack(np.meshgrid(axis, axis), -1).reshape(-1, 2)                   # (G, 2)
+        dist = np.linalg.norm(grid[None, :, None] - hunters[:, None], axis=-1)        # (b, G, M)
+        D = np.where((dist >= w.sensing_radius).all(-1), scenario.step_divergence(dist, self.cfg), -np.inf)
+        best = np.argmax(D, axis=1)
+        return np.where(np.isfinite(D[np.arange(len(D)), best])[:, None], grid[best], np.nan)
 
     def _covert_now(self, distances: np.ndarray) -> np.ndarray:
         """The step's D (...,) now, as "covert once" reads it (``covert_once``): at the target's
@@ -379,11 +401,16 @@ class CovertGuard(Policy):
         proposed = np.clip(raw, -1.0, 1.0)  # as the world reads it
         w = self.cfg.world
         view = decode_hunters(obs, self.hunter_layout, w.arena_size, w.hunter_max_speed)
-        now, vel, known = self._target(view)
+        now, vel, sensed = self._target(view)
+        self.stats["decisions"] += len(proposed)
+        self.stats["blind"] += int((~sensed).sum())
+        known = sensed.copy()
+        if self.blind == "worst" and not sensed.all():  # guard against the worst place it can be
+            lost = np.flatnonzero(~sensed)
+            now[lost], vel[lost] = self._worst_unsensed(view.hunters[lost]), 0.0
+            known[lost] = np.isfinite(now[lost, 0])
         nxt = now + vel * w.decision_period
         self.predicted_target = np.where(known[:, None], nxt, np.nan)
-        self.stats["decisions"] += len(proposed)
-        self.stats["blind"] += int((~known).sum())
         states = self._rebuild_states(obs, view)
         pos = self.predict(states, proposed, view.obstacles)
         d_next = self.divergence(np.linalg.norm(pos - nxt[:, None], axis=-1))
@@ -404,8 +431,8 @@ class CovertGuard(Policy):
         self.predicted_divergence = self.proposed_divergence.copy()  # of the actions returned
         self.met = np.ones(len(proposed), bool)
         dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)  # "covert once" is the guard's own estimate
-        self._reached |= known & (self._covert_now(dist_now) <= self.budget / self.margin)
-        self.tier = np.where(known, KEPT, BLIND)
+        self._reached |= sensed & (self._covert_now(dist_now) <= self.budget / self.margin)
+        self.tier = np.where(sensed, KEPT, BLIND)
         if len(guard) == 0:
             return raw
         d_now = self.divergence(dist_now[guard])
@@ -525,7 +552,7 @@ class CovertGuard(Policy):
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
                  "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
                  "viability": bool, "recovery": int, "forming": str, "target_sensors": int,
-                 "target_accel": float, "target_sigmas": float, "covert_once": str, "seed": int}
+                 "target_accel": float, "target_sigmas": float, "covert_once": str, "blind": str, "seed": int}
 
 GUARDS = ("none", "covert")
 
