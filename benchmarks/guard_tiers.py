@@ -34,8 +34,10 @@ def main() -> None:
             tiers = list(by_tier)
             print(f"{'evaluation':60s} {'success':>8s} {'viol.':>7s}  " + "  ".join(f"{t:>16s}" for t in tiers))
         cells = "  ".join(f"{100 * by_tier[t]['share_of_steps']:6.1f} % {by_tier[t]['violations']:5d} v" for t in tiers)
-        print(f"{str(folder)[-60:]:60s} {100 * m['success_rate']:6.1f} % "
-              f"{100 * m['violation_rate_after_first_covert']:5.2f} %  {cells}")
+        after = m["violation_rate_after_first_covert"]  # null where no episode was ever covert
+        label = path.parent.parent.name if path.parent.name.startswith("eval") else path.parent.name
+        print(f"{label[-60:]:60s} {100 * m['success_rate']:6.1f} % "
+              + (f"{100 * after:5.2f} %" if after is not None else f"{'—':>7s}") + f"  {cells}")
     print("cells: the tier's share of the steps after the first covert step, and its violations")
 
 
