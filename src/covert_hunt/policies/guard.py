@@ -401,12 +401,12 @@ class CovertGuard(Policy):
         proposed = np.clip(raw, -1.0, 1.0)  # as the world reads it
         w = self.cfg.world
         view = decode_hunters(obs, self.hunter_layout, w.arena_size, w.hunter_max_speed)
-        now, vel, sensed = self._target(view)
+        now, vel, tracked = self._target(view)  # sensed, or dead-reckoned within memory
         self.stats["decisions"] += len(proposed)
-        self.stats["blind"] += int((~sensed).sum())
-        known = sensed.copy()
-        if self.blind == "worst" and not sensed.all():  # guard against the worst place it can be
-            lost = np.flatnonzero(~sensed)
+        self.stats["blind"] += int((~tracked).sum())
+        known = tracked.copy()
+        if self.blind == "worst" and not tracked.all():  # guard against the worst place it can be
+            lost = np.flatnonzero(~tracked)
             now[lost], vel[lost] = self._worst_unsensed(view.hunters[lost]), 0.0
             known[lost] = np.isfinite(now[lost, 0])
         nxt = now + vel * w.decision_period
@@ -431,8 +431,8 @@ class CovertGuard(Policy):
         self.predicted_divergence = self.proposed_divergence.copy()  # of the actions returned
         self.met = np.ones(len(proposed), bool)
         dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)  # "covert once" is the guard's own estimate
-        self._reached |= sensed & (self._covert_now(dist_now) <= self.budget / self.margin)
-        self.tier = np.where(sensed, KEPT, BLIND)
+        self._reached |= tracked & (self._covert_now(dist_now) <= self.budget / self.margin)
+        self.tier = np.where(tracked, KEPT, BLIND)
         if len(guard) == 0:
             return raw
         d_now = self.divergence(dist_now[guard])
