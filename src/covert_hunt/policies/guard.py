@@ -186,6 +186,8 @@ class CovertGuard(Policy):
         if blind not in BLIND_RULES:
             raise ConfigError(f"guard blind must be one of {', '.join(BLIND_RULES)}, got '{blind}'")
         self.blind = blind
+        axis = np.arange(25.0, self.cfg.world.arena_size, 50.0)  # where a lost target may be: a 50-m grid
+        self._arena_grid = np.stack(np.meshgrid(axis, axis), -1).reshape(-1, 2)
         self.policy, self.margin, self.clearance, self.memory = policy, margin, clearance, memory
         self.name = f"{policy.name}+guard"
         w = self.cfg.world
@@ -269,18 +271,13 @@ class CovertGuard(Policy):
         """The step's D (...,) for hunter-target distances (..., M), at its worst for a target
         ``target_uncertainty`` metres off its predicted position: the jammer that far further,
         every transmitter that far closer (a bound: no one target position does both)."""
-        r = self.target_uncertainty
-        if r > 0:
-            distances = np.concatenate([distances[..., :1] + r, np.maximum(distances[..., 1:] - r, 1.0)], -1)
-        return scenario.step_divergence(distances, self.cfg)
+        return _divergence_off(distances, self.target_uncertainty, self.cfg)
 
     def _worst_unsensed(self, hunters: np.ndarray) -> np.ndarray:
         """For episodes whose target is unknown, hunters (b, M, 2): the point of the arena, on a
         50-m grid, where a target no hunter senses (every hunter at least R_1 from it) would hear
         the hunters' transmissions best (the highest D there); NaN where no grid point is unsensed."""
-        w = self.cfg.world
-        axis = np.arange(25.0, w.arena_size, 50.0)
-        grid = np.stack(np.meshgrid(axis, axis), -1).reshape(-1, 2)                   # (G, 2)
+        w, grid = self.cfg.world, self._arena_grid                                     # (G, 2)
         dist = np.linalg.norm(grid[None, :, None] - hunters[:, None], axis=-1)        # (b, G, M)
         D = np.where((dist >= w.sensing_radius).all(-1), scenario.step_divergence(dist, self.cfg), -np.inf)
         best = np.argmax(D, axis=1)
@@ -294,10 +291,7 @@ class CovertGuard(Policy):
         Under noise the estimate misses first covert steps the world counts, and the guard leaves a
         formation it takes for still forming to the policy: MACQL's seed 0, sigma = 10 m, made 199 of
         its 272 violations after the first covert step in the 2.1 % of those steps."""
-        r = self._now_uncertainty
-        if r > 0:
-            distances = np.concatenate([np.maximum(distances[..., :1] - r, 1.0), distances[..., 1:] + r], -1)
-        return scenario.step_divergence(distances, self.cfg)
+        return _divergence_off(distances, -self._now_uncertainty, self.cfg)
 
     # -------------------------------------------------------------- prediction
     def _rebuild_states(self, obs: np.ndarray, view) -> np.ndarray:
@@ -546,6 +540,19 @@ class CovertGuard(Policy):
             shape[1 + i] = C
             D += term.reshape(shape)
         return D.reshape(b, -1)
+
+
+def _divergence_off(distances: np.ndarray, r: float, cfg: EnvConfig) -> np.ndarray:
+    """The step's D (...,) for hunter-target distances (..., M) with the target ``r`` metres off:
+    r > 0, the worst case (the jammer r further, every transmitter r closer); r < 0, the best case."""
+    if r != 0:  # only a distance brought nearer is floored at 1 m
+        jammer, transmitters = distances[..., :1] + r, distances[..., 1:] - r
+        if r > 0:
+            transmitters = np.maximum(transmitters, 1.0)
+        else:
+            jammer = np.maximum(jammer, 1.0)
+        distances = np.concatenate([jammer, transmitters], -1)
+    return scenario.step_divergence(distances, cfg)
 
 
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
