@@ -52,6 +52,7 @@ def test_every_learner_trains_through_the_loop_and_resumes_exactly(name, tiny_da
     assert (tmp_path / "a" / "metrics.csv").read_text() == (tmp_path / "b" / "metrics.csv").read_text()
     meta = json.loads((tmp_path / "a" / "config.json").read_text())
     assert meta["algorithm"] == name and meta["hyperparameters"]["train_steps"] == 8   # one key, every learner
+    assert meta["provenance"]["torch_threads"] == torch.get_num_threads()           # bit-exact at this count only
     assert sb["extra"]["train_time_s"] > 0                                            # kept across sessions
     clock = json.loads((tmp_path / "b" / "train_time.json").read_text())  # the evaluations at 4 and 8, apart
     assert 0 < evaluated < clock["periodic_evaluation_s_total"] < clock["wall_time_s_total"]

@@ -40,7 +40,15 @@ def provenance() -> dict:
     return {"covert_hunt": __version__, "env_id": ENV_ID, "git_commit": git_commit(),
             "python": sys.version.split()[0], "platform": platform.platform(),
             "command": " ".join(sys.argv), "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "packages": versions}
+            "packages": versions, "torch_threads": _torch_threads()}
+
+
+def _torch_threads() -> int | None:
+    """torch's intra-op threads, where torch is loaded: its float sums are ordered by them, so a
+    training run is bit-reproducible at the same count only (AMADP, 300 steps: weights equal at 1
+    thread twice, 1.6e-7 apart at 1 against 2; docs/results.md, reproducibility)."""
+    torch = sys.modules.get("torch")
+    return torch.get_num_threads() if torch is not None else None
 
 
 def write_run_files(out: Path, cfg, args: dict, metrics: dict) -> None:
