@@ -46,7 +46,7 @@ def provenance() -> dict:
 def _torch_threads() -> int | None:
     """torch's intra-op threads, where torch is loaded: its float sums are ordered by them, so a
     training run is bit-reproducible at the same count only (AMADP, 300 steps: weights equal at 1
-    thread twice, 1.6e-7 apart at 1 against 2; docs/results.md, reproducibility)."""
+    thread twice, 1.6e-7 apart at 1 against 2; the README's "Reproducible")."""
     torch = sys.modules.get("torch")
     return torch.get_num_threads() if torch is not None else None
 
