@@ -93,7 +93,7 @@ def cmd_config(args) -> int:
     return 0
 
 
-_SIMULATE_FILES = ("metrics.json", "trajectory.png", "kl_per_step.png", "hunt.gif", "config.yaml",
+_SIMULATE_FILES = ("metrics.json", "rollout.npz", "trajectory.png", "kl_per_step.png", "hunt.gif", "config.yaml",
                    "provenance.json")
 
 
@@ -101,6 +101,7 @@ def cmd_simulate(args) -> int:
     """Run scripted hunters against a target policy; print metrics, write figures."""
     from tqdm import tqdm
 
+    from covert_hunt.evaluation.evaluate import save_rollout
     from covert_hunt.evaluation.rollout import guard_tiers, rollout, summarise
     from covert_hunt.policies import make_hunter_policy, make_target_policy
     from covert_hunt.policies.guard import guarded
@@ -129,7 +130,8 @@ def cmd_simulate(args) -> int:
                      progress=lambda done: bar.update(done - bar.n))
     wall = time.perf_counter() - start
     metrics = summarise(ro)
-    metrics["wall_time_s"] = wall
+    metrics.update(wall_time_s=wall, seed=args.seed)
+    save_rollout(out, ro)
     if guard != "none":
         metrics["guard"] = {**hunters.stats, "tiers": guard_tiers(ro)}
     _print_table(metrics, f"{label} hunters vs {args.target} target, seed {args.seed}")
@@ -140,7 +142,17 @@ def cmd_simulate(args) -> int:
                           gif=None if args.no_gif else "hunt.gif", label=label)
     write_run_files(out, cfg, vars(args), metrics)
     print(f"wrote {out}/trajectory.png, kl_per_step.png{'' if args.no_gif else ', hunt.gif'}, "
-          "metrics.json, config.yaml, provenance.json")
+          "metrics.json, rollout.npz, config.yaml, provenance.json")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    """Compare evaluations that played the same episodes, pair by pair: the paired difference in
+    success (with its standard error), in violations after the first covert step, in the first covert step."""
+    from covert_hunt.evaluation.compare import format_comparison, load_outcomes, paired_difference
+
+    result = paired_difference([load_outcomes(f) for f in args.base], [load_outcomes(f) for f in args.other])
+    print(format_comparison(result), end="")
     return 0
 
 
@@ -382,6 +394,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "world.wall_block_distance=8 (repeatable; not what the hunters observe)")
     _add_guard_args(p)
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("compare", help="paired comparison of evaluations of the same episodes (a guard's cost)",
+                       description=cmd_compare.__doc__)
+    p.add_argument("--base", nargs="+", required=True, metavar="DIR",
+                   help="evaluation folders (metrics.json, rollout.npz), e.g. one per training seed")
+    p.add_argument("--other", nargs="+", required=True, metavar="DIR",
+                   help="as many folders, in the same order, that played the same episodes (same --seed, --episodes)")
+    p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("reproduce", help="reproduce the paper's experiments (resumable, parallel on Ray)",
                        description=cmd_reproduce.__doc__)

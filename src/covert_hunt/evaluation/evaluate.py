@@ -39,10 +39,7 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
     if hasattr(policy, "stats"):  # the guard: how often it stepped in, and where the violations are
         metrics["guard"] = {**policy.stats, "tiers": guard_tiers(ro)}
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(out / "rollout.npz", positions=ro.positions.astype(np.float32), kl=ro.kl,
-                        active=ro.active, captured=ro.captured, lengths=ro.lengths, obstacles=ro.obstacles,
-                        bound=ro.kl_bound, **({} if ro.guard_tier is None else {"guard_tier": ro.guard_tier}))
+    save_rollout(out, ro)
     if figures:
         from covert_hunt.viz import plots
 
@@ -51,3 +48,14 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
                               w.decision_period, w.arena_size, w.attack_radius, out)
     write_json(out / "metrics.json", metrics)
     return metrics, ro
+
+
+def save_rollout(out: str | Path, ro: Rollout) -> Path:
+    """Write ``out/rollout.npz``: the tracks, per-step D and outcomes (Fig. 3a/3b data, and what
+    ``covert-hunt compare`` pairs episodes by)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(out / "rollout.npz", positions=ro.positions.astype(np.float32), kl=ro.kl,
+                        active=ro.active, captured=ro.captured, lengths=ro.lengths, obstacles=ro.obstacles,
+                        bound=ro.kl_bound, **({} if ro.guard_tier is None else {"guard_tier": ro.guard_tier}))
+    return out / "rollout.npz"

@@ -1,0 +1,125 @@
+"""Paired comparison of evaluations that played the same episodes: a guard's cost, an option's effect.
+
+Two evaluations with the same evaluation seed and number of episodes play the same episodes —
+the start, the obstacles and the target's first draws come from the seed — so their outcomes are
+paired episode by episode, and the difference of two success rates is measured with most of the
+episode-to-episode variation removed. With 50 episodes one success rate near 90 % has a standard
+error of about 4 points; the paired difference of a planner guarded and unguarded over three
+seeds of 50, about 2 (docs/guard.md, "paired differences"). A criterion like issue 12's "success
+within 3 points of the same policy unguarded" is read here as a difference with its standard error.
+
+:func:`load_outcomes` reads an evaluation folder (``metrics.json`` and ``rollout.npz``, as
+``covert-hunt evaluate`` and ``simulate`` write them); :func:`paired_difference` compares lists of
+them pair by pair (one pair a training seed) and pools the pairs.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from covert_hunt.config import ConfigError
+from covert_hunt.evaluation.rollout import first_covert_index
+
+
+@dataclass
+class Outcomes:
+    """Per-episode outcomes (B,) of one evaluation folder."""
+
+    folder: str
+    seed: int | None
+    captured: np.ndarray      # bool
+    violations: np.ndarray    # steps over the bound after the episode's first covert step
+    steps: np.ndarray         # active steps from the first covert step on (0: never covert)
+    first_covert: np.ndarray  # index of the first covert step, -1 if never
+    start: np.ndarray         # (B, M+1, 2) the start positions [m]: the episodes' identity
+    obstacles: np.ndarray     # (B, K, 3)
+
+
+def load_outcomes(folder: str | Path) -> Outcomes:
+    """The outcomes of the evaluation written into ``folder``; a missing or unreadable file is a
+    one-line error naming it."""
+    folder = Path(folder)
+    paths = folder / "metrics.json", folder / "rollout.npz"
+    for path in paths:
+        if not path.is_file():
+            raise ConfigError(f"'{path}' is missing: compare reads folders written by `covert-hunt evaluate` or "
+                              "`covert-hunt simulate` (rerun it to write rollout.npz)")
+    try:
+        seed = json.loads(paths[0].read_text()).get("seed")
+        with np.load(paths[1]) as data:
+            kl, active, bound = data["kl"], data["active"].astype(bool), float(data["bound"])
+            captured, start, obstacles = data["captured"].astype(bool), data["positions"][0], data["obstacles"]
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise ConfigError(f"cannot read the evaluation in '{folder}' ({exc.__class__.__name__}: {exc}); "
+                          "rerun the evaluation") from None
+    ok = (kl <= bound) & active
+    first = first_covert_index(ok, active)
+    after = active & (first[None] >= 0) & (np.arange(len(kl))[:, None] >= first[None])
+    return Outcomes(str(folder), seed, captured, (after & ~ok).sum(0), after.sum(0), first,
+                    np.asarray(start, float), np.asarray(obstacles, float))
+
+
+def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
+    """``other`` minus ``base``, pair by pair (same episodes, e.g. one training seed each), pooled.
+
+    ``success`` is the mean per-episode difference with its standard error (paired); ``won`` and
+    ``lost`` the episodes only ``other`` or only ``base`` captured. ``violations`` are the two
+    pooled rates after the first covert step and their difference, its standard error by the
+    episodes (each episode's steps a cluster). ``first_covert`` is the median over episodes covert
+    in both of the difference in the first covert step [decisions]."""
+    if len(base) != len(other) or not base:
+        raise ConfigError(f"compare takes pairs: as many base folders as others, got {len(base)} and {len(other)}")
+    for b, o in zip(base, other, strict=True):
+        same = b.start.shape == o.start.shape and np.allclose(b.start, o.start, atol=1e-3) \
+            and b.obstacles.shape == o.obstacles.shape and np.allclose(b.obstacles, o.obstacles, atol=1e-3)
+        if not same:
+            raise ConfigError(f"'{b.folder}' and '{o.folder}' did not play the same episodes (evaluation seeds "
+                              f"{b.seed} and {o.seed}, {len(b.captured)} and {len(o.captured)} episodes): evaluate "
+                              "both with the same --seed and --episodes")
+    cat = {key: [np.concatenate([getattr(x, key) for x in side]) for side in (base, other)]
+           for key in ("captured", "violations", "steps", "first_covert")}
+    n = len(cat["captured"][0])
+    diff = cat["captured"][1].astype(float) - cat["captured"][0]
+    rates, residual = [], np.zeros(n)
+    for side, sign in ((0, -1.0), (1, 1.0)):
+        v, s = cat["violations"][side], cat["steps"][side]
+        rate = v.sum() / s.sum() if s.sum() else float("nan")
+        rates.append(rate)
+        if s.sum():
+            residual += sign * (v - rate * s) / s.sum()    # linearised ratio estimator, per episode
+    both = (cat["first_covert"][0] >= 0) & (cat["first_covert"][1] >= 0)
+    return {
+        "episodes": n, "pairs": len(base),
+        "success": (float(cat["captured"][0].mean()), float(cat["captured"][1].mean()),
+                    float(diff.mean()), _se(diff)),
+        "won": int((diff > 0).sum()), "lost": int((diff < 0).sum()),
+        "violations": (rates[0], rates[1], rates[1] - rates[0],
+                       float(np.sqrt(n / max(n - 1, 1) * (residual**2).sum()))),
+        "first_covert": float(np.median(cat["first_covert"][1][both] - cat["first_covert"][0][both]))
+        if both.any() else float("nan"),
+    }
+
+
+def _se(x: np.ndarray) -> float:
+    return float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")
+
+
+def format_comparison(result: dict) -> str:
+    """The comparison as the CLI prints it."""
+    base, other, d, se = result["success"]
+    vb, vo, dv, sev = result["violations"]
+    lines = [f"paired comparison: {result['episodes']} episodes in {result['pairs']} pair(s), other minus base",
+             "-" * 78,
+             f"{'success rate':36s} {100 * base:6.1f} % -> {100 * other:6.1f} %   {100 * d:+6.1f} ± {100 * se:.1f} "
+             f"points  (+{result['won']} / -{result['lost']} episodes)",
+             f"{'violations after first covert step':36s} {100 * vb:6.2f} % -> {100 * vo:6.2f} %   {100 * dv:+6.2f} ± "
+             f"{100 * sev:.2f} points",
+             f"{'first covert step, median change':36s} {result['first_covert']:+.1f} decisions",
+             "-" * 78,
+             "± : standard error of the paired difference (episodes as the unit)"]
+    return "\n".join(lines) + "\n"

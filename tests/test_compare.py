@@ -1,0 +1,94 @@
+"""Paired comparison of evaluations of the same episodes (``covert-hunt compare``)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from covert_hunt import cli
+from covert_hunt.config import ConfigError
+from covert_hunt.evaluation.compare import Outcomes, load_outcomes, paired_difference
+
+
+def outcomes(captured, violations, steps, first=None, start=0.0):
+    n = len(captured)
+    return Outcomes("x", 0, np.array(captured, bool), np.array(violations), np.array(steps),
+                    np.array(first if first is not None else [10] * n), np.full((n, 4, 2), start),
+                    np.zeros((n, 2, 3)))
+
+
+def test_the_paired_difference_and_its_standard_error():
+    """Success: the mean of the per-episode differences and its standard error (ddof 1); the
+    episodes each side alone captured; violations: the pooled rates after the first covert step;
+    the first covert step: the median change over episodes covert in both."""
+    base = outcomes([1, 1, 0, 1], [2, 0, 4, 0], [100, 100, 100, 100], first=[10, 12, 14, -1])
+    other = outcomes([1, 0, 1, 1], [0, 0, 1, 1], [100, 100, 50, 50], first=[8, 12, 20, 9])
+    r = paired_difference([base], [other])
+    d = np.array([0, -1, 1, 0])
+    assert r["success"] == pytest.approx((0.75, 0.75, 0.0, d.std(ddof=1) / 2))
+    assert (r["won"], r["lost"]) == (1, 1)
+    assert r["violations"][:3] == pytest.approx((6 / 400, 2 / 300, 2 / 300 - 6 / 400))
+    assert r["violations"][3] > 0
+    assert r["first_covert"] == pytest.approx(np.median([-2, 0, 6]))
+    # pairs pool: two copies of the same pair halve the variance of the mean, not its value
+    two = paired_difference([base, base], [other, other])
+    assert two["episodes"] == 8 and two["success"][2] == 0.0 and two["success"][3] < r["success"][3]
+    same = paired_difference([base], [base])
+    assert same["success"][2:] == (0.0, 0.0) and same["violations"][2:] == (0.0, 0.0)
+
+
+def test_compare_refuses_evaluations_of_different_episodes():
+    with pytest.raises(ConfigError, match="did not play the same episodes"):
+        paired_difference([outcomes([1], [0], [10])], [outcomes([1], [0], [10], start=5.0)])
+    with pytest.raises(ConfigError, match="compare takes pairs"):
+        paired_difference([outcomes([1], [0], [10])], [])
+
+
+def test_compare_on_two_simulations_of_the_same_episodes(tmp_path, capsys):
+    """``simulate`` writes rollout.npz; two hunter policies on the same seed compare, pair by pair;
+    another seed, a missing or a corrupt file is a one-line error."""
+    common = ["--episodes", "3", "--no-gif", "--quiet", "--set", "world.max_steps=40"]
+    for name, hunters, seed in (("a", "covert", 0), ("b", "greedy", 0), ("c", "covert", 1)):
+        assert cli.main(["simulate", "--hunters", hunters, "--seed", str(seed), "--out", str(tmp_path / name)]
+                        + common) == 0
+    capsys.readouterr()
+    a, b = load_outcomes(tmp_path / "a"), load_outcomes(tmp_path / "b")
+    metrics = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert b.captured.mean() == metrics["success_rate"] and b.seed == 0
+    assert cli.main(["compare", "--base", str(tmp_path / "a"), "--other", str(tmp_path / "b")]) == 0
+    printed = capsys.readouterr().out
+    assert "3 episodes in 1 pair(s)" in printed and "success rate" in printed and "±" in printed
+    expected = 100 * (b.captured.mean() - a.captured.mean())
+    assert f"{expected:+6.1f}" in printed
+    assert cli.main(["compare", "--base", str(tmp_path / "a"), "--other", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert "did not play the same episodes (evaluation seeds 0 and 1" in err and err.count("\n") == 1
+    (tmp_path / "b" / "rollout.npz").write_bytes(b"not a zip")
+    assert cli.main(["compare", "--base", str(tmp_path / "a"), "--other", str(tmp_path / "b")]) == 2
+    assert "cannot read the evaluation" in capsys.readouterr().err
+    assert cli.main(["compare", "--base", str(tmp_path / "a"), "--other", str(tmp_path / "nowhere")]) == 2
+    assert "is missing" in capsys.readouterr().err
+
+
+def test_results_md_sets_each_guarded_row_against_its_unguarded_twin(tmp_path, capsys):
+    """reproduce's report: a ``+guard`` row (a learner's seeds, or a scripted controller) is compared
+    with the same runs unguarded on the same episodes; an unguarded row alone gets no line."""
+    from covert_hunt.experiments.report import guard_cost_table, guard_costs
+
+    common = ["--episodes", "3", "--no-gif", "--quiet", "--set", "world.max_steps=40", "--hunters", "greedy"]
+    for name, guard in (("plain", "none"), ("guarded", "covert")):
+        assert cli.main(["simulate", "--guard", guard, "--out", str(tmp_path / name)] + common) == 0
+    capsys.readouterr()
+    plain, guarded = str(tmp_path / "plain"), str(tmp_path / "guarded")
+    trained = [{"algorithm": "bc", "seed": 0, "eval_dir": plain},
+               {"algorithm": "bc+guard", "seed": 0, "eval_dir": guarded},
+               {"algorithm": "omar", "seed": 0, "eval_dir": plain}]
+    references = [{"algorithm": "greedy", "eval_dir": plain}, {"algorithm": "greedy+guard", "eval_dir": guarded}]
+    rows = guard_costs(trained, references)
+    assert [(r["algorithm"], r["unguarded"]) for r in rows] == [("bc+guard", "bc"),
+                                                               ("greedy+guard (scripted)", "greedy (scripted)")]
+    direct = paired_difference([load_outcomes(plain)], [load_outcomes(guarded)])
+    np.testing.assert_equal((rows[0]["success"], rows[0]["violations"]), (direct["success"], direct["violations"]))
+    table = guard_cost_table(rows)
+    assert table.count("\n| ") == 3 and "| bc+guard | 3 |" in table and "paired" in table
+    assert guard_cost_table([]) == ""
