@@ -296,8 +296,10 @@ def test_sampling_options_change_a_trained_planner_and_nothing_else(tiny_dataset
     cfg = amadp.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
     amadp.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
     policy = amadp.load_policy(tmp_path / "run", steps=2,
-                               plan_options={"inverse_model": "vehicle", "covert_guidance": "100"})
+                               plan_options={"inverse_model": "vehicle", "covert_guidance": "100",
+                                             "covert_guidance_radius": "9.6"})
     assert policy.inverse_model == "vehicle" and policy.covert_guidance == 100.0
+    assert policy.covert_guidance_radius == 9.6
     world = HuntWorld(policy.cfg, 2)
     world.reset(seed=1)
     policy.reset(2)
@@ -309,3 +311,27 @@ def test_sampling_options_change_a_trained_planner_and_nothing_else(tiny_dataset
         amadp.load_policy(tmp_path / "run", plan_options={"horizon": "32"})
     with pytest.raises(ConfigError, match="inverse_model"):
         amadp.load_policy(tmp_path / "run", plan_options={"inverse_model": "model"})
+
+
+def test_guidance_at_the_guards_worst_case_is_the_shifted_formations_own():
+    """``covert_guidance_radius`` r: the penalty and its gradient are those of the formation with the
+    jammer r further and each transmitter r nearer (the guard's split worst case), so a formation
+    covert at the target itself but not r off it is still pushed: transmitters out, jammer in."""
+    from covert_hunt.learn.guidance import CovertGuidance
+    from covert_hunt.policies.guard import _divergence_off
+
+    cfg = EnvConfig()
+    from types import SimpleNamespace
+
+    args = (cfg, 20.0, SimpleNamespace(std=None), None)  # no plans: the penalty on distances alone
+    plain, robust = CovertGuidance(*args), CovertGuidance(*args, radius=9.6)
+    radii = np.linspace(60.0, 400.0, 4000)
+    d = _divergence_off(np.stack([np.full_like(radii, 20.0), radii, radii], -1), 0.0, cfg)
+    r = radii[np.argmin(np.abs(d - 0.3 * 0.5 * 2 * cfg.covert.epsilon ** 2))]  # covert with room at the target
+    dist = np.array([[[20.0, r, r]]])
+    p0, g0 = plain.penalty_gradient(dist)
+    p1, g1 = robust.penalty_gradient(dist)
+    shifted = np.array([[[29.6, r - 9.6, r - 9.6]]])
+    for got, want in zip((p1, g1), plain.penalty_gradient(shifted), strict=True):
+        np.testing.assert_allclose(got, want)
+    assert p1[0, 0] > p0[0, 0] and g1[0, 0, 0] > g0[0, 0, 0] > 0 and g1[0, 0, 1] < g0[0, 0, 1] < 0

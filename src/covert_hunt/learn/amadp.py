@@ -49,7 +49,7 @@ class AMADPConfig:
 
     ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0, "min_covert_share": 0.0, "features": "egocentric",
                                      "time_feature": True, "inverse_model": "learned", "inverse_pairs": 0,
-                                     "covert_guidance": 0.0}
+                                     "covert_guidance": 0.0, "covert_guidance_radius": 0.0}
     """options added after runs were written, with the value those runs were trained with"""
 
     diffusion_steps: int = 200
@@ -141,6 +141,11 @@ class AMADPConfig:
     the paper's sampling. With ``inverse_model=vehicle`` (the default since 2026-12-19) it makes
     the planner covert without a guard: 1.5 % of the steps after the first covert one violate
     the bound against 39.9 % for the paper's execution (docs/amadp.md)"""
+    covert_guidance_radius: float = 0.0
+    """D-guided sampling for a target this many metres off the planned one, at its worst (the jammer
+    further, the transmitters nearer: the covert guard's worst case, learn/guidance.py); 0: the
+    planned target itself. A sampling option (``--plan-opt``): give the guard's radius so the
+    planner proposes what the guard keeps (docs/guard.md, 2026-12-22c)"""
     inverse_model: str = "vehicle"
     """how a hunter acts toward its planned next state: learned (f_phi, eq. 23: the paper's) or
     vehicle (beyond the paper, the default since 2026-12-19: while the target is sensed, steer
@@ -177,7 +182,8 @@ class AMADPConfig:
                             "target_covert": (0.0, 1.0), "top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0),
                             "action_weight": (0.0, None),
                             "inverse_hidden": (1, None), "inverse_pairs": (0, None), "covert_guidance": (0.0, None),
-                            "inverse_lookahead": (1, None), "inverse_noise": (0.0, None), "sampling_steps": (1, None),
+                            "covert_guidance_radius": (0.0, None), "inverse_lookahead": (1, None),
+                            "inverse_noise": (0.0, None), "sampling_steps": (1, None),
                             "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
                             "checkpoint_every": (1, None)})
         if self.horizon % 8:
@@ -346,7 +352,7 @@ def inverse_loss(inv, s, s1, ctx, actions, pair):
 
 #: options that change how a trained planner acts, not what it learned (``covert-hunt evaluate --plan-opt``)
 SAMPLING_OPTIONS = ("sampler", "sampling_steps", "guidance", "target_covert", "replan_every", "decentralised",
-                    "covert_guidance", "inverse_model")
+                    "covert_guidance", "covert_guidance_radius", "inverse_model")
 
 
 def with_sampling_options(cfg: AMADPConfig, options: dict | None, name: str = "AMADP") -> AMADPConfig:
@@ -367,7 +373,7 @@ def make_policy(env_cfg, net, inv, norm, plan_norm, cfg: AMADPConfig, target_ret
                 replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed,
                 lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame, covert_guidance=cfg.covert_guidance,
                 covert_features=cfg.features == "covert", clock=cfg.time_feature,
-                inverse_model=cfg.inverse_model)
+                inverse_model=cfg.inverse_model, covert_guidance_radius=cfg.covert_guidance_radius)
     covert = overrides.pop("target_covert", cfg.target_covert)
     opts.update(overrides)
     target = [target_return] + ([covert] if cfg.covert_condition else [])

@@ -16,6 +16,11 @@ channels move (the target is not theirs to plan).
 
 ``weight`` is a step in metres^2 per unit of ln D: each denoising step moves a hunter's planned
 position by ``-weight * ∂P/∂p`` metres (weight 20 moves a transmitter 100 m out by ~0.6 m).
+
+``radius`` > 0 plans for the covert guard's worst case rather than the planned target itself
+(since 2026-12-22c): D is taken with the jammer ``radius`` metres further and every transmitter
+that much nearer (the guard's split bound, :meth:`~covert_hunt.policies.guard.CovertGuard.divergence`),
+so a planner guided with the guard's own radius proposes formations the guard keeps.
 """
 
 from __future__ import annotations
@@ -33,8 +38,9 @@ class CovertGuidance:
     frame of ``origin`` (B, M, 4) [m] (see :func:`~covert_hunt.learn.features.to_plan_frame`)."""
 
     def __init__(self, env_cfg, weight: float, plan_norm, origin: torch.Tensor, frame: str = "target",
-                 margin: float = 0.5, sharpness: float = 4.0, delta_m: float = 0.05):
+                 margin: float = 0.5, sharpness: float = 4.0, delta_m: float = 0.05, radius: float = 0.0):
         self.cfg, self.weight, self.frame = env_cfg, float(weight), frame
+        self.radius = float(radius)
         self.plan_norm, self.std = plan_norm, plan_norm.std
         self.origin = origin
         self.log_budget = float(np.log(margin * covert.covert_bound(env_cfg.covert.epsilon)))
@@ -46,7 +52,11 @@ class CovertGuidance:
         return planned_relative_positions(x, self.plan_norm, self.origin, self.frame)
 
     def penalty_gradient(self, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """P per step (B, H) and ∂P/∂d (B, H, M) for distances (B, H, M) [m]."""
+        """P per step (B, H) and ∂P/∂d (B, H, M) for distances (B, H, M) [m] (at the worst case
+        ``radius`` off, whose gradient is the shifted distances' own)."""
+        if self.radius > 0:  # the jammer further, the transmitters nearer (floored as the guard's)
+            off = np.where(np.arange(dist.shape[-1]) == 0, self.radius, -self.radius)
+            dist = np.maximum(dist + off, 1.0)
         lnD = np.log(scenario.step_divergence(dist, self.cfg))
         z = self.k * (lnD - self.log_budget)
         penalty = np.logaddexp(0.0, z) / self.k

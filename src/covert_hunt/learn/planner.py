@@ -83,7 +83,8 @@ class DiffusionPlanner(Policy):
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
                  replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",
                  lookahead: int = 1, frame: str = "target", covert_guidance: float = 0.0,
-                 covert_features: bool = False, clock: bool = True, inverse_model: str = "learned"):
+                 covert_features: bool = False, clock: bool = True, inverse_model: str = "learned",
+                 covert_guidance_radius: float = 0.0):
         super().__init__(cfg)
         if inverse_model not in INVERSE_MODELS:
             raise ValueError(f"inverse_model must be one of {INVERSE_MODELS}, got '{inverse_model}'")
@@ -98,6 +99,7 @@ class DiffusionPlanner(Policy):
         self.lookahead = lookahead  # act toward the planned state this many decisions ahead
         self.frame = frame
         self.covert_guidance = covert_guidance  # D-guided sampling's weight (0: off)
+        self.covert_guidance_radius = covert_guidance_radius  # its worst-case target offset [m]
         self.generator = torch.Generator().manual_seed(seed)
         self.M = cfg.world.num_hunters
         self.encoder = EgoFeatures(cfg, covert=covert_features, time=clock)  # as the networks were trained
@@ -135,7 +137,8 @@ class DiffusionPlanner(Policy):
         cond = self.target.expand(first.shape[0], -1)
         guide = None
         if self.covert_guidance > 0:
-            guide = CovertGuidance(self.cfg, self.covert_guidance, self.plan_norm, origin, self.frame)
+            guide = CovertGuidance(self.cfg, self.covert_guidance, self.plan_norm, origin, self.frame,
+                                   radius=self.covert_guidance_radius)
         plans = sample_plans(self.net, self.scheduler, first, cond, tnow, self.steps, self.guidance,
                              self.temperature, self.generator, state=ego, guide=guide).numpy()
         origin = origin.numpy()
