@@ -19,7 +19,7 @@ position by ``-weight * ∂P/∂p`` metres (weight 20 moves a transmitter 100 m 
 
 ``radius`` > 0 plans for the covert guard's worst case rather than the planned target itself
 (since 2026-12-22c): D is taken with the jammer ``radius`` metres further and every transmitter
-that much nearer (the guard's split bound, :meth:`~covert_hunt.policies.guard.CovertGuard.divergence`),
+that much nearer (:func:`~covert_hunt.world.scenario.offset_distances`, the guard's split bound),
 so a planner guided with the guard's own radius proposes formations the guard keeps.
 """
 
@@ -54,9 +54,7 @@ class CovertGuidance:
     def penalty_gradient(self, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """P per step (B, H) and ∂P/∂d (B, H, M) for distances (B, H, M) [m] (at the worst case
         ``radius`` off, whose gradient is the shifted distances' own)."""
-        if self.radius > 0:  # the jammer further, the transmitters nearer (floored as the guard's)
-            off = np.where(np.arange(dist.shape[-1]) == 0, self.radius, -self.radius)
-            dist = np.maximum(dist + off, 1.0)
+        dist = scenario.offset_distances(dist, self.radius)
         lnD = np.log(scenario.step_divergence(dist, self.cfg))
         z = self.k * (lnD - self.log_budget)
         penalty = np.logaddexp(0.0, z) / self.k

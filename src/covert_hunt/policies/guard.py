@@ -545,14 +545,7 @@ class CovertGuard(Policy):
 def _divergence_off(distances: np.ndarray, r: float, cfg: EnvConfig) -> np.ndarray:
     """The step's D (...,) for hunter-target distances (..., M) with the target ``r`` metres off:
     r > 0, the worst case (the jammer r further, every transmitter r closer); r < 0, the best case."""
-    if r != 0:  # only a distance brought nearer is floored at 1 m
-        jammer, transmitters = distances[..., :1] + r, distances[..., 1:] - r
-        if r > 0:
-            transmitters = np.maximum(transmitters, 1.0)
-        else:
-            jammer = np.maximum(jammer, 1.0)
-        distances = np.concatenate([jammer, transmitters], -1)
-    return scenario.step_divergence(distances, cfg)
+    return scenario.step_divergence(scenario.offset_distances(distances, r), cfg)
 
 
 #: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants

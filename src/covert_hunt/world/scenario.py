@@ -104,6 +104,18 @@ def step_divergence(distances: np.ndarray, cfg: EnvConfig) -> np.ndarray:
     return covert.kl_divergence(transmitter_snr(distances, cfg), cfg.covert.channel_uses).sum(axis=-1)
 
 
+def offset_distances(distances: np.ndarray, r: float) -> np.ndarray:
+    """Hunter-target distances (..., M), jammer first, for a target ``r`` metres off: r > 0 the
+    worst case for covertness (the jammer r further, every transmitter r nearer), r < 0 the best;
+    a distance brought nearer is floored at 1 m. A bound, not one target position (no single
+    position moves away from the jammer and toward every transmitter at once): the covert guard's
+    worst case and D-guided sampling's at the guard's radius."""
+    if r == 0:
+        return distances
+    off = np.where(np.arange(distances.shape[-1]) == 0, r, -r)
+    return np.where(off < 0, np.maximum(distances + off, 1.0), distances + off)
+
+
 class CovertRadius:
     """The smallest transmitter-target distance that keeps the step covert for a given jammer
     distance (eq. 9-11 solved once on a grid with the physics functions): every one of the
