@@ -468,3 +468,25 @@ def test_a_blind_guard_waits_or_guards_against_the_worst_unsensed_place():
         assert g.stats["blind"] == 1  # still counted as a decision without a sensed target
     with pytest.raises(ConfigError, match="blind must be one of wait, worst"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), blind="guess")
+
+
+def test_guide_planner_sets_a_guided_planners_radius_to_the_guards_worst_case():
+    """``guide_planner=true``: a planner with D-guided sampling plans at the guard's own radius (3 m
+    without noise, the filter's error in quadrature under noise); a policy without guidance is left
+    as it is; a radius given that differs is a one-line error, not silently replaced."""
+    planner = Spy(CFG, actions=np.zeros((1, 3, 2)))
+    planner.covert_guidance, planner.covert_guidance_radius = 1000.0, 0.0
+    guard = CovertGuard(planner, guide_planner=True)
+    assert planner.covert_guidance_radius == guard.target_uncertainty == 3.0
+    planner.covert_guidance_radius = 0.0
+    noisy = CovertGuard(planner, guide_planner=True, target_noise=10.0)
+    assert planner.covert_guidance_radius == noisy.target_uncertainty > 6.0
+    unguided = Spy(CFG, actions=np.zeros((1, 3, 2)))
+    unguided.covert_guidance, unguided.covert_guidance_radius = 0.0, 0.0
+    CovertGuard(unguided, guide_planner=True)
+    assert unguided.covert_guidance_radius == 0.0
+    CovertGuard(make_hunter_policy("covert", CFG), guide_planner=True)  # no planner: nothing to guide
+    planner.covert_guidance_radius = 9.6
+    with pytest.raises(ConfigError, match="guide_planner.*drop one"):
+        CovertGuard(planner, guide_planner=True)
+    assert guard_options({"guide_planner": "true"}) == {"guide_planner": True}

@@ -56,6 +56,9 @@ default z = 1 under the Kalman filter (6.8 m for sigma = 10 m, since 2026-12-20d
 ``covert_once="plausible"`` ends "forming" (step 4) at the first decision whose D could be under the
 bound for a target z filtered standard deviations off its estimate, rather than at the estimate
 (``"estimate"``, the default): under noise the estimate misses first covert steps the world counts.
+``guide_planner=True`` (since 2026-12-22d) has a wrapped diffusion planner with D-guided sampling
+plan for the guard's own worst case (its ``covert_guidance_radius`` set to ``target_uncertainty``), so
+that it proposes formations the guard keeps; it leaves any other policy as it is.
 ``tier`` says which step decided each decision (:data:`TIERS`; the evaluation's violations per tier).
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
@@ -146,7 +149,8 @@ class CovertGuard(Policy):
                  target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
                  recovery: int = 5, forming: str = "keep", target_sensors: int = 1,
                  target_accel: float | None = None, target_sigmas: float | None = None,
-                 covert_once: str = "estimate", blind: str = "wait", seed: int = 0):
+                 covert_once: str = "estimate", blind: str = "wait", guide_planner: bool = False,
+                 seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
@@ -212,12 +216,28 @@ class CovertGuard(Policy):
             self.target_uncertainty = math.hypot(target_uncertainty, target_sigmas * kalman.steady_prediction_std())
             if covert_once == "plausible":
                 self._now_uncertainty = target_sigmas * kalman.steady_prediction_std(ahead=0)
+        self.guide_planner = guide_planner
+        if guide_planner:
+            self._guide(policy)
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
         self.proposed_divergence = self.predicted_divergence = self.met = self.doomed = None
         self.predicted_target = self.tier = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
+
+    def _guide(self, policy: Policy) -> None:
+        """``guide_planner``: a wrapped diffusion planner with D-guided sampling on plans for this
+        guard's worst case (``covert_guidance_radius`` = ``target_uncertainty``, 3 m without noise,
+        6.8 m under sigma = 10 m), so that its proposals are ones the guard keeps; any other policy
+        is left as it is."""
+        if getattr(policy, "covert_guidance", 0.0) <= 0 or not hasattr(policy, "covert_guidance_radius"):
+            return
+        if policy.covert_guidance_radius not in (0.0, self.target_uncertainty):
+            raise ConfigError(f"guard guide_planner=true sets the planner's covert_guidance_radius to the guard's "
+                              f"{self.target_uncertainty:.2f} m, but it was given "
+                              f"{policy.covert_guidance_radius} m: drop one of the two")
+        policy.covert_guidance_radius = self.target_uncertainty
 
     # ------------------------------------------------------------------ memory
     def reset(self, batch_size, mask=None):
@@ -552,7 +572,8 @@ def _divergence_off(distances: np.ndarray, r: float, cfg: EnvConfig) -> np.ndarr
 GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
                  "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
                  "viability": bool, "recovery": int, "forming": str, "target_sensors": int,
-                 "target_accel": float, "target_sigmas": float, "covert_once": str, "blind": str, "seed": int}
+                 "target_accel": float, "target_sigmas": float, "covert_once": str, "blind": str, "guide_planner": bool,
+                 "seed": int}
 
 GUARDS = ("none", "covert")
 
