@@ -335,3 +335,17 @@ def test_guidance_at_the_guards_worst_case_is_the_shifted_formations_own():
     for got, want in zip((p1, g1), plain.penalty_gradient(shifted), strict=True):
         np.testing.assert_allclose(got, want)
     assert p1[0, 0] > p0[0, 0] and g1[0, 0, 0] > g0[0, 0, 0] > 0 and g1[0, 0, 1] < g0[0, 0, 1] < 0
+
+
+def test_a_guided_planner_evaluated_inside_the_guard_records_the_radius_it_planned_at(tiny_dataset, tmp_path):
+    """``--guard-opt guide_planner=true``: the evaluation's metrics say at which radius the planner's
+    D-guided sampling ran (the guard's own worst case) and the guard's worst case itself."""
+    from covert_hunt.learn.registry import evaluate_run
+
+    cfg = amadp.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
+    amadp.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
+    metrics, _ = evaluate_run(tmp_path / "run", episodes=2, target="scripted", out=tmp_path / "eval", figures=False,
+                              guard="covert", guard_options={"guide_planner": True, "target_noise": 10.0},
+                              env_overrides=["world.max_steps=4"], steps=2)
+    assert metrics["covert_guidance"] > 0
+    assert metrics["covert_guidance_radius"] == metrics["guard"]["target_uncertainty"] > 6.0

@@ -36,8 +36,12 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
     if hasattr(planner, "network_calls"):
         metrics.update(network_calls=planner.network_calls, sampler=planner.scheduler.__class__.__name__,
                        sampling_steps=planner.steps)
+    if getattr(planner, "covert_guidance", 0.0) > 0:  # the radius a guard's guide_planner may have set
+        metrics.update(covert_guidance=planner.covert_guidance,
+                       covert_guidance_radius=planner.covert_guidance_radius)
     if hasattr(policy, "stats"):  # the guard: how often it stepped in, and where the violations are
-        metrics["guard"] = {**policy.stats, "tiers": guard_tiers(ro)}
+        metrics["guard"] = {**policy.stats, "target_uncertainty": policy.target_uncertainty,
+                            "tiers": guard_tiers(ro)}
     out = Path(out)
     save_rollout(out, ro)
     if figures:
