@@ -229,7 +229,7 @@ class CovertGuard(Policy):
     def _guide(self, policy: Policy) -> None:
         """``guide_planner``: a wrapped diffusion planner with D-guided sampling on plans for this
         guard's worst case (``covert_guidance_radius`` = ``target_uncertainty``, 3 m without noise,
-        6.8 m under sigma = 10 m), so that its proposals are ones the guard keeps; any other policy
+        6.79 m under sigma = 10 m), so that its proposals are ones the guard keeps; any other policy
         is left as it is."""
         if getattr(policy, "covert_guidance", 0.0) <= 0 or not hasattr(policy, "covert_guidance_radius"):
             return
