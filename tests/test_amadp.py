@@ -349,3 +349,4 @@ def test_a_guided_planner_evaluated_inside_the_guard_records_the_radius_it_plann
                               env_overrides=["world.max_steps=4"], steps=2)
     assert metrics["covert_guidance"] > 0
     assert metrics["covert_guidance_radius"] == metrics["guard"]["target_uncertainty"] > 6.0
+    assert metrics["guard"]["target_sigmas"] == 1.0 and metrics["guard"]["guide_planner"] is True

@@ -184,10 +184,16 @@ def test_guard_options_and_errors_are_one_line():
     fused = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sensors=4)
     assert fused.sensing_sigma == pytest.approx(5.0)
     assert fused.target_accel == pytest.approx(CFG.world.target_max_accel / 16)  # calibrated default
-    # under noise the worst case covers one standard deviation of the filter's error by default
+    # under noise the worst case covers the filter's error by default: one standard deviation for a
+    # policy that plans against the bound itself, one and a half for any other
     assert CovertGuard(Spy(CFG, [[0, 0]] * 3)).target_uncertainty == 3.0
     default = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0)
-    assert default.target_sigmas == 1.0 and 6.0 < default.target_uncertainty < 7.5
+    assert default.target_sigmas == 1.5 and 9.0 < default.target_uncertainty < 10.5
+    planned = CovertGuard(make_hunter_policy("covert", CFG), target_noise=10.0)
+    assert planned.target_sigmas == 1.0 and 6.0 < planned.target_uncertainty < 7.5
+    for name in ("noisy-covert", "late-covert"):  # the covert controller, degraded, still plans for the bound
+        assert CovertGuard(make_hunter_policy(name, CFG), target_noise=10.0).target_sigmas == 1.0
+    assert CovertGuard(make_hunter_policy("greedy", CFG), target_noise=10.0).target_sigmas == 1.5
     assert CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=0.0).target_uncertainty == 3.0
     widened = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=2.0)
     spread = TargetKalman(1, CFG.world.decision_period, 10.0, widened.target_accel,
@@ -490,3 +496,22 @@ def test_guide_planner_sets_a_guided_planners_radius_to_the_guards_worst_case():
     with pytest.raises(ConfigError, match="guide_planner.*drop one"):
         CovertGuard(planner, guide_planner=True)
     assert guard_options({"guide_planner": "true"}) == {"guide_planner": True}
+
+
+def test_by_default_a_planner_is_guided_at_the_guards_radius_under_noise_only():
+    """``guide_planner`` left out: off without sensing noise (the planner untouched), on under it (the
+    planner plans at the guard's 1-sigma worst case, the width for a policy that plans covertly);
+    a radius the planner was given by hand is kept rather than an error; false turns it off."""
+    planner = Spy(CFG, actions=np.zeros((1, 3, 2)))
+    planner.covert_guidance, planner.covert_guidance_radius = 1000.0, 0.0
+    planner.plans_covertly = True
+    assert not CovertGuard(planner).guide_planner and planner.covert_guidance_radius == 0.0
+    noisy = CovertGuard(planner, target_noise=10.0)
+    assert noisy.guide_planner and noisy.target_sigmas == 1.0
+    assert planner.covert_guidance_radius == noisy.target_uncertainty
+    planner.covert_guidance_radius = 9.6  # by hand (--plan-opt): kept
+    CovertGuard(planner, target_noise=10.0)
+    assert planner.covert_guidance_radius == 9.6
+    planner.covert_guidance_radius = 0.0
+    assert not CovertGuard(planner, target_noise=10.0, guide_planner=False).guide_planner
+    assert planner.covert_guidance_radius == 0.0

@@ -41,6 +41,7 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
                        covert_guidance_radius=planner.covert_guidance_radius)
     if hasattr(policy, "stats"):  # the guard: how often it stepped in, and where the violations are
         metrics["guard"] = {**policy.stats, "target_uncertainty": policy.target_uncertainty,
+                            "target_sigmas": policy.target_sigmas, "guide_planner": policy.guide_planner,
                             "tiers": guard_tiers(ro)}
     out = Path(out)
     save_rollout(out, ro)

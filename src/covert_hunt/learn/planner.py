@@ -79,6 +79,11 @@ class DiffusionPlanner(Policy):
     dynamics reads its own egocentric features.
     """
 
+    @property
+    def plans_covertly(self) -> bool:
+        """With D-guided sampling on, its plans are pushed under the bound at every denoising step."""
+        return self.covert_guidance > 0
+
     def __init__(self, cfg, net, inverse_dynamics, norm, plan_norm, scheduler_config: dict, target,
                  sampler: str = "ddim", steps: int = 10, guidance: float = 1.2, temperature: float = 0.5,
                  replan_every: int = 4, decentralised: bool = True, seed: int = 0, name: str = "planner",

@@ -16,6 +16,10 @@ class Policy:
     """
 
     name = "policy"
+    #: whether the policy computes its actions against the covert bound (eq. 10-11) itself, as the
+    #: scripted covert controllers and the D-guided planners do; the covert guard widens its worst
+    #: case for a policy that does not (``policies/guard.py``, ``KALMAN_SIGMAS_UNPLANNED``)
+    plans_covertly = False
 
     def __init__(self, cfg: EnvConfig):
         self.cfg = cfg

@@ -17,6 +17,11 @@ class NoisyActions(Policy):
         self.rng = np.random.default_rng(seed)
         self.name = name or f"noisy-{base.name}"
 
+    @property
+    def plans_covertly(self) -> bool:
+        """The base policy's: noise on its actions does not change what it aims at."""
+        return self.base.plans_covertly
+
     def reset(self, batch_size, mask=None):
         self.base.reset(batch_size, mask)
 
@@ -30,6 +35,7 @@ class LateFormation(Policy):
     assignment reaches the formation late, so it spends its start in the open."""
 
     name = "late-covert"
+    plans_covertly = True  # the covert controller, once it takes over
 
     def __init__(self, cfg, delay: int = 60):
         super().__init__(cfg)

@@ -52,13 +52,16 @@ acceleration ``target_accel`` defaults to 1/16 of the target's limit, calibrated
 (each hunter's sonar sensing the target, the hunters sharing them): the guard reads their mean.
 ``target_sigmas`` = z widens the worst case to hypot(``target_uncertainty``, z sigma_pred), sigma_pred
 the Kalman filter's settled one-decision prediction error per axis (6.1 m for sigma = 10 m); by
-default z = 1 under the Kalman filter (6.8 m for sigma = 10 m, since 2026-12-20d), 0 without noise.
+default, under the Kalman filter, z = 1 for a policy that plans against the bound itself
+(``plans_covertly``: 6.8 m for sigma = 10 m) and 1.5 for any other (9.6 m; since 2026-12-22f), 0
+without noise.
 ``covert_once="plausible"`` ends "forming" (step 4) at the first decision whose D could be under the
 bound for a target z filtered standard deviations off its estimate, rather than at the estimate
 (``"estimate"``, the default): under noise the estimate misses first covert steps the world counts.
-``guide_planner=True`` (since 2026-12-22d) has a wrapped diffusion planner with D-guided sampling
-plan for the guard's own worst case (its ``covert_guidance_radius`` set to ``target_uncertainty``), so
-that it proposes formations the guard keeps; it leaves any other policy as it is.
+``guide_planner=True`` (since 2026-12-22d; the default under noise since 2026-12-22f) has a wrapped
+diffusion planner with D-guided sampling plan for the guard's own worst case (its
+``covert_guidance_radius`` set to ``target_uncertainty``), so that it proposes formations the guard
+keeps; it leaves any other policy as it is.
 ``tier`` says which step decided each decision (:data:`TIERS`; the evaluation's violations per tier).
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
@@ -96,9 +99,13 @@ TARGET_FILTERS = ("auto", "exponential", "kalman")
 KALMAN_ACCEL_FRACTION = 1 / 16
 
 #: the Kalman filter's settled prediction errors (standard deviations) the worst case covers by
-#: default: with 1, every +guard row under sigma = 10 m violates less than with the 3-m worst case
-#: alone, at the same or higher success but MACQL's (docs/guard.md, the guard of 2026-12-20d)
+#: default, by what the wrapped policy knows of the bound (since 2026-12-22f): one for a policy that
+#: plans against the bound itself (``Policy.plans_covertly``: the D-guided planners, the scripted
+#: covert controllers), whose formations keep slack; one and a half for any other (BC, OMAR, MACQL),
+#: whose formations sit at the edge of the bound, where the tail of the filter's error decides.
+#: Under sigma = 10 m, each is the width that holds those policies (docs/guard.md, "Where it stands").
 KALMAN_SIGMAS = 1.0
+KALMAN_SIGMAS_UNPLANNED = 1.5
 
 #: what the guard does while the formation has never been covert and nothing meets the bound:
 #: ``keep`` (the default), the proposal untouched; ``calm``, the cheapest combination no less covert than now
@@ -149,7 +156,7 @@ class CovertGuard(Policy):
                  target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
                  recovery: int = 5, forming: str = "keep", target_sensors: int = 1,
                  target_accel: float | None = None, target_sigmas: float | None = None,
-                 covert_once: str = "estimate", blind: str = "wait", guide_planner: bool = False,
+                 covert_once: str = "estimate", blind: str = "wait", guide_planner: bool | None = None,
                  seed: int = 0):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
@@ -201,8 +208,9 @@ class CovertGuard(Policy):
         self.budget = margin * covert.covert_bound(self.cfg.covert.epsilon)
         if target_filter == "auto":
             target_filter = "kalman" if target_noise > 0 else "exponential"
-        if target_sigmas is None:  # one standard deviation under noise (since 2026-12-20d)
-            target_sigmas = KALMAN_SIGMAS if target_filter == "kalman" else 0.0
+        if target_sigmas is None:  # by what the policy knows of the bound, under noise (2026-12-22f)
+            planned = getattr(policy, "plans_covertly", False)
+            target_sigmas = 0.0 if target_filter != "kalman" else KALMAN_SIGMAS if planned else KALMAN_SIGMAS_UNPLANNED
         if target_sigmas > 0 and target_filter != "kalman":
             raise ConfigError("guard target_sigmas widens the worst case by the Kalman filter's error: give "
                               "target_noise > 0 and target_filter auto or kalman")
@@ -216,9 +224,11 @@ class CovertGuard(Policy):
             self.target_uncertainty = math.hypot(target_uncertainty, target_sigmas * kalman.steady_prediction_std())
             if covert_once == "plausible":
                 self._now_uncertainty = target_sigmas * kalman.steady_prediction_std(ahead=0)
-        self.guide_planner = guide_planner
-        if guide_planner:
-            self._guide(policy)
+        # guide_planner's default: on under sensing noise (2026-12-22f), where a planner guided at the
+        # guard's 6.8-m worst case violates a third as often as one guided at none, at its success
+        self.guide_planner = target_noise > 0 if guide_planner is None else guide_planner
+        if self.guide_planner:
+            self._guide(policy, given=guide_planner is not None)
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
@@ -226,12 +236,14 @@ class CovertGuard(Policy):
         self.predicted_target = self.tier = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
 
-    def _guide(self, policy: Policy) -> None:
+    def _guide(self, policy: Policy, given: bool = True) -> None:
         """``guide_planner``: a wrapped diffusion planner with D-guided sampling on plans for this
         guard's worst case (``covert_guidance_radius`` = ``target_uncertainty``, 3 m without noise,
         6.79 m under sigma = 10 m), so that its proposals are ones the guard keeps; any other policy
-        is left as it is."""
+        is left as it is. By default (not ``given``) a radius the planner was given is kept."""
         if getattr(policy, "covert_guidance", 0.0) <= 0 or not hasattr(policy, "covert_guidance_radius"):
+            return
+        if not given and policy.covert_guidance_radius != 0.0:
             return
         if policy.covert_guidance_radius not in (0.0, self.target_uncertainty):
             raise ConfigError(f"guard guide_planner=true sets the planner's covert_guidance_radius to the guard's "
@@ -584,7 +596,8 @@ GUARD_REVISION = "2026-12-20b"   # b: the Kalman filter by default under sensing
 
 #: the revision of what the guard does under sensing noise alone (``target_noise`` > 0): part of the
 #: key of noisy guarded stages only, so a change to the filter leaves the noise-free rows' stages valid
-NOISY_REVISION = "2026-12-20d"   # c: the filter's acceleration calibrated; d: its error in the worst case
+NOISY_REVISION = "2026-12-22f"   # 20c: the filter's acceleration calibrated; 20d: its error in the worst
+#                                  case; 22f: that width by the policy, and planners guided at it
 
 
 def guard_options(items: dict[str, str] | None) -> dict:

@@ -100,6 +100,7 @@ class CovertEncirclement(_Pursuer):
     """
 
     name = "covert"
+    plans_covertly = True  # its transmitters' radius is solved from eq. 10 every decision
 
     def __init__(self, cfg, jammer_standoff: float = 15.0, margin: float = 0.6, **kw):
         super().__init__(cfg, **kw)
