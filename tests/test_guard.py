@@ -510,8 +510,9 @@ def test_by_default_a_planner_is_guided_at_the_guards_radius_under_noise_only():
     assert noisy.guide_planner and noisy.target_sigmas == 1.0
     assert planner.covert_guidance_radius == noisy.target_uncertainty
     planner.covert_guidance_radius = 9.6  # by hand (--plan-opt): kept
-    CovertGuard(planner, target_noise=10.0)
+    assert not CovertGuard(planner, target_noise=10.0).guide_planner
     assert planner.covert_guidance_radius == 9.6
+    assert not CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0).guide_planner  # nothing to guide
     planner.covert_guidance_radius = 0.0
     assert not CovertGuard(planner, target_noise=10.0, guide_planner=False).guide_planner
     assert planner.covert_guidance_radius == 0.0

@@ -226,9 +226,8 @@ class CovertGuard(Policy):
                 self._now_uncertainty = target_sigmas * kalman.steady_prediction_std(ahead=0)
         # guide_planner's default: on under sensing noise (2026-12-22f), where a planner guided at the
         # guard's 6.8-m worst case violates a third as often as one guided at none, at its success
-        self.guide_planner = target_noise > 0 if guide_planner is None else guide_planner
-        if self.guide_planner:
-            self._guide(policy, given=guide_planner is not None)
+        wanted = target_noise > 0 if guide_planner is None else guide_planner
+        self.guide_planner = wanted and self._guide(policy, given=guide_planner is not None)  # whether it did
         self.rng = np.random.default_rng(seed)
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
         self._vel = self._prev = self._last = self._age = self._reached = None
@@ -240,16 +239,18 @@ class CovertGuard(Policy):
         """``guide_planner``: a wrapped diffusion planner with D-guided sampling on plans for this
         guard's worst case (``covert_guidance_radius`` = ``target_uncertainty``, 3 m without noise,
         6.79 m under sigma = 10 m), so that its proposals are ones the guard keeps; any other policy
-        is left as it is. By default (not ``given``) a radius the planner was given is kept."""
+        is left as it is. By default (not ``given``) a radius the planner was given is kept. Returns
+        whether it set the planner's radius."""
         if getattr(policy, "covert_guidance", 0.0) <= 0 or not hasattr(policy, "covert_guidance_radius"):
-            return
+            return False
         if not given and policy.covert_guidance_radius != 0.0:
-            return
+            return False
         if policy.covert_guidance_radius not in (0.0, self.target_uncertainty):
             raise ConfigError(f"guard guide_planner=true sets the planner's covert_guidance_radius to the guard's "
                               f"{self.target_uncertainty:.2f} m, but it was given "
                               f"{policy.covert_guidance_radius} m: drop one of the two")
         policy.covert_guidance_radius = self.target_uncertainty
+        return True
 
     # ------------------------------------------------------------------ memory
     def reset(self, batch_size, mask=None):
