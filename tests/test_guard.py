@@ -374,7 +374,7 @@ def test_covert_once_plausible_counts_a_formation_that_may_have_met_the_bound():
     assert estimate._covert_now(just_over)[0] > bound >= plausible._covert_now(just_over)[0]
     filtered = TargetKalman(1, CFG.world.decision_period, 10.0, plausible.target_accel,
                             CFG.world.target_max_speed).steady_prediction_std(ahead=0)
-    assert plausible._now_uncertainty == pytest.approx(filtered) and 4.0 < filtered < 6.1
+    assert plausible._now_uncertainty == pytest.approx(plausible.target_sigmas * filtered) and 4.0 < filtered < 6.1
     noise_free = CovertGuard(Spy(CFG, [[0, 0]] * 3), covert_once="plausible")
     assert noise_free._covert_now(just_over)[0] == pytest.approx(scenario.step_divergence(just_over, CFG)[0])
     with pytest.raises(ConfigError, match="covert_once must be one of estimate, plausible"):
