@@ -1,4 +1,4 @@
-"""The covert guard's measurements (issue 12; docs/guard.md): every policy with and without the
+"""The covert guard's measurements (issue 12; docs/guard_log.md, the first study): every policy with and without the
 guard, 50 episodes against the shipped DDPG evader, then the robustness rows (sigma = 10 m on the
 target position the guard uses; the sequential detector) and D-guided sampling.
 

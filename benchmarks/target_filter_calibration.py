@@ -11,7 +11,7 @@ prints the filter's position error against the truth for a range of acceleration
 fractions of the target's acceleration limit (the guard's ``KALMAN_ACCEL_FRACTION``). Decisions
 before the 20th of an episode (the filter's start-up) are left out.
 
-docs/guard.md quotes its figures (the guard's default, 1/16, is the least error on the mixed tier).
+docs/guard_log.md quotes its figures (the guard's default, 1/16, is the least error on the mixed tier).
 """
 
 from __future__ import annotations

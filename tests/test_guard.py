@@ -434,7 +434,7 @@ def test_a_pair_pinned_on_a_wall_is_freed():
 
 
 def test_no_formation_is_covert_against_a_target_no_hunter_senses():
-    """docs/guard.md, blind steps: an unsensed target is beyond R_1 of the jammer, and there every
+    """docs/guard_log.md, blind steps: an unsensed target is beyond R_1 of the jammer, and there every
     transmitter would need to be farther from it than most of the arena allows."""
     cfg = EnvConfig()
     r1 = cfg.world.sensing_radius

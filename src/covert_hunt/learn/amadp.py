@@ -145,7 +145,7 @@ class AMADPConfig:
     """D-guided sampling for a target this many metres off the planned one, at its worst (the jammer
     further, the transmitters nearer: the covert guard's worst case, learn/guidance.py); 0: the
     planned target itself. A sampling option (``--plan-opt``): give the guard's radius so the
-    planner proposes what the guard keeps (docs/guard.md, 2026-12-22c)"""
+    planner proposes what the guard keeps (docs/guard_log.md, 2026-12-22c)"""
     inverse_model: str = "vehicle"
     """how a hunter acts toward its planned next state: learned (f_phi, eq. 23: the paper's) or
     vehicle (beyond the paper, the default since 2026-12-19: while the target is sensed, steer

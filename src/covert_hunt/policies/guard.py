@@ -68,7 +68,7 @@ What it cannot guarantee: its predictions are one decision ahead from a rebuilt 
 vehicle's internal reference filter and the current are not observed), the target's next
 position is an extrapolation, and a formation too far from covert cannot be mended in one
 decision; ``stats`` counts interventions and decisions where no candidate met the budget.
-docs/guard.md has the measurements.
+docs/guard.md says where it stands; docs/guard_log.md has every measurement, dated.
 """
 
 from __future__ import annotations
