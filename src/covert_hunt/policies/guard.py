@@ -209,8 +209,8 @@ class CovertGuard(Policy):
         if target_filter == "auto":
             target_filter = "kalman" if target_noise > 0 else "exponential"
         if target_sigmas is None:  # by what the policy knows of the bound, under noise (2026-12-22f)
-            planned = getattr(policy, "plans_covertly", False)
-            target_sigmas = 0.0 if target_filter != "kalman" else KALMAN_SIGMAS if planned else KALMAN_SIGMAS_UNPLANNED
+            planned = KALMAN_SIGMAS if getattr(policy, "plans_covertly", False) else KALMAN_SIGMAS_UNPLANNED
+            target_sigmas = planned if target_filter == "kalman" else 0.0
         if target_sigmas > 0 and target_filter != "kalman":
             raise ConfigError("guard target_sigmas widens the worst case by the Kalman filter's error: give "
                               "target_noise > 0 and target_filter auto or kalman")
@@ -235,7 +235,7 @@ class CovertGuard(Policy):
         self.predicted_target = self.tier = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
 
-    def _guide(self, policy: Policy, given: bool = True) -> None:
+    def _guide(self, policy: Policy, given: bool = True) -> bool:
         """``guide_planner``: a wrapped diffusion planner with D-guided sampling on plans for this
         guard's worst case (``covert_guidance_radius`` = ``target_uncertainty``, 3 m without noise,
         6.79 m under sigma = 10 m), so that its proposals are ones the guard keeps; any other policy
