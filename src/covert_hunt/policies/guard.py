@@ -4,71 +4,59 @@
 learned). Every decision it
 
 1. predicts where each hunter will be at the end of the decision under the proposed action, by
-   running the vehicle model itself (:class:`~covert_hunt.physics.dynamics.VehicleDynamics`,
-   the world's RK4 and autopilot, and its contacts with the rocks and walls the hunter observes)
-   from a state rebuilt from the hunter's observation, and where
-   the target will be from its own filter of the target's sensed motion
-   (:func:`~covert_hunt.policies.base.target_velocity_step`);
-2. computes the step's D with the game's own function (:func:`scenario.step_divergence`), worst
-   case for a target ``target_uncertainty`` metres off its prediction (:meth:`CovertGuard.divergence`);
+   running the vehicle model itself (:class:`~covert_hunt.physics.dynamics.VehicleDynamics`: the
+   world's RK4, autopilot, and contacts with the rocks and walls the hunter observes) from a state
+   rebuilt from the hunter's observation, and where the target will be from the guard's own filter
+   of the target's sensed motion;
+2. computes the step's D with the game's own function (:func:`scenario.step_divergence`), at its
+   worst for a target ``target_uncertainty`` metres off its prediction (:meth:`CovertGuard.divergence`);
 3. if D <= ``margin`` * 2 eps^2, returns the proposal untouched. Otherwise it searches joint
-   actions: for each hunter the proposal, "stop" and ``headings`` bearings at full and half
-   speed (a hunter at rest: turned to on the spot, then at full speed), each predicted with the
-   vehicle model for two decisions; it returns the
-   combination with the fewest changed hunters and, among those, the smallest change (heading
-   difference / pi plus speed difference / V_1) whose worst-case D stays under the budget at the
-   end of this decision and of the next. Candidates that end within ``clearance`` of an obstacle
-   or a wall (nearer than the hunter is now) are not offered, so a hunter that must back off
-   goes round the obstacle. "Jam closer" and "transmit from further out" come out of the search
-   by themselves, because D falls with both.
-4. When no candidate meets the budget, the cheapest whose worst-case D stays under the bound
-   itself for both decisions. When none does (the formation cannot be mended in one decision): while
-   the formation has not yet been covert (the co-located start) the proposal untouched
-   (``forming="keep"``, since 2026-12-20), so the policy opens the formation its own way and the
-   guard steps in first at a decision it can make covert; ``forming="calm"`` (before) took the
-   cheapest combination no less covert than now, which made the first covert step later than the
-   policy's on 13 of 24 learner runs. Once it has been covert, the fastest way back (least D
-   summed over ``recovery`` decisions, the candidates held: long enough to see a hunter turn round).
+   actions: for each hunter the proposal, "stop" and ``headings`` bearings at full and half speed
+   (a hunter at rest: turned to on the spot, then driven at full speed), each predicted for two
+   decisions. It returns the combination that changes the fewest hunters and, among those, the
+   least (heading difference / pi plus speed difference / V_1) whose worst-case D stays under the
+   budget at the end of this decision and of the next. "Jam closer" and "transmit from further
+   out" come out of the search by themselves, because D falls with both. Candidates that end
+   within ``clearance`` of a rock, a wall or a teammate (nearer than now) are not offered, nor
+   joint combinations that drive two hunters through each other (:meth:`CovertGuard._apart`): the
+   world would stop them, and the one-hunter-at-a-time prediction cannot see it;
+4. when no candidate meets the budget, the cheapest under the bound itself for both decisions;
+   when none is (the formation cannot be mended in one decision): while the formation has never
+   been covert (the co-located start), the proposal untouched (``forming="keep"``: the policy opens
+   the formation its own way, and the guard steps in at the first decision it can make covert;
+   ``"calm"``, the cheapest combination no less covert than now, made the first covert step later);
+   once it has been covert, the fastest way back (least D summed over ``recovery`` decisions, long
+   enough to see a hunter turn round).
 
-Candidates that would end in a teammate (within ``min_separation`` + ``clearance`` of where it
-is now, and nearer than now) are not offered: the world stops a hunter at a teammate, which
-the one-hunter-at-a-time prediction cannot see; nor are joint combinations in which two hunters'
-predicted ends come within ``min_separation`` of each other, nearer than now, at any decision
-judged (:meth:`CovertGuard._apart`). ``viability=True`` also steps in when a covert proposal
-leads where no next action keeps the step after under the bound.
+``viability=True`` also steps in when a covert proposal leads where no next action keeps the step
+after under the bound. ``tier`` says which step decided each decision (:data:`TIERS`; the
+evaluation reports violations per tier).
 
-It reads only the hunters' observations (eq. 14) — never the world — so it runs as the hunters
-could. While the target is unsensed it dead-reckons the last sensed position with the velocity
-estimate for ``memory`` decisions, then stops guarding (``blind="wait"``, the default: without a
-target position D is unknown; with R_1 = 800 m in the 1.2 km arena the target is nearly always
-sensed), or (``blind="worst"``, since 2026-12-22) guards as if the target were at the point of the
-arena beyond R_1 of every hunter where D is highest (a 50-m grid). ``target_noise`` adds
-Gaussian noise of that many metres to every target position it uses (robustness studies);
-the guard then filters position and velocity with that noise known (``target_filter="auto"``,
-the default: a Kalman filter, :mod:`~covert_hunt.policies.target_filter`, since 2026-12-20b)
-instead of differencing the noisy positions (``"exponential"``, the noise-free filter); its typical
-acceleration ``target_accel`` defaults to 1/16 of the target's limit, calibrated on the evader's tracks
-(2026-12-20c). ``target_sensors`` = k fuses k independent measurements a decision, each with that noise
-(each hunter's sonar sensing the target, the hunters sharing them): the guard reads their mean.
-``target_sigmas`` = z widens the worst case to hypot(``target_uncertainty``, z sigma_pred), sigma_pred
-the Kalman filter's settled one-decision prediction error per axis (6.1 m for sigma = 10 m); by
-default, under the Kalman filter, z = 1 for a policy that plans against the bound itself
-(``plans_covertly``: 6.8 m for sigma = 10 m) and 1.5 for any other (9.6 m; since 2026-12-22f), 0
-without noise.
-``covert_once="plausible"`` ends "forming" (step 4) at the first decision whose D could be under the
-bound for a target z filtered standard deviations off its estimate, rather than at the estimate
-(``"estimate"``, the default): under noise the estimate misses first covert steps the world counts.
-``guide_planner=True`` (since 2026-12-22d; the default under noise since 2026-12-22f) has a wrapped
-diffusion planner with D-guided sampling plan for the guard's own worst case (its
-``covert_guidance_radius`` set to ``target_uncertainty``), so that it proposes formations the guard
-keeps; it leaves any other policy as it is.
-``tier`` says which step decided each decision (:data:`TIERS`; the evaluation's violations per tier).
+It reads only the hunters' observations (eq. 14), never the world, so it runs as the hunters could.
+While no hunter senses the target it dead-reckons the last sensed position for ``memory``
+decisions, then stops guarding (``blind="wait"``: without a target position D is unknown; with
+R_1 = 800 m in the 1.2 km arena the target is nearly always sensed), or guards as if the target
+were at the point of the arena beyond R_1 of every hunter where D is highest (``blind="worst"``).
+
+Under sensing noise (``target_noise`` metres of Gaussian noise on every target position it uses;
+``target_sensors`` = k fuses k independent measurements a decision) it filters the target's
+position and velocity with a Kalman filter that knows the noise (:mod:`~covert_hunt.policies.target_filter`;
+``target_filter``), and widens the worst case to hypot(``target_uncertainty``, z sigma_pred), sigma_pred
+the filter's settled one-decision prediction error per axis (6.1 m for sigma = 10 m) and z =
+``target_sigmas``: by default 1 for a policy that plans against the bound itself
+(:attr:`Policy.plans_covertly`, whose formations keep slack) and 1.5 for any other (whose
+formations sit at the edge of the bound, where the tail of the filter's error decides).
+``covert_once="plausible"`` ends "forming" at the first decision whose D could be under the bound for
+a target within that error of its estimate. ``guide_planner`` (on by default under noise) has a
+wrapped diffusion planner with D-guided sampling plan for the guard's own worst case, so that it
+proposes formations the guard keeps.
 
 What it cannot guarantee: its predictions are one decision ahead from a rebuilt state (the
-vehicle's internal reference filter and the current are not observed), the target's next
-position is an extrapolation, and a formation too far from covert cannot be mended in one
-decision; ``stats`` counts interventions and decisions where no candidate met the budget.
-docs/guard.md says where it stands; docs/guard_log.md has every measurement, dated.
+vehicle's internal reference filter and the current are not observed), the target's next position
+is an extrapolation, and a formation too far from covert cannot be mended in one decision;
+``stats`` counts interventions and decisions where no candidate met the budget. docs/guard.md
+gives the options and where the guard stands; docs/guard_log.md every measurement behind its
+defaults, dated.
 """
 
 from __future__ import annotations
