@@ -197,8 +197,8 @@ class CovertGuard(Policy):
         if target_filter == "auto":
             target_filter = "kalman" if target_noise > 0 else "exponential"
         if target_sigmas is None:  # by what the policy knows of the bound, under noise (2026-12-22f)
-            planned = KALMAN_SIGMAS if getattr(policy, "plans_covertly", False) else KALMAN_SIGMAS_UNPLANNED
-            target_sigmas = planned if target_filter == "kalman" else 0.0
+            by_policy = KALMAN_SIGMAS if getattr(policy, "plans_covertly", False) else KALMAN_SIGMAS_UNPLANNED
+            target_sigmas = by_policy if target_filter == "kalman" else 0.0
         if target_sigmas > 0 and target_filter != "kalman":
             raise ConfigError("guard target_sigmas widens the worst case by the Kalman filter's error: give "
                               "target_noise > 0 and target_filter auto or kalman")
