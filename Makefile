@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 OUT ?= runs/demo
 WORKERS ?= 2
-SEEDS ?= 3
+SEEDS ?= 5
 
 .PHONY: demo test bench reproduce sanity lint clean
 
@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 demo: $(STAMP)
 	$(BIN)/covert-hunt reproduce --preset demo --seeds 1 --workers $(WORKERS) --out $(OUT)
 
-# The paper preset (Table I), 3 seeds, on a local Ray with WORKERS workers; rerun to resume.
+# The paper preset (Table I), 5 seeds x 200 test episodes, on a local Ray with WORKERS workers; rerun to resume.
 reproduce: $(STAMP)
 	$(BIN)/covert-hunt reproduce --preset paper --seeds $(SEEDS) --workers $(WORKERS) --out runs/paper --publish docs
 

@@ -117,7 +117,8 @@ def main() -> None:
             policy = (run.policy(plan_options=options) if options else
                       run.policy(sampler=row["sampler"], steps=row["steps"]))
             t = time.perf_counter()
-            m = summarise(rollout(policy.cfg, policy, make_target_policy("ddpg", run.env_cfg), args.episodes, seed=0))
+            m = summarise(rollout(policy.cfg, policy, make_target_policy("ddpg", run.env_cfg), args.episodes,
+                                  seed=0, split="validation"))
             row.update(success_rate=m["success_rate"], violation_rate=m["violation_rate"],
                        eval_wall_s=time.perf_counter() - t)
             label = f"{row['sampler']}-{row['steps']}" + (" vehicle model, D-guided (w = 1000)" if options else "")

@@ -76,7 +76,7 @@ def main() -> None:
             targets.insert(1, make_target_policy("ddpg", cfg))
         for hunters in HUNTERS:
             for target in targets:
-                ro = rollout(cfg, make_hunter_policy(hunters, cfg), target, args.episodes, seed=0)
+                ro = rollout(cfg, make_hunter_policy(hunters, cfg), target, args.episodes, seed=0, split="validation")
                 steps = float(ro.lengths[ro.captured].mean()) if ro.captured.any() else float("nan")
                 row = {"target_speed": speed, "hunters": hunters, "target": target.name,
                        "escape_rate": float(1 - ro.captured.mean()), "steps_to_capture_mean": steps}

@@ -57,7 +57,7 @@ def main() -> None:
     guard = CovertGuard(policy, cfg, **opts)
     target = make_target_policy("ddpg", cfg)
     world = HuntWorld(cfg, batch_size=args.episodes)
-    world.reset(seed=args.seed)
+    world.reset(seed=args.seed, stream="validation")
     guard.reset(args.episodes)
     target.reset(args.episodes)
     bound = world.kl_bound

@@ -125,7 +125,7 @@ def main() -> None:
         if guard is not None:
             policy = CovertGuard(policy, cfg, **guard)
         start = time.perf_counter()
-        ro = rollout(cfg, policy, make_target_policy("ddpg", cfg), args.episodes, 0)
+        ro = rollout(cfg, policy, make_target_policy("ddpg", cfg), args.episodes, 0, split="validation")
         m = summarise(ro)
         row = {"key": key, "policy": name, "guard": guard, "env": env, "overrides": over,
                **{k: m[k] for k in KEYS}, "wall_s": time.perf_counter() - start,

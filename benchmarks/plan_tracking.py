@@ -63,7 +63,7 @@ def main() -> None:
         raise SystemExit(f"{args.run} is not a diffusion planner's run (AMADP or MADiff)")
     cfg, n, M = planner.cfg, args.episodes, planner.cfg.world.num_hunters
     world = HuntWorld(cfg, batch_size=n)
-    world.reset(seed=0)
+    world.reset(seed=0, stream="validation")
     evader = make_target_policy("ddpg", cfg)
     planner.reset(n)
     evader.reset(n)

@@ -73,7 +73,7 @@ def test_compare_on_two_simulations_of_the_same_episodes(tmp_path, capsys):
 def test_results_md_sets_each_guarded_row_against_its_unguarded_twin(tmp_path, capsys):
     """reproduce's report: a ``+guard`` row (a learner's seeds, or a scripted controller) is compared
     with the same runs unguarded on the same episodes; an unguarded row alone gets no line."""
-    from covert_hunt.experiments.report import guard_cost_table, guard_costs
+    from covert_hunt.experiments.evidence import guard_cost_table, guard_costs, row_outcomes
 
     common = ["--episodes", "3", "--no-gif", "--quiet", "--set", "world.max_steps=40", "--hunters", "greedy"]
     for name, guard in (("plain", "none"), ("guarded", "covert")):
@@ -84,11 +84,13 @@ def test_results_md_sets_each_guarded_row_against_its_unguarded_twin(tmp_path, c
                {"algorithm": "bc+guard", "seed": 0, "eval_dir": guarded},
                {"algorithm": "omar", "seed": 0, "eval_dir": plain}]
     references = [{"algorithm": "greedy", "eval_dir": plain}, {"algorithm": "greedy+guard", "eval_dir": guarded}]
-    rows = guard_costs(trained, references)
+    rows = guard_costs(row_outcomes(trained, references))
     assert [(r["algorithm"], r["unguarded"]) for r in rows] == [("bc+guard", "bc"),
                                                                ("greedy+guard (scripted)", "greedy (scripted)")]
     direct = paired_difference([load_outcomes(plain)], [load_outcomes(guarded)])
-    np.testing.assert_equal((rows[0]["success"], rows[0]["violations"]), (direct["success"], direct["violations"]))
+    assert rows[0]["success"] == direct["success"][:2]
+    assert rows[0]["success_difference"]["value"] == pytest.approx(direct["success"][2])
+    assert rows[0]["violations"] == pytest.approx(direct["violations"][:2], nan_ok=True)
     table = guard_cost_table(rows)
-    assert table.count("\n| ") == 3 and "| bc+guard | 3 |" in table and "paired" in table
+    assert table.count("\n| ") == 3 and "| bc+guard | 1 × 3 |" in table and "paired" in table
     assert guard_cost_table([]) == ""

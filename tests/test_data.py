@@ -489,8 +489,8 @@ def test_normaliser_from_saved_stats(written):
 
 
 # --------------------------------------------------------------------------- the card
-CARD_KEYS = {"file", "tier", "env_id", "target_policy", "seed", "episodes", "transitions", "success_rate",
-             "return_mean", "return_p10_p50_p90", "steps_to_capture_mean", "violation_rate",
+CARD_KEYS = {"file", "tier", "env_id", "target_policy", "seed", "seed_scheme", "episodes", "transitions",
+             "success_rate", "return_mean", "return_p10_p50_p90", "steps_to_capture_mean", "violation_rate",
              "violation_rate_after_first_covert", "first_covert_step_median", "detection_rate",
              "collisions_per_episode", "action_coverage", "per_policy"}
 

@@ -91,14 +91,20 @@ def test_reproduce_cli_quick_preset_end_to_end(tmp_path, capsys):
                  "--out", str(out), "--quiet", "--publish", str(tmp_path / "docs")]) == 0
     rows = json.loads((out / "results.json").read_text())["rows"]
     assert [r["algorithm"] for r in rows] == ["amadp", "omar", "covert (scripted)", "greedy (scripted)"]
-    assert (tmp_path / "docs" / "results.md").read_text().count("| amadp |") == 1
+    assert (tmp_path / "docs" / "results.md").read_text().count("| amadp | package default") == 1
+    evidence = json.loads((out / "results.json").read_text())["evidence"]
+    for row in evidence:  # bootstrap intervals of rates never leave [0, 1]
+        assert row["episodes"] == 8
+        for key in ("success", "strict_success"):
+            assert 0.0 <= row[key]["low"] <= row[key]["value"] <= row[key]["high"] <= 1.0
+    assert (out / "figures" / "performance_profiles.png").is_file()
     # republishing replaces the report and keeps the history kept below it by hand
     published = tmp_path / "docs" / "results.md"
     published.write_text(published.read_text() + "\n## History\n\nAn older table.\n")
     assert main(["reproduce", "--preset", "quick", "--seeds", "1", "--algorithms", "omar", "amadp",
                  "--out", str(out), "--quiet", "--publish", str(tmp_path / "docs")]) == 0
     text = published.read_text()
-    assert text.count("| amadp |") == 1 and text.endswith("## History\n\nAn older table.\n")
+    assert text.count("| amadp | package default") == 1 and text.endswith("## History\n\nAn older table.\n")
     assert (tmp_path / "docs" / "figures" / "fig3c_success_rate.png").exists()
     assert "results:" in capsys.readouterr().out
 

@@ -28,7 +28,7 @@ def test_make_vec_builds_the_batched_env_not_copies():
 
 
 def test_target_vector_env_rows_are_single_world_episodes():
-    """Row b of the vector env plays exactly the world's episode (seed, b, 0), reward included."""
+    """Row b of the vector env plays exactly episode b of the world's stream (seed), reward included."""
     cfg, seed, n = EnvConfig(), 3, 4
     env = TargetVectorEnv(n, cfg, hunter_policies=("covert",))
     obs, _ = env.reset(seed=seed)
@@ -37,7 +37,7 @@ def test_target_vector_env_rows_are_single_world_episodes():
     singles = []
     for b in range(n):
         w = HuntWorld(cfg, batch_size=1)
-        w.reset(episode_seeds=[(seed, b, 0)])
+        w.reset(seed=seed, first_episode=b)
         hunters = make_hunter_policy("covert", cfg)
         hunters.reset(1)
         singles.append((w, hunters))

@@ -28,7 +28,7 @@ def test_batch_reproduces_single_episode_runs(cfg):
     singles = []
     for b in range(4):
         w = HuntWorld(cfg, batch_size=1)
-        w.reset(episode_seeds=[(7, b, 0)])
+        w.reset(seed=7, first_episode=b)
         h, t = CovertEncirclement(cfg), ScriptedEvader(cfg)  # stateful: one per world
         h.reset(1)
         t.reset(1)
@@ -567,7 +567,7 @@ def test_batch_equals_single_runs_bit_for_bit_with_every_target(seed, target_pol
     singles = []
     for b in range(B):
         w = HuntWorld(cfg, batch_size=1)
-        w.reset(episode_seeds=[(seed, b, 0)])
+        w.reset(seed=seed, first_episode=b)
         h, t = CovertEncirclement(cfg), make_target_policy(target_policy, cfg)
         h.reset(1)
         t.reset(1)

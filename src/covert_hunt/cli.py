@@ -15,6 +15,7 @@ from pathlib import Path
 
 from covert_hunt.config import ConfigError, EnvConfig, describe
 from covert_hunt.data.schema import DatasetError
+from covert_hunt.world.seeding import SPLITS
 
 
 class _UsageError(Exception):
@@ -101,7 +102,7 @@ def cmd_simulate(args) -> int:
     """Run scripted hunters against a target policy; print metrics, write figures."""
     from tqdm import tqdm
 
-    from covert_hunt.evaluation.evaluate import save_rollout
+    from covert_hunt.evaluation.evaluate import evaluation_stream, save_rollout
     from covert_hunt.evaluation.rollout import guard_tiers, rollout, summarise
     from covert_hunt.policies import make_hunter_policy, make_target_policy
     from covert_hunt.policies.guard import guarded
@@ -127,14 +128,14 @@ def cmd_simulate(args) -> int:
     with tqdm(total=args.episodes, desc=f"simulate {label} vs {args.target}", unit="ep",
               disable=args.quiet) as bar:
         ro = rollout(cfg, hunters, target, args.episodes, args.seed,
-                     progress=lambda done: bar.update(done - bar.n))
+                     progress=lambda done: bar.update(done - bar.n), split=args.split)
     wall = time.perf_counter() - start
     metrics = summarise(ro)
-    metrics.update(wall_time_s=wall, seed=args.seed)
+    metrics.update(wall_time_s=wall, **evaluation_stream(args.split, args.seed, args.episodes))
     save_rollout(out, ro)
     if guard != "none":
         metrics["guard"] = {**hunters.stats, "tiers": guard_tiers(ro)}
-    _print_table(metrics, f"{label} hunters vs {args.target} target, seed {args.seed}")
+    _print_table(metrics, f"{label} hunters vs {args.target} target, {args.split} seed {args.seed}")
 
     w = cfg.world
     plots.episode_figures(ro.positions, ro.obstacles, ro.kl, ro.active, ro.captured, ro.lengths, ro.kl_bound,
@@ -213,9 +214,9 @@ def cmd_evaluate(args) -> int:
     out = Path(args.out) if args.out else None
     guard, options = _guard(args)
     metrics, _ = evaluate_run(args.run, args.episodes, args.seed, args.target, out, guard=guard,
-                              guard_options=options, env_overrides=args.set, **overrides)
+                              guard_options=options, env_overrides=args.set, split=args.split, **overrides)
     _print_table(metrics, f"evaluate {args.run}{'' if guard == 'none' else ' + guard'} vs {args.target}, "
-                          f"{args.episodes} episodes")
+                          f"{args.episodes} {args.split} episodes")
     out = out or (Path(args.run) if Path(args.run).is_dir() else Path(args.run).parent) / \
         ("eval" if guard == "none" else "eval-guard")
     print(f"wrote {out}/metrics.json, rollout.npz, trajectory.png, kl_per_step.png")
@@ -235,9 +236,10 @@ def cmd_reproduce(args) -> int:
     results = reproduce(plan, args.out, workers=args.workers, address=args.ray_address,
                         retrain_evader=args.retrain_evader, progress=not args.quiet, publish=args.publish,
                         report_only=args.report_only, threads=args.threads)
-    from covert_hunt.experiments.report import markdown_table
+    from covert_hunt.experiments import evidence
 
-    print(markdown_table(results["rows"]), end="")
+    print(evidence.evidence_table(results["evidence"], evidence.executes), end="")
+    print(evidence.claims_table(results["claims"]), end="")
     out = Path(args.out)
     print(f"results: {out / 'results.md'} (also .csv, .json); figures: {out / 'figures'}/"
           + (f"; published to {args.publish}/" if args.publish else ""))
@@ -343,7 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
                    help="target policy (default: the shipped DDPG evader)")
     p.add_argument("--episodes", type=_int_at_least(1), default=20, help="episodes, simulated as one batch")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="base seed; episode b uses (seed, b)")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the split's episode stream")
+    p.add_argument("--split", default="test", choices=list(SPLITS),
+                   help="episode stream: test (what a published table reports) or validation (what options "
+                        "are chosen on); never a dataset's episodes")
     p.add_argument("--out", default="runs/simulate", help="output folder")
     p.add_argument("--no-gif", action="store_true", help="skip the animated GIF")
     p.add_argument("--overwrite", action="store_true", help="replace an earlier simulation in --out")
@@ -379,7 +384,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="evaluate a trained run (any learner)", description=cmd_evaluate.__doc__)
     p.add_argument("run", help="run folder (or its checkpoint.pt)")
     p.add_argument("--episodes", type=_int_at_least(1), default=50, help="episodes, simulated and planned as one batch")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the episodes")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the split's episode stream")
+    p.add_argument("--split", default="test", choices=list(SPLITS),
+                   help="episode stream: test (what a published table reports) or validation (what options "
+                        "are chosen on); never a dataset's episodes")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES), help="target policy")
     p.add_argument("--sampler", choices=["ddpm", "ddim"], help="override the run's sampler")
     p.add_argument("--steps", type=int, help="DDIM steps")
@@ -408,7 +416,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="quick", choices=["paper", "demo", "quick"],
                    help="paper: Table I, 400-episode dataset, 50 final episodes; demo: ~5 min, captures; "
                         "quick: seconds, smoke test")
-    p.add_argument("--seeds", type=_int_at_least(1), default=3, help="training seeds per algorithm")
+    p.add_argument("--seeds", type=_int_at_least(1), default=None,
+                   help="training seeds per algorithm (default: the preset's; paper 5, others 3)")
     p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
     p.add_argument("--algorithms", nargs="+", metavar="ALGO[:KEY=VALUE,...]",
                    help=f"learners to train (default: the preset's, {', '.join(ALGORITHMS)}; paper adds "

@@ -7,6 +7,7 @@ import json
 import numpy as np
 
 from covert_hunt.data.schema import Dataset
+from covert_hunt.world.seeding import LEGACY_SCHEME
 
 
 def dataset_card(ds: Dataset, grid: int = 10) -> dict:
@@ -37,6 +38,7 @@ def dataset_card(ds: Dataset, grid: int = 10) -> dict:
         "file": str(ds.path) if ds.path else None,
         "tier": ds.attrs.get("tier"), "env_id": ds.attrs.get("env_id"),
         "target_policy": ds.attrs.get("target_policy"), "seed": int(ds.attrs.get("seed", -1)),
+        "seed_scheme": ds.attrs.get("seed_scheme", LEGACY_SCHEME),
         "episodes": ds.num_episodes, "transitions": ds.num_transitions,
         "success_rate": float(ep["success"].mean()),
         "return_mean": float(returns.mean()),

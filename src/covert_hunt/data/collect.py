@@ -17,6 +17,7 @@ from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.world import HuntWorld
 from covert_hunt.world.scenario import actions_to_commands
+from covert_hunt.world.seeding import SEED_SCHEME
 
 #: tier -> [(behaviour policy, share of the episodes)]
 TIERS: dict[str, list[tuple[str, float]]] = {
@@ -40,10 +41,11 @@ def split_episodes(tier: str, episodes: int) -> list[tuple[str, int]]:
     return [(name, n) for (name, _), n in zip(mix, counts, strict=True) if n > 0]
 
 
-def _run_batch(cfg, policy, target, n, seed):
-    """Play n episodes at once; return per-episode lists of per-step records."""
+def _run_batch(cfg, policy, target, n, seed, first_episode):
+    """Play episodes first_episode.. of the dataset's ``collect`` stream at once; return
+    per-episode lists of per-step records."""
     world = HuntWorld(cfg, batch_size=n)
-    world.reset(seed=seed)
+    world.reset(seed=seed, stream="collect", first_episode=first_episode)
     policy.reset(n)
     target.reset(n)
     steps = []
@@ -78,10 +80,9 @@ def collect(cfg: EnvConfig, tier: str, episodes: int, seed: int, target: str = "
     for p_idx, (name, count) in enumerate(plan):
         seeded = name in ("random", "noisy-covert", "noisy-greedy")
         policy = make_hunter_policy(name, cfg, **({"seed": seed + 7919 * p_idx} if seeded else {}))
-        for b_idx, start in enumerate(range(0, count, batch_size)):
+        for start in range(0, count, batch_size):
             n = min(batch_size, count - start)
-            batch_seed = seed * 1000003 + p_idx * 1009 + b_idx
-            steps, lens, caps = _run_batch(cfg, policy, target_policy, n, batch_seed)
+            steps, lens, caps = _run_batch(cfg, policy, target_policy, n, seed, first_episode=len(lengths))
             stacked = {k: np.stack([s[k] for s in steps]) for k in steps[0]}
             for b in range(n):
                 chunks.append({k: v[: lens[b], b] for k, v in stacked.items() if k != "active"})
@@ -105,7 +106,7 @@ def collect(cfg: EnvConfig, tier: str, episodes: int, seed: int, target: str = "
            "success": np.asarray(success, dtype=bool), "returns": returns}
     attrs = {"tier": tier, "policies": [name for name, _ in plan],
              "policy_episodes": {name: n for name, n in plan}, "target_policy": target,
-             "seed": seed, "config": cfg.to_json(), "created_by": f"covert-hunt {__version__}",
+             "seed": seed, "seed_scheme": SEED_SCHEME, "config": cfg.to_json(), "created_by": f"covert-hunt {__version__}",
              "roles": ["jammer"] + ["transmitter"] * (cfg.world.num_hunters - 1) + ["target"]}
     return arrays, eps, attrs
 

@@ -38,6 +38,9 @@ class Outcomes:
     first_covert: np.ndarray  # index of the first covert step, -1 if never
     start: np.ndarray         # (B, M+1, 2) the start positions [m]: the episodes' identity
     obstacles: np.ndarray     # (B, K, 3)
+    lengths: np.ndarray | None = None     # decisions played
+    strict: np.ndarray | None = None      # captured with the target inside the hunters' hull
+    collisions: np.ndarray | None = None  # decisions with a hunter in contact
 
 
 def load_outcomes(folder: str | Path) -> Outcomes:
@@ -54,6 +57,7 @@ def load_outcomes(folder: str | Path) -> Outcomes:
         with np.load(paths[1]) as data:
             kl, active, bound = data["kl"], data["active"].astype(bool), float(data["bound"])
             captured, start, obstacles = data["captured"].astype(bool), data["positions"][0], data["obstacles"]
+            extra = {key: data[key] for key in ("lengths", "strict", "collisions") if key in data.files}
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise ConfigError(f"cannot read the evaluation in '{folder}' ({exc.__class__.__name__}: {exc}); "
                           "rerun the evaluation") from None
@@ -61,7 +65,7 @@ def load_outcomes(folder: str | Path) -> Outcomes:
     first = first_covert_index(ok, active)
     after = active & (first[None] >= 0) & (np.arange(len(kl))[:, None] >= first[None])
     return Outcomes(str(folder), seed, captured, (after & ~ok).sum(0), after.sum(0), first,
-                    np.asarray(start, float), np.asarray(obstacles, float))
+                    np.asarray(start, float), np.asarray(obstacles, float), **extra)
 
 
 def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
@@ -80,7 +84,7 @@ def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
         if not same:
             raise ConfigError(f"'{b.folder}' and '{o.folder}' did not play the same episodes (evaluation seeds "
                               f"{b.seed} and {o.seed}, {len(b.captured)} and {len(o.captured)} episodes): evaluate "
-                              "both with the same --seed and --episodes")
+                              "both with the same --split, --seed and --episodes")
     cat = {key: [np.concatenate([getattr(x, key) for x in side]) for side in (base, other)]
            for key in ("captured", "violations", "steps", "first_covert")}
     n = len(cat["captured"][0])

@@ -8,13 +8,27 @@ from pathlib import Path
 
 import numpy as np
 
-from covert_hunt.evaluation.rollout import Rollout, guard_tiers, rollout, summarise
+from covert_hunt.config import ConfigError
+from covert_hunt.evaluation.rollout import Rollout, guard_tiers, rollout, strict_captures, summarise
 from covert_hunt.jsonio import write_json
 
 
+def evaluation_stream(split: str, seed: int, episodes: int) -> dict:
+    """What every metrics.json records of the episodes it scored: the split, the seed of its
+    stream and the seed scheme (:mod:`covert_hunt.world.seeding`)."""
+    from covert_hunt.world.seeding import SEED_SCHEME, SPLITS
+
+    if split not in SPLITS:
+        raise ConfigError(f"unknown split '{split}'; choose one of {', '.join(SPLITS)}")
+    return {"split": split, "seed": int(seed), "episodes": int(episodes),
+            "stream": f"{split}/{int(seed)}/0-{int(episodes) - 1}", "seed_scheme": SEED_SCHEME}
+
+
 def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Path,
-                    figures: bool = True, extra: dict | None = None) -> tuple[dict, Rollout]:
-    """Play ``episodes`` episodes (one batch) with a hunter policy; write ``metrics.json``,
+                    figures: bool = True, extra: dict | None = None,
+                    split: str = "test") -> tuple[dict, Rollout]:
+    """Play episodes 0..``episodes``-1 of the ``split`` stream with ``seed`` (one batch) with a
+    hunter policy; write ``metrics.json``,
     ``rollout.npz`` (tracks, per-step D: Fig. 3a/3b data) and, with ``figures``, the trajectory
     and per-step D figures into ``out``.
 
@@ -24,12 +38,13 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
     from covert_hunt.policies import make_target_policy
 
     cfg = policy.cfg
+    stream = evaluation_stream(split, seed, episodes)
     start = time.perf_counter()
-    ro = rollout(cfg, policy, make_target_policy(target, cfg), episodes, seed)
+    ro = rollout(cfg, policy, make_target_policy(target, cfg), episodes, seed, split=split)
     wall = time.perf_counter() - start
     metrics = summarise(ro)
     decisions = int(ro.active.shape[0])
-    metrics.update(algorithm=policy.name, target=target, seed=seed, wall_time_s=wall,
+    metrics.update(algorithm=policy.name, target=target, **stream, wall_time_s=wall,
                    decision_latency_ms=1e3 * wall / max(decisions, 1),
                    latency_per_episode_ms=1e3 * wall / max(decisions, 1) / episodes, **(extra or {}))
     planner = getattr(policy, "policy", policy)  # a guard's wrapped policy
@@ -56,11 +71,14 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
 
 
 def save_rollout(out: str | Path, ro: Rollout) -> Path:
-    """Write ``out/rollout.npz``: the tracks, per-step D and outcomes (Fig. 3a/3b data, and what
-    ``covert-hunt compare`` pairs episodes by)."""
+    """Write ``out/rollout.npz``: the tracks, per-step D and per-episode outcomes (Fig. 3a/3b data,
+    what ``covert-hunt compare`` pairs episodes by and what the report's statistics resample)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    hunter_hits = (ro.collisions[..., :-1].any(-1) & ro.active).sum(0)
     np.savez_compressed(out / "rollout.npz", positions=ro.positions.astype(np.float32), kl=ro.kl,
                         active=ro.active, captured=ro.captured, lengths=ro.lengths, obstacles=ro.obstacles,
-                        bound=ro.kl_bound, **({} if ro.guard_tier is None else {"guard_tier": ro.guard_tier}))
+                        bound=ro.kl_bound, strict=strict_captures(ro), collisions=hunter_hits,
+                        detections=(ro.detected & ro.active).sum(0),
+                        **({} if ro.guard_tier is None else {"guard_tier": ro.guard_tier}))
     return out / "rollout.npz"

@@ -32,10 +32,12 @@ class Rollout:
 
 
 def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed: int,
-            progress=None) -> Rollout:
-    """Play ``episodes`` episodes in one batch until every one has ended."""
+            progress=None, split: str = "test") -> Rollout:
+    """Play episodes 0..``episodes``-1 of seed stream (``split``, ``seed``) in one batch until
+    every one has ended (:mod:`covert_hunt.world.seeding`: ``test`` reports, ``validation``
+    chooses, ``train-eval`` checks a training run)."""
     world = HuntWorld(cfg, batch_size=episodes)
-    world.reset(seed=seed)
+    world.reset(seed=seed, stream=split)
     hunters.reset(episodes)
     target.reset(episodes)
     pos = [world.vehicles[..., :2].copy()]

@@ -10,96 +10,44 @@ from pathlib import Path
 
 import numpy as np
 
-from covert_hunt.config import ConfigError
-from covert_hunt.evaluation.compare import load_outcomes, paired_difference
-from covert_hunt.evaluation.rollout import METRIC_COLUMNS, format_metric
+from covert_hunt.evaluation.rollout import format_metric
+from covert_hunt.experiments import evidence
 from covert_hunt.experiments.plan import Plan, TrainJob
 from covert_hunt.files import write_text
 from covert_hunt.jsonio import write_json
 from covert_hunt.provenance import provenance
 from covert_hunt.viz import figures, plots
 
-# the evaluation's metrics, then the training job's timings
-COLUMNS = METRIC_COLUMNS + [("training time [min]", "train_time_min", "f1"),
-                            ("decision latency [ms]", "decision_latency_ms", "f0")]
-TIMING = ("train_time_min", "decision_latency_ms")
+# what the evidence table does not show: per-seed medians of the rest of the metrics and the costs
+COLUMNS = [("detections per step", "detection_rate", "pct"), ("never covert", "never_covert_fraction", "pct"),
+           ("violations, all steps", "violation_rate", "pct"), ("training time [min]", "train_time_min", "f1"),
+           ("decision latency [ms]", "decision_latency_ms", "f0")]
 
 
 def aggregate(trained: list[dict], references: list[dict]) -> list[dict]:
-    """One row per algorithm: mean and 95 % CI over seeds of every column."""
-    rows = []
+    """One row per algorithm: the median over seeds of every column of :data:`COLUMNS`."""
     by_algo: dict[str, list[dict]] = {}
     for job in trained:
-        values = {**job["metrics"], "train_time_min": job["train_time_s"] / 60}
-        if values["never_covert_fraction"] == 1.0:  # stages evaluated before the rate became nan
-            values["violation_rate_after_first_covert"] = float("nan")
-        by_algo.setdefault(job["algorithm"], []).append(values)
+        by_algo.setdefault(job["algorithm"], []).append({**job["metrics"], "train_time_min": job["train_time_s"] / 60})
     for ref in references:
-        values = dict(ref["metrics"])
-        if values["never_covert_fraction"] == 1.0:
-            values["violation_rate_after_first_covert"] = float("nan")
-        by_algo.setdefault(f"{ref['algorithm']} (scripted)", []).append(values)
+        by_algo.setdefault(ref["algorithm"] + evidence.SCRIPTED, []).append(dict(ref["metrics"]))
+    rows = []
     for algo, seeds in by_algo.items():
         row = {"algorithm": algo, "seeds": len(seeds)}
         for _, key, _ in COLUMNS:
-            mean, half = figures.mean_ci95([s.get(key, np.nan) for s in seeds])
-            row[key], row[key + "_ci95"] = mean, half
+            values = np.array([s.get(key, np.nan) for s in seeds], dtype=float)
+            row[key] = float(np.median(values[np.isfinite(values)])) if np.isfinite(values).any() else float("nan")
         rows.append(row)
     return rows
 
 
 def markdown_table(rows: list[dict]) -> str:
-    head = "| algorithm | seeds | " + " | ".join(c for c, _, _ in COLUMNS) + " |"
+    head = "| row | seeds | " + " | ".join(c for c, _, _ in COLUMNS) + " |"
     lines = [head, "|" + "---|" * (len(COLUMNS) + 2)]
     for r in rows:
-        cells = [format_metric(r[k], kind, r[k + "_ci95"]) for _, k, kind in COLUMNS]
+        cells = [format_metric(r[k], kind) for _, k, kind in COLUMNS]
         lines.append(f"| {r['algorithm']} | {r['seeds']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
-
-
-def guard_costs(trained: list[dict], references: list[dict]) -> list[dict]:
-    """Each ``+guard`` row against the same runs unguarded, seed by seed on the same episodes
-    (:func:`~covert_hunt.evaluation.compare.paired_difference`): what the guard costs in success,
-    with the paired standard error, and what it buys in violations after the first covert step."""
-    from covert_hunt.learn.registry import split_guard
-
-    evals: dict[str, dict] = {}
-    for job in trained:
-        evals.setdefault(job["algorithm"], {})[job.get("seed")] = job.get("eval_dir")
-    for ref in references:
-        evals.setdefault(f"{ref['algorithm']} (scripted)", {})[None] = ref.get("eval_dir")
-    rows = []
-    for name, guarded_dirs in evals.items():
-        base, is_guarded = split_guard(name.removesuffix(" (scripted)"))
-        base += " (scripted)" if name.endswith(" (scripted)") else ""
-        plain = evals.get(base, {})
-        seeds = [s for s in guarded_dirs if s in plain and guarded_dirs[s] and plain[s]]
-        if not is_guarded or not seeds:
-            continue
-        try:
-            result = paired_difference([load_outcomes(plain[s]) for s in seeds],
-                                       [load_outcomes(guarded_dirs[s]) for s in seeds])
-        except ConfigError:  # an evaluation written before rollouts were kept, or of other episodes
-            continue
-        rows.append({"algorithm": name, "unguarded": base, **result})
-    return rows
-
-
-def guard_cost_table(rows: list[dict]) -> str:
-    """The guard's cost as results.md shows it (empty without ``+guard`` rows)."""
-    if not rows:
-        return ""
-    lines = ["| guarded row | episodes | success, unguarded → guarded | change (paired SE) | episodes won / lost "
-             "| violations after first covert step, unguarded → guarded |", "|---|---|---|---|---|---|"]
-    for r in rows:
-        base, other, d, se = r["success"]
-        vb, vo, _, _ = r["violations"]
-        lines.append(f"| {r['algorithm']} | {r['episodes']} | {100 * base:.1f} → {100 * other:.1f} % | "
-                     f"{100 * d:+.1f} ± {100 * se:.1f} | +{r['won']} / −{r['lost']} | "
-                     f"{format_metric(vb, 'pct')} → {format_metric(vo, 'pct')} |")
-    return ("\nThe guard's cost, paired: each `+guard` row against the same runs unguarded on the same "
-            "episodes (every seed's pair pooled; ± the standard error of the paired difference, "
-            "`covert-hunt compare`).\n\n" + "\n".join(lines) + "\n")
 
 
 def write_report(plan: Plan, dataset: dict, trained: list[dict], references: list[dict], specs: list[TrainJob],
@@ -107,19 +55,26 @@ def write_report(plan: Plan, dataset: dict, trained: list[dict], references: lis
     out = Path(out)
     fig_dir = out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
+    outcomes = evidence.row_outcomes(trained, references)
+    ev_rows, claims = evidence.evidence_rows(outcomes), evidence.claims(outcomes)
     rows = aggregate(trained, references)
-    costs = guard_costs(trained, references)
-    write_text(out / "results.md", results_markdown(plan, dataset, rows, session, costs))
+    costs = evidence.guard_costs(outcomes)
+    write_text(out / "results.md", results_markdown(plan, dataset, rows, session, costs, ev_rows, claims))
     table = io.StringIO(newline="")
-    writer = csv.DictWriter(table, fieldnames=list(rows[0]))
+    flat = [{"row": r["algorithm"], "executes": evidence.executes(r["algorithm"]), "seeds": r["seeds"],
+             "episodes": r["episodes"], **{f"{key}_{part}": r[key][part] for _, key, *_ in evidence.COLUMNS
+                                           for part in ("value", "low", "high")}} for r in ev_rows]
+    writer = csv.DictWriter(table, fieldnames=list(flat[0]))
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows(flat)
     write_text(out / "results.csv", table.getvalue())
-    results = {"plan": plan.to_dict(), "rows": rows, "guard_costs": costs, "per_seed": trained,
+    results = {"plan": plan.to_dict(), "evidence": ev_rows, "claims": claims, "rows": rows,
+               "guard_costs": costs, "per_seed": trained,
                "references": references, "dataset_card": dataset["card"], "session": session,
                "provenance": provenance()}
     write_json(out / "results.json", results)
     _figures(plan, trained, references, specs, fig_dir)
+    evidence.profile_figure(outcomes, fig_dir / "performance_profiles.png")
     return results
 
 
@@ -154,7 +109,8 @@ def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
                           label=shown_algo.upper())
 
 
-def results_markdown(plan: Plan, dataset: dict, rows: list[dict], session: dict, costs: list[dict] = ()) -> str:
+def results_markdown(plan: Plan, dataset: dict, rows: list[dict], session: dict, costs: list[dict] = (),
+                     ev_rows: list[dict] = (), claims: list[dict] = ()) -> str:
     prov = provenance()
     card = dataset["card"]
     seeds = plan.seeds
@@ -173,21 +129,31 @@ Generated by `{cmd}` (this file is rewritten by every run).
 - Machine: {prov['platform']}, {os.cpu_count()} CPU cores, Python {prov['python']}, torch
   {prov['packages']['torch']}; wall time of the session that finished the
   run: {session['wall_time_s_this_session'] / 60:.1f} min (stages cached from earlier sessions are not
-  counted; each job's own training time is in the table).
-- Dataset: tier `{plan.dataset.tier}`, {card.get('episodes')} episodes, {card.get('transitions')}
-  transitions, behaviour success {card.get('success_rate', float('nan')):.1%}, against target `{plan.target}`.
+  counted; each job's own training time is in the last table).
+- Dataset: tier `{plan.dataset.tier}`, {card.get('episodes')} episodes (seed stream `collect/{plan.dataset.seed}`),
+  {card.get('transitions')} transitions, behaviour success {card.get('success_rate', float('nan')):.1%}, against
+  target `{plan.target}`.
 - Learners: preset `{plan.algo_preset}` of each (`covert-hunt train ALGO --preset {plan.algo_preset}`),
   {seeds} seeds each; overrides {plan.algo_overrides or 'none'}.
-- Final evaluation: {plan.episodes} episodes (seed 0, the same episodes for every algorithm) against the
-  target `{plan.target}`; mean ± 95 % Student-t interval over seeds. Scripted rows are the
-  dataset's behaviour controllers scored by the same evaluator.
-- Covertness is reported over all steps and over the steps after each formation first met the bound
-  (the co-located start cannot be covert; see docs/model.md).
+- Final evaluation: episodes 0–{plan.episodes - 1} of the **test** stream, seed 0 (`test/0`: the same
+  episodes for every row, none of them in the dataset or in any training run's periodic checks), against
+  the target `{plan.target}`, scored once. Scripted rows are the dataset's behaviour controllers on the
+  same episodes.
+- Statistics (`covert_hunt.evaluation.statistics`): brackets are 95 % percentile intervals of the crossed
+  bootstrap (training seeds and test episodes resampled), so no interval leaves [0, 100 %]; steps to
+  capture, violation shares, first covert step and collisions are interquartile means (IQM) over every
+  (seed, episode). Violations after the first covert step pool the steps of every episode.
 
-{markdown_table(rows)}{guard_cost_table(list(costs))}{_missing_note(session)}
+{evidence.evidence_table(list(ev_rows), evidence.executes)}{evidence.claims_table(list(claims))}\
+{evidence.guard_cost_table(list(costs))}
+Per-seed medians of the other metrics and the costs:
+
+{markdown_table(rows)}{_missing_note(session)}
 Figures: `figures/fig3a_hunt.png` (a hunt), `figures/fig3b_kl_per_step.png` (per-step D, the lowest
-finished seed of each learner, with the 2ε² line), `figures/fig3c_success_rate.png` (success rate vs
-training step, mean and 95 % CI over seeds), `figures/hunt.gif`.
+finished seed of each learner, with the 2ε² line), `figures/fig3c_success_rate.png` (success rate on the
+training runs' own `train-eval` episodes vs training step, mean and 95 % CI over seeds),
+`figures/performance_profiles.png` (the fraction of runs above each success level and below each
+violation level, rliable), `figures/hunt.gif`.
 """
 
 

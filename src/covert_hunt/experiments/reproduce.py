@@ -37,15 +37,18 @@ from covert_hunt.learn.registry import (
     with_guard,
 )
 from covert_hunt.policies.guard import GUARD_REVISION, NOISY_REVISION
+from covert_hunt.world.seeding import SEED_SCHEME
 
 PRESETS = {
-    # Table I for every learner, the mixed dataset of docs/datasets.md, 50 final episodes.
+    # Table I for every learner, the mixed dataset of docs/datasets.md, 200 test episodes, 5 seeds.
     "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
-              "episodes": 50, "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
-                                                   "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
-                                                   # the same AMADP runs executed as the paper's: the
-                                                   # learned inverse dynamics on unguided plans
-                                                   "amadp@inverse_model=learned,covert_guidance=0"],
+              "episodes": 200, "seeds": 5,
+              "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
+                             "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
+                             # the same planner runs executed as the paper's: the learned inverse
+                             # dynamics on unguided plans
+                             "amadp@inverse_model=learned,covert_guidance=0",
+                             "madiff@inverse_model=learned,covert_guidance=0"],
               # claim 3, the attention ablation: rows of the same table without +guard twins
               "ablations": ["amadp:attention=self", "amadp:attention=off"],
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
@@ -55,7 +58,8 @@ PRESETS = {
     # guard_rows name rows without their ':' options, so the @ row gets no +guard twin here.
     "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
              "episodes": 10, "references": ["covert", "greedy"],
-             "algorithms": [*ALGORITHMS, "amadp@inverse_model=learned,covert_guidance=0"],
+             "algorithms": [*ALGORITHMS, "amadp@inverse_model=learned,covert_guidance=0",
+                            "madiff@inverse_model=learned,covert_guidance=0"],
              "evader": {"steps": 2_000, "seed": 0}, "guard": "covert", "guard_rows": ["amadp", "bc", "covert"]},
     # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
@@ -64,7 +68,7 @@ PRESETS = {
 }
 
 
-def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg",
+def make_plan(preset: str, seeds: int | None = None, algorithms=None, target: str = "ddpg",
               algo_overrides: dict | None = None, env_overrides: list[str] | None = None,
               episodes: int | None = None, dataset_episodes: int | None = None, guard: str | None = None,
               guard_options: dict | None = None) -> Plan:
@@ -79,6 +83,8 @@ def make_plan(preset: str, seeds: int = 3, algorithms=None, target: str = "ddpg"
     ablations = list(PRESETS[preset].get("ablations", [])) if algorithms is None else []
     if algorithms is None:
         algorithms = PRESETS[preset].get("algorithms", ALGORITHMS)
+    if seeds is None:
+        seeds = PRESETS[preset].get("seeds", 3)
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
     for name in [*algorithms, *ablations]:
@@ -156,7 +162,7 @@ def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None
     env = env_cfg.to_dict()
 
     evader = target_identity(target)
-    ds_key = {**asdict(plan.dataset), "env": env, **evader}
+    ds_key = {**asdict(plan.dataset), "env": env, **evader, "seed_scheme": SEED_SCHEME}
     dataset = jobs.collect_dataset(DatasetJob(ds_key, str(stage_dir(out, "dataset", ds_key))))
 
     in_process = workers <= 1 and address is None
@@ -209,7 +215,8 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
             overrides = _overrides(plan, algorithm)
             key = {"algorithm": algorithm, "preset": plan.algo_preset, "overrides": overrides,
                    "config": _resolved_config(plan, algorithm, overrides, seed), "seed": seed,
-                   "dataset_hash": config_hash(ds_key), **evader, "episodes": plan.episodes, "eval_seed": 0}
+                   "dataset_hash": config_hash(ds_key), **evader, "episodes": plan.episodes, "eval_seed": 0,
+                   "split": "test"}
             folder = stage_dir(out, f"train-{slug}-s{seed}", key)
             job = TrainJob(key, name=f"{algorithm}/seed{seed}", dir=str(folder), algorithm=algorithm,
                            preset=plan.algo_preset, overrides=overrides, seed=seed, dataset=dataset,
@@ -262,7 +269,8 @@ def _reference_jobs(plan: Plan, env: dict, evader: dict, target: str, out: Path)
     """One evaluation of each scripted reference controller (guarded or not)."""
     ref_jobs = []
     for hunters in plan.references:
-        key = {"hunters": hunters, "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0}
+        key = {"hunters": hunters, "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0,
+               "split": "test", "seed_scheme": SEED_SCHEME}
         if split_guard(hunters)[1]:
             key.update(_guard_key(plan))
         ref_jobs.append(ReferenceJob(key, name=hunters, dir=str(stage_dir(out, f"reference-{hunters}", key)),

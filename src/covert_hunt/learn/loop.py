@@ -121,12 +121,14 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
     from covert_hunt.evaluation.rollout import rollout, summarise
     from covert_hunt.policies import make_target_policy
     from covert_hunt.provenance import provenance
+    from covert_hunt.world.seeding import dataset_seeding
 
     out = Path(out)
     dev = resolve_device(device)
     env_cfg = ds.config
     meta = {"algorithm": name, "hyperparameters": asdict(cfg), "env": env_cfg.to_dict(), "dataset": str(ds.path),
-            "dataset_checksum": ds.attrs.get("checksum", "in-memory")}
+            "dataset_checksum": ds.attrs.get("checksum", "in-memory"),
+            "dataset_seeding": dataset_seeding(ds.attrs)}  # what no evaluation of the run may replay
     with run_lock(out):
         ckpt, meta_path = out / "checkpoint.pt", out / "config.json"
         if meta_path.exists():
@@ -163,7 +165,7 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
                 t_eval = time.perf_counter()
                 _move(learner, "cpu")   # policies act on the CPU, batched over episodes
                 m = summarise(rollout(env_cfg, learner.policy(env_cfg), make_target_policy(target, env_cfg),
-                                      cfg.eval_episodes, seed=10_000 + step))
+                                      cfg.eval_episodes, seed=step, split="train-eval"))
                 _move(learner, dev)
                 for module in learner.modules.values():
                     if isinstance(module, torch.nn.Module):

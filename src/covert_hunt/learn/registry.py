@@ -107,23 +107,46 @@ def load_policy(run: str | Path, env_cfg=None, **overrides):
 def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
                  out: str | Path | None = None, figures: bool = True, guard: str | None = None,
                  guard_options: dict | None = None, env_overrides: list[str] | None = None,
-                 **overrides) -> tuple[dict, Rollout]:
+                 split: str = "test", **overrides) -> tuple[dict, Rollout]:
     """Load a trained run's policy (``overrides`` go to its loader), wrap it in ``guard``
     (:func:`~covert_hunt.policies.guard.guarded`) and :func:`evaluate_policy` it; ``out``
     defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded). ``env_overrides``
     (``section.key=value``) change the run's environment for this evaluation only (a capture rule,
-    the current, the detector), not what the hunters observe."""
+    the current, the detector), not what the hunters observe. Episodes of the run's own dataset
+    are refused (:func:`~covert_hunt.world.seeding.check_disjoint`)."""
     from covert_hunt.evaluation.evaluate import evaluate_policy
     from covert_hunt.policies.guard import guarded
+    from covert_hunt.world.seeding import check_disjoint
 
     run = Path(run)
+    check_disjoint(run_dataset_seeding(run), split, seed, episodes, what=f"'{run}'")
     default = "eval" if guard in (None, "none") else "eval-guard"
     out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / default
     env_cfg = _changed_env(run, env_overrides) if env_overrides else None
     policy = guarded(load_policy(run, env_cfg, **overrides), guard, **(guard_options or {}))
     extra = {**({"env_overrides": list(env_overrides)} if env_overrides else {}),
              **({"policy_overrides": overrides} if overrides else {})}  # how this evaluation differs
-    return evaluate_policy(policy, episodes, seed, target, out, figures, extra=extra or None)
+    return evaluate_policy(policy, episodes, seed, target, out, figures, extra=extra or None, split=split)
+
+
+def run_dataset_seeding(run: str | Path) -> dict | None:
+    """How the episodes of a run's training dataset were seeded: recorded in its config.json, or
+    read from the dataset file for runs trained before that was recorded (None if neither)."""
+    from covert_hunt.learn.loop import run_files
+    from covert_hunt.world.seeding import dataset_seeding
+
+    meta = run_files(run)[2]
+    if "dataset_seeding" in meta:
+        return meta["dataset_seeding"]
+    path = Path(meta.get("dataset", ""))
+    if not path.is_file():
+        return None
+    from covert_hunt.data.schema import DatasetError, read_dataset
+
+    try:
+        return dataset_seeding(read_dataset(path, verify=False).attrs)
+    except (DatasetError, OSError):
+        return None
 
 
 def _changed_env(run: Path, env_overrides: list[str]):

@@ -5,9 +5,10 @@ adapters) drives this one class. Arrays carry a leading episode axis B; vehicles
 ``0..M-1`` for the hunters (hunter 0 carries the jammer, hunters 1..M-1 transmit in their own
 TDMA slots) and ``M`` for the target.
 
-Randomness is explicit: each episode owns a ``numpy.random.Generator`` seeded from the entropy
-``(seed, episode index, reset count)``, so a batch of B episodes reproduces B single-episode
-runs exactly, and a dataset can be replayed from its seed.
+Randomness is explicit: each episode owns a ``numpy.random.Generator`` seeded from its stream's
+entropy ``(purpose, seed, episode index, reset count)`` (:mod:`covert_hunt.world.seeding`), so a
+batch of B episodes reproduces B single-episode runs exactly, a dataset can be replayed from its
+seed, and no evaluation replays a dataset's episodes.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 from covert_hunt.config import ConfigError, EnvConfig, validate
 from covert_hunt.physics import covert
 from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, Contacts, VehicleDynamics, X, Y, ground_velocity
-from covert_hunt.world import arena, observe, scenario
+from covert_hunt.world import arena, observe, scenario, seeding
 from covert_hunt.world.current import current_velocity, initial_current, step_current
 
 #: Version of the environment's dynamics, observations and rewards. Bump on any change.
@@ -88,25 +89,32 @@ class HuntWorld:
         self._cursor = np.zeros(self.B, dtype=np.int64)
         self.cusum = np.zeros(self.B)
         self._seed: int | None = None
+        self._stream, self._first = "env", 0
         self._resets = np.zeros(self.B, dtype=np.int64)
 
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, mask: np.ndarray | None = None,
-              episode_seeds: list | None = None) -> None:
+              episode_seeds: list | None = None, stream: str = "env", first_episode: int = 0) -> None:
         """(Re)start the episodes in ``mask`` (all by default).
 
-        ``seed`` fixes the batch's base seed; episode b's k-th start is seeded with entropy
-        ``(seed, b, k)``. ``episode_seeds`` (one entropy value or tuple per episode) overrides
-        that, e.g. to replay episode b of a batch as a single run.
+        ``seed`` fixes the batch's base seed; the k-th start of episode b is seeded from
+        :func:`~covert_hunt.world.seeding.episode_entropy` ``(stream, seed, first_episode + b, k)``,
+        so the episodes of one purpose (``collect``, ``train-eval``, ``validation``, ``test``,
+        ``env``) never replay another's. ``episode_seeds`` (one entropy value or tuple per episode)
+        overrides that, e.g. to replay episode b of a batch as a single run.
         """
         if seed is not None:
             self._seed = int(seed)
             self._resets[:] = 0
+            self._stream, self._first = stream, int(first_episode)
+            seeding.episode_entropy(stream, self._seed, self._first)  # one line for a bad stream or seed
         elif self._seed is None:
             self._seed = int(np.random.SeedSequence().entropy % (2**63))
+            self._stream, self._first = stream, int(first_episode)
         mask = np.ones(self.B, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         for b in np.flatnonzero(mask):
-            entropy = episode_seeds[b] if episode_seeds is not None else (self._seed, b, self._resets[b])
+            entropy = episode_seeds[b] if episode_seeds is not None else \
+                seeding.episode_entropy(self._stream, self._seed, self._first + b, self._resets[b])
             self._resets[b] += 1
             self.rngs[b] = rng = np.random.default_rng(entropy)
             self._reset_episode(b, rng)
