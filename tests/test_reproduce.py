@@ -91,8 +91,12 @@ def test_reproduce_cli_quick_preset_end_to_end(tmp_path, capsys):
                  "--out", str(out), "--quiet", "--publish", str(tmp_path / "docs")]) == 0
     rows = json.loads((out / "results.json").read_text())["rows"]
     assert [r["algorithm"] for r in rows] == ["amadp", "omar", "covert (scripted)", "greedy (scripted)"]
-    assert (tmp_path / "docs" / "results.md").read_text().count("| amadp | package default") == 1
-    evidence = json.loads((out / "results.json").read_text())["evidence"]
+    published = (tmp_path / "docs" / "results.md").read_text()
+    # one row in the table and one in the harder setting's (the ocean current)
+    assert published.count("| amadp | package default") == 2 and "Harder setting `current`" in published
+    results = json.loads((out / "results.json").read_text())
+    assert [r["algorithm"] for r in results["settings"]["current"]] == [r["algorithm"] for r in results["evidence"]]
+    evidence = results["evidence"]
     for row in evidence:  # bootstrap intervals of rates never leave [0, 1]
         assert row["episodes"] == 8
         for key in ("success", "strict_success"):
@@ -104,7 +108,7 @@ def test_reproduce_cli_quick_preset_end_to_end(tmp_path, capsys):
     assert main(["reproduce", "--preset", "quick", "--seeds", "1", "--algorithms", "omar", "amadp",
                  "--out", str(out), "--quiet", "--publish", str(tmp_path / "docs")]) == 0
     text = published.read_text()
-    assert text.count("| amadp | package default") == 1 and text.endswith("## History\n\nAn older table.\n")
+    assert text.count("| amadp | package default") == 2 and text.endswith("## History\n\nAn older table.\n")
     assert (tmp_path / "docs" / "figures" / "fig3c_success_rate.png").exists()
     assert "results:" in capsys.readouterr().out
 

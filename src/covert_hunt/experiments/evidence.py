@@ -113,9 +113,10 @@ def evidence_table(rows: list[dict], executes) -> str:
     return "\n".join(lines) + "\n"
 
 
-def claims(outcomes: dict[str, list[Outcomes]], pairs=CLAIMS) -> list[dict]:
+def claims(outcomes: dict[str, list[Outcomes]], pairs=CLAIMS, settings: list[dict] = ()) -> list[dict]:
     """Each claim whose two rows were run: the difference in success (points) and in violations
-    after the first covert step, with interval, MDD and verdict, and P(row > other) of success."""
+    after the first covert step, with interval, MDD and verdict, and P(row > other) of the seeds'
+    success rates over the evaluation settings (the plan's own and each harder one the rows have)."""
     out = []
     for label, row, other in pairs:
         if row not in outcomes or other not in outcomes:
@@ -125,10 +126,15 @@ def claims(outcomes: dict[str, list[Outcomes]], pairs=CLAIMS) -> list[dict]:
             continue
         success = st.difference(a["success"], b["success"])
         share = st.difference(a["violation_share"], b["violation_share"])
-        poi = st.probability_of_improvement(b["success"].mean(1, keepdims=True), a["success"].mean(1, keepdims=True))
+        columns = [(b["success"].mean(1), a["success"].mean(1))]
+        for setting in settings:
+            if row in setting and other in setting and len(setting[row]) == len(outcomes[row]) \
+                    and len(setting[other]) == len(outcomes[other]):
+                columns.append((matrices(setting[row])["success"].mean(1), matrices(setting[other])["success"].mean(1)))
+        poi = st.probability_of_improvement(np.stack([c[0] for c in columns], 1), np.stack([c[1] for c in columns], 1))
         out.append({"claim": label, "row": row, "other": other, "seeds": (b["success"].shape[0], a["success"].shape[0]),
                     "success_difference": success, "violation_share_difference": share,
-                    "probability_of_improvement": poi.as_dict()})
+                    "probability_of_improvement": poi.as_dict(), "settings": len(columns)})
     return out
 
 
@@ -141,7 +147,8 @@ def claims_table(rows: list[dict]) -> str:
     for r in rows:
         s, v, p = r["success_difference"], r["violation_share_difference"], r["probability_of_improvement"]
         lines.append(f"| {r['claim']} (`{r['row']}` − `{r['other']}`) | {r['seeds'][0]} / {r['seeds'][1]} | "
-                     f"{_cell(s, True)} | {100 * s['mdd']:.1f} | {s['verdict']} | {_cell(p, digits=2)} | "
+                     f"{_cell(s, True)} | {100 * s['mdd']:.1f} | {s['verdict']} | {_cell(p, digits=2)} "
+                     f"({r.get('settings', 1)} setting{'s' if r.get('settings', 1) > 1 else ''}) | "
                      f"{_cell(v, True, 2)} | {v['verdict']} |")
     return ("\nThe paper's claims on the test episodes: row minus other, episodes paired, seeds resampled "
             "within each row; *shown* where the 95 % interval excludes 0, else *not shown at this power*, "

@@ -83,10 +83,10 @@ def evaluate_guarded(job: GuardJob) -> dict:
     sampling = {"plan_options": job.plan_options} if job.plan_options else {}
     metrics, _ = evaluate_run(Path(job.train_dir) / "run", job.episodes, job.eval_seed, job.target,
                               out=folder / "eval", figures=False, guard=job.guard, guard_options=job.guard_options,
-                              **sampling)
+                              env_overrides=job.env_overrides, **sampling)
     return mark_done(folder, {"algorithm": job.algorithm, "seed": job.seed, "metrics": metrics,
                               "curve": trained["curve"], "train_time_s": trained["train_time_s"],
-                              "eval_dir": str(folder / "eval")})
+                              "eval_dir": str(folder / "eval"), **({"setting": job.setting} if job.setting else {})})
 
 
 def evaluate_reference(job: ReferenceJob) -> dict:
@@ -97,9 +97,13 @@ def evaluate_reference(job: ReferenceJob) -> dict:
     from covert_hunt.policies.guard import guarded
 
     folder = Path(job.dir)
+    setting = {"setting": job.setting} if job.setting else {}
     if (done := read_done(folder)) is not None:
-        return {**done, "eval_dir": str(folder / "eval")}
+        return {**done, "eval_dir": str(folder / "eval"), **setting}
     name, guard = split_guard(job.hunters)
     policy = guarded(make_hunter_policy(name, job.env), "covert" if guard else None, **job.guard_options)
-    metrics, _ = evaluate_policy(policy, job.episodes, job.eval_seed, job.target, folder / "eval", figures=False)
-    return mark_done(folder, {"algorithm": job.hunters, "metrics": metrics, "eval_dir": str(folder / "eval")})
+    extra = {"env_overrides": list(job.env_overrides)} if job.env_overrides else None
+    metrics, _ = evaluate_policy(policy, job.episodes, job.eval_seed, job.target, folder / "eval", figures=False,
+                                 extra=extra)
+    return mark_done(folder, {"algorithm": job.hunters, "metrics": metrics, "eval_dir": str(folder / "eval"),
+                              **setting})

@@ -53,6 +53,10 @@ class Plan:
     evader: EvaderSpec = EvaderSpec(100_000, 0)
     guard: str = "none"
     guard_options: dict = field(default_factory=dict)
+    settings: dict = field(default_factory=dict)
+    """harder evaluation settings: name -> ``section.key=value`` overrides of the test episodes'
+    environment (not of what the hunters were trained on), each a second evaluation of every
+    unguarded row"""
 
     @cached_property
     def env_config(self) -> EnvConfig:
@@ -97,6 +101,9 @@ class GuardJob:
     threads: int = 1
     guard: str = "covert"
     plan_options: dict | None = None
+    setting: str | None = None
+    """the harder evaluation setting this job scores (None: the plan's own environment)"""
+    env_overrides: list | None = None
 
 
 @dataclass
@@ -141,7 +148,9 @@ class ReferenceJob:
     target: str
     guard_options: dict = field(default_factory=dict)
     eval_seed: int = 0
+    setting: str | None = None
+    env_overrides: list | None = None
 
     @property
     def env(self) -> EnvConfig:
-        return EnvConfig.from_dict(self.key["env"])
+        return EnvConfig.from_dict(self.key["env"]).override(list(self.env_overrides or []))

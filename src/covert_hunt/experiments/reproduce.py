@@ -52,6 +52,8 @@ PRESETS = {
               # claim 3, the attention ablation: rows of the same table without +guard twins
               "ablations": ["amadp:attention=self", "amadp:attention=off"],
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
+              # off the ceiling: the test episodes again under the ocean current no dataset episode had
+              "settings": {"current": ["world.current=true"]},
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
     # AMADP as shipped (D-guided plans, the vehicle model) beside the paper's execution (the @ row);
@@ -60,11 +62,12 @@ PRESETS = {
              "episodes": 10, "references": ["covert", "greedy"],
              "algorithms": [*ALGORITHMS, "amadp@inverse_model=learned,covert_guidance=0",
                             "madiff@inverse_model=learned,covert_guidance=0"],
-             "evader": {"steps": 2_000, "seed": 0}, "guard": "covert", "guard_rows": ["amadp", "bc", "covert"]},
+             "evader": {"steps": 2_000, "seed": 0}, "guard": "covert", "guard_rows": ["amadp", "bc", "covert"],
+             "settings": {"current": ["world.current=true"]}},
     # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
     "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
               "algo_preset": "quick", "episodes": 8, "references": ["covert", "greedy"],
-              "evader": {"steps": 2_000, "seed": 0}, "guard": "none"},
+              "evader": {"steps": 2_000, "seed": 0}, "guard": "none", "settings": {"current": ["world.current=true"]}},
 }
 
 
@@ -107,8 +110,11 @@ def make_plan(preset: str, seeds: int | None = None, algorithms=None, target: st
                 references=tuple(dict.fromkeys(references)), target=target,
                 env=(*base["env"], *(env_overrides or [])), dataset=dataset, algo_preset=base["algo_preset"],
                 algo_overrides=dict(algo_overrides or {}), episodes=base["episodes"] if episodes is None else episodes,
-                evader=EvaderSpec(**base["evader"]), guard=chosen, guard_options=dict(guard_options or {}))
+                evader=EvaderSpec(**base["evader"]), guard=chosen, guard_options=dict(guard_options or {}),
+                settings={k: list(v) for k, v in base.get("settings", {}).items()})
     _ = plan.env_config  # a bad environment override fails here, in one line
+    for overrides in plan.settings.values():
+        plan.env_config.override(list(overrides))
     return plan
 
 
@@ -232,6 +238,7 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
                                      threads=threads)
             job.variants = [_variant_job(plan, row, key, job, target, out, threads) for row in plan.algorithms
                             if SAMPLING_MARK in row and trained_name(row) == algorithm]
+            job.variants += _setting_jobs(plan, algorithm, key, job, target, out, threads)
             made.append(job)
     return made
 
@@ -276,7 +283,29 @@ def _reference_jobs(plan: Plan, env: dict, evader: dict, target: str, out: Path)
         ref_jobs.append(ReferenceJob(key, name=hunters, dir=str(stage_dir(out, f"reference-{hunters}", key)),
                                      hunters=hunters, episodes=plan.episodes, target=target,
                                      guard_options=key.get("guard_options", {})))
+        if split_guard(hunters)[1]:
+            continue
+        for name, overrides in plan.settings.items():  # the harder settings, unguarded rows only
+            skey = {**key, "setting": name, "setting_overrides": list(overrides)}
+            ref_jobs.append(ReferenceJob(skey, name=f"{hunters} [{name}]",
+                                         dir=str(stage_dir(out, f"reference-{hunters}-{name}", skey)),
+                                         hunters=hunters, episodes=plan.episodes, target=target,
+                                         setting=name, env_overrides=list(overrides)))
     return ref_jobs
+
+
+def _setting_jobs(plan: Plan, row: str, train_key: dict, job: TrainJob, target: str, out: Path,
+                  threads: int) -> list[GuardJob]:
+    """A training job's run scored again in each of the plan's harder settings (unguarded)."""
+    made = []
+    for name, overrides in plan.settings.items():
+        key = {"train": train_key, "guard": "none", "setting": name, "setting_overrides": list(overrides)}
+        made.append(GuardJob(key, name=f"{row} [{name}]/seed{job.seed}",
+                             dir=str(stage_dir(out, f"setting-{_slug(row)}-{name}-s{job.seed}", key)),
+                             algorithm=row, seed=job.seed, train_dir=job.dir, episodes=plan.episodes, target=target,
+                             guard_options={}, threads=threads, guard="none", setting=name,
+                             env_overrides=list(overrides)))
+    return made
 
 
 def target_identity(target: str) -> dict:
