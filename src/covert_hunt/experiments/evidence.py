@@ -84,14 +84,15 @@ def evidence_rows(outcomes: dict[str, list[Outcomes]]) -> list[dict]:
     return rows
 
 
-def _cell(e: dict, pct: bool = False, digits: int = 1) -> str:
+def _cell(e: dict, pct: bool = False, digits: int = 1, unit: str | None = None) -> str:
     if not np.isfinite(e["value"]):
         return "—"
     k = 100.0 if pct else 1.0
     text = f"{k * e['value']:.{digits}f}"
     if np.isfinite(e["low"]):
         text += f" [{k * e['low']:.{digits}f}, {k * e['high']:.{digits}f}]"
-    return text + (" %" if pct else "")
+    unit = (" %" if pct else "") if unit is None else unit
+    return text + unit
 
 
 COLUMNS = [("success", "success", True, 1), ("success, target inside the hunters' hull", "strict_success", True, 1),
@@ -131,7 +132,9 @@ def claims(outcomes: dict[str, list[Outcomes]], pairs=CLAIMS, settings: list[dic
             if row in setting and other in setting and len(setting[row]) == len(outcomes[row]) \
                     and len(setting[other]) == len(outcomes[other]):
                 columns.append((matrices(setting[row])["success"].mean(1), matrices(setting[other])["success"].mean(1)))
-        poi = st.probability_of_improvement(np.stack([c[0] for c in columns], 1), np.stack([c[1] for c in columns], 1))
+        # a Mann-Whitney over one seed a side is no estimate
+        x, y = np.stack([c[0] for c in columns], 1), np.stack([c[1] for c in columns], 1)
+        poi = st.probability_of_improvement(x, y) if min(len(x), len(y)) >= 2 else st.Estimate(*[float("nan")] * 4)
         out.append({"claim": label, "row": row, "other": other, "seeds": (b["success"].shape[0], a["success"].shape[0]),
                     "success_difference": success, "violation_share_difference": share,
                     "probability_of_improvement": poi.as_dict(), "settings": len(columns)})
@@ -142,14 +145,17 @@ def claims_table(rows: list[dict]) -> str:
     if not rows:
         return ""
     lines = ["| claim | seeds | success difference, points [95 % CI] | minimum detectable difference | verdict "
-             "| P(row > other) [95 % CI] | violation share difference, points [95 % CI] | verdict |",
+             "| P(row > other), seeds' success rates [95 % CI] | violation share difference, points [95 % CI] "
+             "| verdict |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s, v, p = r["success_difference"], r["violation_share_difference"], r["probability_of_improvement"]
+        n = r.get("settings", 1)
+        poi_text = (f"{_cell(p, digits=2)} ({n} setting{'s' if n > 1 else ''})" if np.isfinite(p["value"])
+                    else "— (one seed)")
         lines.append(f"| {r['claim']} (`{r['row']}` − `{r['other']}`) | {r['seeds'][0]} / {r['seeds'][1]} | "
-                     f"{_cell(s, True)} | {100 * s['mdd']:.1f} | {s['verdict']} | {_cell(p, digits=2)} "
-                     f"({r.get('settings', 1)} setting{'s' if r.get('settings', 1) > 1 else ''}) | "
-                     f"{_cell(v, True, 2)} | {v['verdict']} |")
+                     f"{_cell(s, True, unit='')} | {100 * s['mdd']:.1f} | {s['verdict']} | {poi_text} | "
+                     f"{_cell(v, True, 2, unit='')} | {v['verdict']} |")
     return ("\nThe paper's claims on the test episodes: row minus other, episodes paired, seeds resampled "
             "within each row; *shown* where the 95 % interval excludes 0, else *not shown at this power*, "
             "with the smallest difference this design detects 80 % of the time beside it.\n\n"
@@ -184,7 +190,7 @@ def guard_cost_table(rows: list[dict]) -> str:
     for r in rows:
         (b, o), d, (vb, vo) = r["success"], r["success_difference"], r["violations"]
         lines.append(f"| {r['algorithm']} | {r['seeds']} × {r['episodes']} | {100 * b:.1f} → {100 * o:.1f} % | "
-                     f"{_cell(d, True)} | {100 * d['mdd']:.1f} | {100 * vb:.2f} → {100 * vo:.2f} % |")
+                     f"{_cell(d, True, unit='')} | {100 * d['mdd']:.1f} | {100 * vb:.2f} → {100 * vo:.2f} % |")
     return ("\nThe guard's cost: each `+guard` row against the same runs unguarded on the same episodes "
             "(seeds and episodes paired).\n\n" + "\n".join(lines) + "\n")
 
