@@ -118,6 +118,29 @@ def test_a_truncated_checkpoint_is_named(tiny_dataset, tmp_path):
         learner("bc").train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
 
 
+class _Payload:
+    """A pickle that, when unpickled, creates the file it names: what a hostile run folder holds."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def test_loading_a_checkpoint_never_executes_code(tiny_dataset, tmp_path):
+    run, marker = tmp_path / "run", tmp_path / "pwned"
+    learner("bc").train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
+    state = torch.load(run / "checkpoint.pt", weights_only=True)
+    state["extra"]["payload"] = _Payload(marker)
+    torch.save(state, run / "checkpoint.pt")
+    with pytest.raises(ConfigError, match="not a weights-only checkpoint"):
+        load_run(run)
+    with pytest.raises(ConfigError, match="cannot resume from"):
+        learner("bc").train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
+    assert not marker.exists()
+
+
 def test_json_is_strict(tmp_path):
     path = jsonio.write_json(tmp_path / "m.json", {"a": math.nan, "b": [np.float32(1.5), np.inf], "c": np.int64(3)})
     text = path.read_text()

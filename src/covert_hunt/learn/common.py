@@ -76,8 +76,20 @@ def save_checkpoint(path: Path, step: int, modules: dict, rng: np.random.Generat
                     "extra": extra}, tmp)
 
 
+def read_checkpoint(path: Path) -> dict:
+    """A checkpoint's contents, read with ``weights_only=True``: tensors, numbers, strings and
+    containers only, so a run folder from anywhere cannot execute code when it is loaded. Anything
+    else (a truncated file, a foreign pickle) is a one-line ConfigError naming the file."""
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # UnpicklingError, EOFError, RuntimeError, ...: the file is not ours
+        raise ConfigError(f"cannot read checkpoint '{path}' ({type(err).__name__}): it is truncated, from another "
+                          "version, or not a weights-only checkpoint (nothing in it was run); retrain or restore "
+                          "it") from None
+
+
 def load_checkpoint(path: Path, modules: dict, rng: np.random.Generator) -> dict:
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = read_checkpoint(path)
     for k, m in modules.items():
         m.load_state_dict(state["modules"][k])
     rng.bit_generator.state = state["numpy_rng"]

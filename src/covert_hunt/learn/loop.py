@@ -30,7 +30,14 @@ import numpy as np
 import torch
 
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.learn.common import RunLogger, added_options, load_checkpoint, save_checkpoint, write_json
+from covert_hunt.learn.common import (
+    RunLogger,
+    added_options,
+    load_checkpoint,
+    read_checkpoint,
+    save_checkpoint,
+    write_json,
+)
 
 
 def resolve_device(device: str) -> torch.device:
@@ -235,10 +242,7 @@ def load_run(run: str | Path, env_cfg=None, expect: str | None = None) -> Loaded
     cfg = module.config_from_dict(meta["hyperparameters"])
     env_cfg = env_cfg or EnvConfig.from_stored(meta["env"])
     learner = module.make_learner(cfg, env_cfg)
-    try:
-        state = torch.load(ckpt, map_location="cpu", weights_only=False)
-    except Exception as err:  # a truncated or foreign file: name it
-        raise ConfigError(f"cannot read checkpoint '{ckpt}' ({type(err).__name__}); retrain or restore it") from None
+    state = read_checkpoint(ckpt)
     try:
         for key, m in learner.modules.items():
             m.load_state_dict(state["modules"][key])

@@ -100,8 +100,9 @@ class HuntWorld:
         ``seed`` fixes the batch's base seed; the k-th start of episode b is seeded from
         :func:`~covert_hunt.world.seeding.episode_entropy` ``(stream, seed, first_episode + b, k)``,
         so the episodes of one purpose (``collect``, ``train-eval``, ``validation``, ``test``,
-        ``env``) never replay another's. ``episode_seeds`` (one entropy value or tuple per episode)
-        overrides that, e.g. to replay episode b of a batch as a single run.
+        ``env``) never replay another's; ``reset(seed=s, stream=p, first_episode=b)`` on a world of
+        one episode replays episode b of a batch as a single run. ``episode_seeds`` (one raw entropy
+        value or tuple per episode) overrides the streams, for a caller that manages its own.
         """
         if seed is not None:
             self._seed = int(seed)
