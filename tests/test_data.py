@@ -290,6 +290,37 @@ def test_checksum_mismatch(written, tmp_path, name, index):
     read_dataset(path, verify=False)
 
 
+def _edited_config(text: str) -> str:
+    cfg = json.loads(text)
+    cfg["world"]["arena_size"] = 2 * cfg["world"]["arena_size"]
+    return json.dumps(cfg)
+
+
+@pytest.mark.parametrize("attr, edit, needle", [
+    ("config", _edited_config, "'config' attribute was changed"),
+    ("tier", lambda v: "expert", "'tier' attribute was changed"),
+    ("seed_scheme", lambda v: "legacy-v0", "'seed_scheme' attribute was changed"),
+    ("config", lambda v: "{not json", "'config' attribute is not JSON"),
+])
+def test_attributes_that_change_meaning_are_checked(written, tmp_path, attr, edit, needle):
+    """The arrays' checksum alone let an edited world or tier pass into training."""
+    path = _copy(written, tmp_path / "a.h5")
+    with h5py.File(path, "r+") as f:
+        value = f.attrs[attr]
+        f.attrs[attr] = edit(value.decode() if isinstance(value, bytes) else str(value))
+    with pytest.raises(DatasetError, match=needle) as exc:
+        read_dataset(path)
+    assert len(str(exc.value).splitlines()) == 1
+    assert cli.main(["dataset-info", str(path)]) == 2
+
+
+def test_datasets_without_attribute_hashes_still_read(written, tmp_path):
+    path = _copy(written, tmp_path / "old.h5")
+    with h5py.File(path, "r+") as f:
+        del f.attrs["attr_checksums"]
+    assert read_dataset(path).attrs["tier"] == "mixed"
+
+
 def test_truncated_file(written, tmp_path):
     path = _copy(written, tmp_path / "t.h5")
     with open(path, "r+b") as f:

@@ -104,6 +104,40 @@ def _checksum(arrays: dict[str, np.ndarray], episodes: dict[str, np.ndarray]) ->
     return h.hexdigest()
 
 
+#: Attributes that change what a dataset means (the world it was made in, who made it, how its
+#: episodes were seeded); each is hashed on writing and checked on every read.
+MEANING_ATTRS = ("config", "tier", "policies", "policy_episodes", "roles", "seed", "seed_scheme", "target_policy")
+
+
+def _stored(value) -> str:
+    """An attribute as HDF5 holds it, as text (dicts and lists are stored as JSON)."""
+    if isinstance(value, (dict, list)):
+        value = json.dumps(value)
+    if isinstance(value, bytes):
+        value = value.decode()
+    return str(value)
+
+
+def _attr_hashes(attrs: dict) -> dict:
+    return {k: hashlib.sha256(_stored(attrs[k]).encode()).hexdigest()[:16] for k in MEANING_ATTRS if k in attrs}
+
+
+def _check_attrs(path: Path, attrs: dict) -> None:
+    """DatasetError naming the first attribute that no longer is what was written."""
+    try:
+        json.loads(attrs.get("config", "{}"))
+    except (TypeError, ValueError):
+        raise DatasetError(f"dataset '{path}': its 'config' attribute is not JSON (the file was edited or "
+                           "damaged); collect it again") from None
+    if "attr_checksums" not in attrs:  # written before attributes were hashed
+        return
+    written, now = json.loads(attrs["attr_checksums"]), _attr_hashes(attrs)
+    for key in sorted(set(written) | set(now)):
+        if written.get(key) != now.get(key):
+            raise DatasetError(f"dataset '{path}': its '{key}' attribute was changed after it was written (it no "
+                               "longer matches its checksum); collect it again or restore the file")
+
+
 def write_dataset(path: str | Path, arrays: dict, episodes: dict, attrs: dict,
                   normalisers: dict | None = None, overwrite: bool = False) -> Path:
     """Write atomically (temporary name, then rename). Refuses to replace a file unless told."""
@@ -135,7 +169,8 @@ def write_dataset(path: str | Path, arrays: dict, episodes: dict, attrs: dict,
                 "package_version": __version__, "num_transitions": n,
                 "num_episodes": int(np.asarray(episodes["starts"]).shape[0]),
                 "checksum": _checksum({k: np.asarray(v) for k, v in arrays.items()},
-                                      {k: np.asarray(v) for k, v in episodes.items()})}
+                                      {k: np.asarray(v) for k, v in episodes.items()}),
+                "attr_checksums": json.dumps(_attr_hashes(attrs))}
         for k, v in {**attrs, **meta}.items():
             f.attrs[k] = v if not isinstance(v, (dict, list)) else json.dumps(v)
     return path
@@ -172,5 +207,7 @@ def read_dataset(path: str | Path, verify: bool = True) -> Dataset:
     if verify and _checksum(arrays, episodes) != attrs.get("checksum"):
         raise DatasetError(f"dataset '{path}' fails its checksum: the file was modified or damaged; "
                            "collect it again")
+    if verify:
+        _check_attrs(path, attrs)
     attrs["normalisers"] = normalisers
     return Dataset(arrays, episodes, attrs, path)
