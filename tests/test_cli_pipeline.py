@@ -28,11 +28,17 @@ def test_collect_train_evaluate(tmp_path, capsys):
                  "--plan-opt", "inverse_model=vehicle", "--plan-opt", "covert_guidance=50",
                  "--out", str(tmp_path / "vehicle")]) == 0
     recorded = json.loads((tmp_path / "vehicle" / "metrics.json").read_text())["policy_overrides"]
-    assert recorded["plan_options"] == {"inverse_model": "vehicle", "covert_guidance": "50"}
+    assert recorded["plan_options"] == {"sampling_steps": 2, "inverse_model": "vehicle", "covert_guidance": "50"}
     capsys.readouterr()
     assert main(["evaluate", str(run), "--plan-opt", "train_steps=9"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not sampling option" in err[0]
+    # the flags are validated as their --plan-opt twins are
+    for flag, needle in ((["--steps", "0"], "sampling_steps"), (["--steps", "100000"], "must not exceed"),
+                         (["--replan-every", "0"], "replan_every")):
+        assert main(["evaluate", str(run), "--episodes", "1", *flag]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and needle in err[0]
 
 
 def test_madiff_trains_through_the_registry_and_evaluates(tmp_path, capsys):

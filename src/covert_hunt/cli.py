@@ -202,12 +202,14 @@ def cmd_evaluate(args) -> int:
     from covert_hunt.threads import set_threads
 
     set_threads(args.threads)
-    overrides = {k: v for k, v in (("sampler", args.sampler), ("steps", args.steps),
-                                   ("replan_every", args.replan_every)) if v is not None}
+    # the flags are shorthands of sampling options, validated by the same code as --plan-opt
+    options = {k: v for k, v in (("sampler", args.sampler), ("sampling_steps", args.steps),
+                                 ("replan_every", args.replan_every)) if v is not None}
     if args.plan_opt:
         from covert_hunt.learn.registry import parse_options
 
-        overrides["plan_options"] = parse_options(args.plan_opt, "--plan-opt", "--plan-opt covert_guidance=1000")
+        options.update(parse_options(args.plan_opt, "--plan-opt", "--plan-opt covert_guidance=1000"))
+    overrides = {"plan_options": options} if options else {}
     if overrides and run_algorithm(args.run) not in ("amadp", "madiff"):
         raise ConfigError(f"--sampler/--steps/--replan-every/--plan-opt apply to diffusion planners only, not to "
                           f"'{run_algorithm(args.run)}'; drop them")
