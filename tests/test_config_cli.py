@@ -148,6 +148,11 @@ def test_bad_yaml_file(tmp_path):
     with pytest.raises(ConfigError, match="not valid YAML") as exc:
         EnvConfig.from_yaml(path)
     assert "\n" not in str(exc.value)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"\x89PNG\r\n\x1a\n\xff\xfe\x00")
+    with pytest.raises(ConfigError, match="not UTF-8"):
+        EnvConfig.from_yaml(binary)
+    assert cli.main(["simulate", "--config", str(binary), "--out", str(tmp_path / "x")]) == 2
     listed = tmp_path / "list.yaml"
     listed.write_text("- 1\n- 2\n")
     with pytest.raises(ConfigError, match="mapping"):

@@ -141,6 +141,14 @@ def test_loading_a_checkpoint_never_executes_code(tiny_dataset, tmp_path):
     assert not marker.exists()
 
 
+def test_resuming_into_an_empty_config_json_is_one_line(tiny_dataset, tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text("")
+    with pytest.raises(ConfigError, match="empty or not valid JSON"):
+        learner("bc").train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
+
+
 def test_json_is_strict(tmp_path):
     path = jsonio.write_json(tmp_path / "m.json", {"a": math.nan, "b": [np.float32(1.5), np.inf], "c": np.int64(3)})
     text = path.read_text()

@@ -194,7 +194,9 @@ class EnvConfig:
         if not path.is_file():
             raise ConfigError(f"config file '{path}' not found; pass an existing YAML file")
         try:
-            data = yaml.safe_load(path.read_text())
+            data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        except UnicodeDecodeError:
+            raise ConfigError(f"config file '{path}' is not UTF-8 text (a binary file?); pass a YAML file") from None
         except yaml.YAMLError as exc:
             raise ConfigError(f"config file '{path}' is not valid YAML: {exc}".splitlines()[0]) from None
         if data is not None and not isinstance(data, dict):

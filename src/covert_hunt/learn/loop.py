@@ -93,7 +93,13 @@ def _check_resume(meta_path: Path, meta: dict, added: dict) -> None:
     """ConfigError naming the first difference between a run folder and what is asked of it. An
     option the run's config.json lacks because it was added to the package later counts as the
     value it was trained with (``added``, :func:`~covert_hunt.learn.common.added_options`)."""
-    old = json.loads(meta_path.read_text())
+    try:
+        old = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise ConfigError(f"'{meta_path}' is empty or not valid JSON: the run folder is damaged; restore it, "
+                          "or train into a new --out") from None
+    if not isinstance(old, dict):
+        raise ConfigError(f"'{meta_path}' does not hold a run's config; train into a new --out")
     if old.get("algorithm") != meta["algorithm"]:
         raise ConfigError(f"'{meta_path.parent}' holds a run of {old.get('algorithm')}, not of {meta['algorithm']}; "
                           "train into a new --out")
