@@ -229,7 +229,7 @@ def test_write_read_round_trip(short, written):
         assert set(norms[name]) == {"mean", "std", "min", "max"}
         for key, value in stats.items():
             np.testing.assert_allclose(norms[name][key], value, err_msg=f"{name}/{key}")
-    assert not written.with_name(written.name + ".partial").exists()
+    assert not list(written.parent.glob("*.partial"))
     assert list(written.parent.iterdir()) == [written]
 
 
@@ -244,7 +244,7 @@ def test_refuses_to_overwrite_unless_told(short, tmp_path):
     ds = read_dataset(path)
     np.testing.assert_array_equal(ds["actions"], a["actions"])
     assert ds.attrs["normalisers"] == {}
-    assert not (tmp_path / "d.h5.partial").exists()
+    assert not list(tmp_path.glob("*.partial"))
 
 
 def test_write_rejects_missing_fields(short, tmp_path):
@@ -567,7 +567,7 @@ def test_cli_collect_and_dataset_info(tmp_path, capsys):
     assert cli.main(_collect_argv(out)) == 0
     printed = capsys.readouterr()
     assert "# Dataset card" in printed.out and "wrote" in printed.out
-    assert out.is_file() and not (tmp_path / "e.h5.partial").exists()
+    assert out.is_file() and not list(tmp_path.glob("*.partial"))
     card = json.loads((tmp_path / "e.card.json").read_text())
     assert card["episodes"] == 2 and card["tier"] == "expert" and card["target_policy"] == "scripted"
     md = (tmp_path / "e.card.md").read_text()

@@ -3,6 +3,7 @@ its config in one line, and a run folder refuses what it was not trained with.""
 
 import json
 import math
+import os
 
 import numpy as np
 import pytest
@@ -89,7 +90,7 @@ def test_a_run_folder_refuses_other_settings_and_a_second_trainer(tiny_dataset, 
     tiny_dataset.attrs.setdefault("checksum", "in-memory")
     with pytest.raises(ConfigError, match="checksums differ"):
         bc.train(other, tiny_config("bc"), run, target="scripted", progress=False)
-    with run_lock(run), pytest.raises(ConfigError, match="another process is training"):
+    with run_lock(run), pytest.raises(ConfigError, match=f"process {os.getpid()} is training into"):
         bc.train(tiny_dataset, tiny_config("bc"), run, target="scripted", progress=False)
 
 

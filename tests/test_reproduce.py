@@ -320,3 +320,13 @@ def test_variants_of_one_learner_never_share_a_line_style():
     assert styles[0] == styles[1] == styles[4] == "-"  # a learner's own row is solid
     assert len({styles[0], styles[2], styles[3]}) == 3  # AMADP, attention=self, attention=off
     assert styles[5] == styles[2]  # the first variant of each learner: the same dash
+
+
+def test_a_second_pipeline_into_one_folder_is_refused_naming_the_first(tmp_path):
+    from covert_hunt.files import folder_lock
+
+    plan = make_plan("quick", seeds=1, algorithms=["bc"])
+    with folder_lock(tmp_path, "running a reproduction into", name=".reproduce.lock"):
+        with pytest.raises(ConfigError, match=f"process {os.getpid()} is running a reproduction into"):
+            reproduce(plan, tmp_path, progress=False)
+    assert not (tmp_path / "plan.json").exists()  # refused before any work

@@ -1,11 +1,15 @@
-"""Writing files so that no reader ever sees half of one: write beside, then rename."""
+"""Writing files so that no reader ever sees half of one (write beside, then rename), and one
+writer at a time per folder (an advisory lock that names its holder)."""
 
 from __future__ import annotations
 
+import fcntl
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+
+from covert_hunt.config import ConfigError
 
 
 @contextmanager
@@ -14,7 +18,8 @@ def atomic_path(path: str | Path, suffix: str = ".partial") -> Iterator[Path]:
     it is renamed over ``path`` (atomic on POSIX), otherwise removed. ``suffix`` must keep any
     extension a writer insists on (``np.savez`` appends ``.npz`` to names without it)."""
     path = Path(path)
-    tmp = path.with_name(path.name + suffix)
+    # one temporary name per process: two writers of one path never delete each other's file
+    tmp = path.with_name(f"{path.name}.{os.getpid()}{suffix}")
     try:
         yield tmp
         os.replace(tmp, path)
@@ -28,3 +33,28 @@ def write_text(path: str | Path, text: str) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text)
     return Path(path)
+
+
+@contextmanager
+def folder_lock(folder: str | Path, what: str, name: str = ".lock") -> Iterator[None]:
+    """Hold ``folder/name`` while the block runs; a second process is refused at once, in one
+    line naming the process that holds it (``what``: what the holder is doing there)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    handle = (folder / name).open("a+")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        holder = handle.read().strip() or "another process"
+        handle.close()
+        raise ConfigError(f"{holder} is {what} '{folder}'; wait for it to finish or use another --out") from None
+    try:
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"process {os.getpid()}")
+        handle.flush()
+        yield
+    finally:
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        handle.close()

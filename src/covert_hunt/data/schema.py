@@ -182,8 +182,8 @@ def read_dataset(path: str | Path, verify: bool = True) -> Dataset:
     if path.is_dir():
         raise DatasetError(f"dataset '{path}' is a folder; pass the .h5 file written by `covert-hunt collect`")
     if not path.is_file():
-        partial = path.with_name(path.name + ".partial")
-        hint = " (an unfinished collection left a .partial file; collect again)" if partial.exists() else ""
+        partial = any(path.parent.glob(f"{path.name}*.partial")) if path.parent.is_dir() else False
+        hint = " (an unfinished collection left a .partial file; collect again)" if partial else ""
         raise DatasetError(f"dataset '{path}' not found{hint}")
     try:
         with h5py.File(path, "r") as f:

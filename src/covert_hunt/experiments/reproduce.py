@@ -10,6 +10,7 @@ command: finished stages are skipped, an interrupted training resumes from its c
 from __future__ import annotations
 
 import time
+from contextlib import nullcontext
 from dataclasses import asdict
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from covert_hunt.experiments.plan import (
 )
 from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
+from covert_hunt.files import folder_lock
 from covert_hunt.jsonio import write_json
 from covert_hunt.learn.registry import (
     ALGORITHMS,
@@ -153,12 +155,21 @@ def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None
     only that far and stops, as a kill would (for tests of resumption). ``report_only`` trains
     nothing: it reports the jobs that have finished (while others may still be running) and lists
     the missing ones. ``threads``: torch threads per job (default 2 in-process, 1 per Ray worker)."""
-    from covert_hunt.experiments import report
-
     if threads is not None and threads < 1:
         raise ConfigError(f"--threads must be >= 1, got {threads}")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    # one pipeline per output folder: a second would write the same stages and temporary files
+    # (a report of what has finished reads beside a running pipeline)
+    lock = nullcontext() if report_only else folder_lock(out, "running a reproduction into", name=".reproduce.lock")
+    with lock:
+        return _reproduce(plan, out, workers, address, retrain_evader, progress, publish, stop_after, report_only,
+                          threads)
+
+
+def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain_evader: bool, progress: bool,
+               publish, stop_after: int | None, report_only: bool, threads: int | None) -> dict:
+    from covert_hunt.experiments import report
+
     start = time.perf_counter()
     _check_algorithms(plan)
     write_json(out / "plan.json", plan.to_dict())

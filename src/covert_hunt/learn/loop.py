@@ -19,10 +19,8 @@ a second process training into the same folder is refused while the first holds 
 
 from __future__ import annotations
 
-import fcntl
 import json
 import time
-from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -30,6 +28,7 @@ import numpy as np
 import torch
 
 from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.files import folder_lock
 from covert_hunt.learn.common import (
     RunLogger,
     added_options,
@@ -72,21 +71,9 @@ def _move(learner, device) -> None:
                         state[k] = v.to(device)
 
 
-@contextmanager
 def run_lock(folder: Path):
-    """Hold ``folder/.lock`` for the duration; a second holder is refused at once."""
-    folder.mkdir(parents=True, exist_ok=True)
-    handle = (folder / ".lock").open("w")
-    try:
-        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        handle.close()
-        raise ConfigError(f"another process is training into '{folder}'; wait for it or use another --out") from None
-    try:
-        yield
-    finally:
-        fcntl.flock(handle, fcntl.LOCK_UN)
-        handle.close()
+    """Hold ``folder/.lock`` while training; a second holder is refused at once, naming the first."""
+    return folder_lock(folder, "training into")
 
 
 def _check_resume(meta_path: Path, meta: dict, added: dict) -> None:
