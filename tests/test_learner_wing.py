@@ -255,3 +255,18 @@ def test_bc_with_an_ema_acts_with_the_averaged_weights_and_resumes_exactly(tiny_
     ema, actor = run.learner.core.ema.module, run.learner.core.actor
     assert run.policy().actor is ema
     assert any(not torch.equal(p, q) for p, q in zip(ema.parameters(), actor.parameters(), strict=True))
+
+
+def test_an_unfinished_run_is_not_reported_as_final(tiny_dataset, tmp_path):
+    from covert_hunt.learn.registry import evaluate_run
+
+    run, cfg = tmp_path / "run", tiny_config("bc")
+    learner("bc").train(tiny_dataset, cfg, run, target="scripted", progress=False, stop_after=3)
+    with pytest.raises(ConfigError, match=f"trained 3 of {cfg.train_steps} steps"):
+        evaluate_run(run, 2, target="scripted", figures=False)
+    metrics, _ = evaluate_run(run, 2, target="scripted", figures=False, partial=True)
+    assert metrics["checkpoint_step"] == 3 and metrics["training_finished"] is False
+    learner("bc").train(tiny_dataset, cfg, run, target="scripted", progress=False)  # resumes to the end
+    assert not (run / "eval").exists() and (run / "eval-step3" / "metrics.json").is_file()
+    metrics, _ = evaluate_run(run, 2, target="scripted", figures=False)
+    assert metrics["checkpoint_step"] == cfg.train_steps and metrics["training_finished"] is True

@@ -216,7 +216,8 @@ def cmd_evaluate(args) -> int:
     out = Path(args.out) if args.out else None
     guard, options = _guard(args)
     metrics, _ = evaluate_run(args.run, args.episodes, args.seed, args.target, out, guard=guard,
-                              guard_options=options, env_overrides=args.set, split=args.split, **overrides)
+                              guard_options=options, env_overrides=args.set, split=args.split, partial=args.partial,
+                              **overrides)
     _print_table(metrics, f"evaluate {args.run}{'' if guard == 'none' else ' + guard'} vs {args.target}, "
                           f"{args.episodes} {args.split} episodes")
     out = out or (Path(args.run) if Path(args.run).is_dir() else Path(args.run).parent) / \
@@ -398,6 +399,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a planner's sampling option for this evaluation, named as in its config, e.g. "
                         "--plan-opt covert_guidance=1000 --plan-opt inverse_model=vehicle (repeatable)")
     p.add_argument("--out", help="output folder (default RUN/eval, RUN/eval-guard when guarded)")
+    p.add_argument("--partial", action="store_true",
+                   help="evaluate a run that has not finished training (its checkpoint as it is; recorded)")
     p.add_argument("--threads", type=_int_at_least(1), default=2, help="threads for torch and the simulator")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="change one key of the run's environment for this evaluation, e.g. --set "

@@ -33,5 +33,5 @@ def dumps(obj, **kw) -> str:
 
 
 def write_json(path: str | Path, obj, indent: int = 2) -> Path:
-    """Write ``obj`` as strict JSON through ``PATH.partial`` and a rename: never half a file."""
+    """Write ``obj`` as strict JSON through ``PATH.PID.partial`` and a rename: never half a file."""
     return write_text(path, dumps(obj, indent=indent))

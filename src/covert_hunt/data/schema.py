@@ -1,6 +1,6 @@
 """The offline dataset file: one HDF5 file, readable with h5py alone (``docs/datasets.md``).
 
-Writing goes to ``NAME.partial`` and is renamed when complete, so an interrupted collection
+Writing goes to ``NAME.PID.partial`` and is renamed when complete, so an interrupted collection
 never leaves a file that looks finished. Opening checks the schema and environment versions
 and a SHA-256 checksum over every array, and fails with one line naming the problem.
 """

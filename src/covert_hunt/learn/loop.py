@@ -154,6 +154,8 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
         _move(learner, dev)
         start = time.perf_counter()
         end = cfg.train_steps if stop_after is None else min(stop_after, cfg.train_steps)
+        if step < end:
+            _set_aside_evaluations(out)
         bar = tqdm(total=cfg.train_steps, initial=step, desc=f"train {name}", disable=not progress)
         while step < end:
             scalars = learner.update(_to(learner.sample(cfg.batch_size, rng), dev), step)
@@ -190,6 +192,23 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
     return ckpt
 
 
+def _set_aside_evaluations(out: Path) -> None:
+    """Move the run's evaluations of earlier weights out of the way (``eval`` -> ``eval-step100``),
+    so that no evaluation of a checkpoint is left beside weights trained further."""
+    for name in ("eval", "eval-guard"):
+        folder = out / name
+        if not folder.is_dir():
+            continue
+        try:
+            step = json.loads((folder / "metrics.json").read_text()).get("checkpoint_step", "unknown")
+        except (OSError, ValueError):
+            step = "unknown"
+        target, n = out / f"{name}-step{step}", 1
+        while target.exists():
+            target, n = out / f"{name}-step{step}-{n}", n + 1
+        folder.rename(target)
+
+
 @dataclass
 class LoadedRun:
     """A trained run: its algorithm, hyper-parameters, environment and learner (weights loaded)."""
@@ -199,6 +218,12 @@ class LoadedRun:
     env_cfg: object
     learner: object
     folder: Path
+    step: int = 0
+    """the checkpoint's training step (``cfg.train_steps`` once training has finished)"""
+
+    @property
+    def finished(self) -> bool:
+        return self.step >= self.cfg.train_steps
 
     def policy(self, env_cfg=None, **overrides):
         return self.learner.policy(env_cfg or self.env_cfg, **overrides)
@@ -243,4 +268,4 @@ def load_run(run: str | Path, env_cfg=None, expect: str | None = None) -> Loaded
         raise ConfigError(f"checkpoint '{ckpt}' does not fit its config.json ({str(err).splitlines()[0][:120]}); "
                           "retrain the run") from None
     learner.extra.update({k: v for k, v in state.get("extra", {}).items() if k not in _CLOCKS})
-    return LoadedRun(meta["algorithm"], cfg, env_cfg, learner, folder)
+    return LoadedRun(meta["algorithm"], cfg, env_cfg, learner, folder, int(state.get("step", 0)))

@@ -107,14 +107,16 @@ def load_policy(run: str | Path, env_cfg=None, **overrides):
 def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
                  out: str | Path | None = None, figures: bool = True, guard: str | None = None,
                  guard_options: dict | None = None, env_overrides: list[str] | None = None,
-                 split: str = "test", **overrides) -> tuple[dict, Rollout]:
+                 split: str = "test", partial: bool = False, **overrides) -> tuple[dict, Rollout]:
     """Load a trained run's policy (``overrides`` go to its loader), wrap it in ``guard``
     (:func:`~covert_hunt.policies.guard.guarded`) and :func:`evaluate_policy` it; ``out``
     defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded). ``env_overrides``
     (``section.key=value``) change the run's environment for this evaluation only (a capture rule,
     the current, the detector), not what the hunters observe. Episodes of the run's own dataset
-    are refused (:func:`~covert_hunt.world.seeding.check_disjoint`)."""
+    are refused (:func:`~covert_hunt.world.seeding.check_disjoint`), and so is a run that has not
+    finished training unless ``partial``; the metrics record the checkpoint's step."""
     from covert_hunt.evaluation.evaluate import evaluate_policy
+    from covert_hunt.learn.loop import load_run
     from covert_hunt.policies.guard import guarded
     from covert_hunt.world.seeding import check_disjoint
 
@@ -123,8 +125,15 @@ def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str
     default = "eval" if guard in (None, "none") else "eval-guard"
     out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / default
     env_cfg = _changed_env(run, env_overrides) if env_overrides else None
-    policy = guarded(load_policy(run, env_cfg, **overrides), guard, **(guard_options or {}))
-    extra = {**({"env_overrides": list(env_overrides)} if env_overrides else {}),
+    loaded = load_run(run, env_cfg)
+    if not loaded.finished and not partial:
+        raise ConfigError(f"'{loaded.folder}' has trained {loaded.step} of {loaded.cfg.train_steps} steps (still "
+                          "training, or interrupted): resume it with the same `covert-hunt train` command, or pass "
+                          "--partial to evaluate its checkpoint as it is")
+    policy = guarded(loaded.policy(**overrides), guard, **(guard_options or {}))
+    extra = {"checkpoint_step": loaded.step, "train_steps": loaded.cfg.train_steps,
+             "training_finished": loaded.finished,
+             **({"env_overrides": list(env_overrides)} if env_overrides else {}),
              **({"policy_overrides": overrides} if overrides else {})}  # how this evaluation differs
     return evaluate_policy(policy, episodes, seed, target, out, figures, extra=extra or None, split=split)
 
