@@ -614,3 +614,14 @@ def test_cli_dataset_info_corrupt_file(tmp_path, capsys):
     assert cli.main(["dataset-info", str(bad)]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "truncated or corrupt" in lines[0]
+
+
+def test_dataset_info_in_a_read_only_folder_prints_the_card(written, capsys, monkeypatch):
+    """Root writes anywhere, so the read-only folder is the write that fails."""
+    def refuse(path, card):
+        raise PermissionError(13, "Permission denied", str(path))
+
+    monkeypatch.setattr(cli, "_write_card", refuse)
+    assert cli.main(["dataset-info", str(written)]) == 0
+    printed = capsys.readouterr()
+    assert "# Dataset card" in printed.out and "not saved" in printed.err and "Permission denied" in printed.err

@@ -183,3 +183,17 @@ def test_max_cycles_truncates_and_bad_values_are_one_line():
     for bad in (0, -1, 2.5):
         with pytest.raises(ConfigError, match="max_cycles"):
             covert_hunt_v0.parallel_env(_cfg(), max_cycles=bad)
+
+
+def test_both_envs_refuse_a_step_after_the_end():
+    """Gymnasium and PettingZoo agree: an ended episode raises until reset()."""
+    env = CovertHuntTargetEnv(_cfg(extra=["world.max_steps=3"]))
+    env.reset(seed=0)
+    ended = False
+    while not ended:
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        ended = terminated or truncated
+    with pytest.raises(RuntimeError, match="finished episode"):
+        env.step(env.action_space.sample())
+    env.reset(seed=1)
+    env.step(env.action_space.sample())

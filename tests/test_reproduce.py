@@ -330,3 +330,20 @@ def test_a_second_pipeline_into_one_folder_is_refused_naming_the_first(tmp_path)
         with pytest.raises(ConfigError, match=f"process {os.getpid()} is running a reproduction into"):
             reproduce(plan, tmp_path, progress=False)
     assert not (tmp_path / "plan.json").exists()  # refused before any work
+
+
+@pytest.mark.parametrize("algorithms, publish, needle", [
+    (["bc:hiden_dim=8"], None, "bc has no option"),
+    (["bc"], "file", "is a file"),
+])
+def test_bad_rows_and_publish_targets_are_refused_before_any_stage(tmp_path, algorithms, publish, needle):
+    target = None
+    if publish:
+        target = tmp_path / "results.md"
+        target.write_text("precious")
+    plan = make_plan("quick", seeds=1, algorithms=algorithms)
+    with pytest.raises(ConfigError, match=needle):
+        reproduce(plan, tmp_path / "out", progress=False, publish=target)
+    assert not (tmp_path / "out" / "stages").exists()
+    if publish:
+        assert target.read_text() == "precious"

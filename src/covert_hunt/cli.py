@@ -310,8 +310,11 @@ def cmd_dataset_info(args) -> int:
     from covert_hunt.data.schema import read_dataset
 
     card = dataset_card(read_dataset(args.file))
-    _write_card(Path(args.file), card)
     print(format_card(card), end="")
+    try:
+        _write_card(Path(args.file), card)
+    except OSError as exc:  # a read-only folder: the card is printed, not saved
+        print(f"covert-hunt: note: the card was not saved beside the dataset ({exc.strerror or exc})", file=sys.stderr)
     return 0
 
 

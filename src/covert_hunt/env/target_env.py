@@ -60,6 +60,8 @@ class CovertHuntTargetEnv(gymnasium.Env):
         return self.world.target_observation()[0], {"hunters": self.hunters.name}
 
     def step(self, action):
+        if self.world.done[0]:  # as the PettingZoo env does: an ended episode is not stepped on
+            raise RuntimeError("step() called on a finished episode; call reset() first")
         hunter_actions = self.hunters.act(self.world.hunter_observations())
         target_action = np.asarray(action, dtype=float)[None]
         if self.base is not None:

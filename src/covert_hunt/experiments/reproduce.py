@@ -172,6 +172,10 @@ def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain
 
     start = time.perf_counter()
     _check_algorithms(plan)
+    for algorithm in dict.fromkeys(trained_name(a) for a in plan.algorithms):  # every variant's options, now
+        _resolved_config(plan, algorithm, _overrides(plan, algorithm), 0)
+    if publish is not None and Path(publish).exists() and not Path(publish).is_dir():
+        raise ConfigError(f"--publish '{publish}' is a file; pass a folder (e.g. docs) to publish results.md into")
     write_json(out / "plan.json", plan.to_dict())
     env_cfg, target = plan.env_config, plan.target
     if retrain_evader:
