@@ -62,7 +62,13 @@ def test_compare_on_two_simulations_of_the_same_episodes(tmp_path, capsys):
     assert f"{expected:+6.1f}" in printed
     assert cli.main(["compare", "--base", str(tmp_path / "a"), "--other", str(tmp_path / "c")]) == 2
     err = capsys.readouterr().err
-    assert "did not play the same episodes (evaluation seeds 0 and 1" in err and err.count("\n") == 1
+    assert "did not play the same episodes (splits test and test, seeds 0 and 1" in err and err.count("\n") == 1
+    # the same split, seed and count but another world: the hint names the environment
+    assert cli.main(["simulate", "--hunters", "covert", "--out", str(tmp_path / "d")] + common
+                    + ["--set", "world.arena_size=1400"]) == 0
+    capsys.readouterr()
+    assert cli.main(["compare", "--base", str(tmp_path / "a"), "--other", str(tmp_path / "d")]) == 2
+    assert "environments differ" in capsys.readouterr().err
     (tmp_path / "b" / "rollout.npz").write_bytes(b"not a zip")
     assert cli.main(["compare", "--base", str(tmp_path / "a"), "--other", str(tmp_path / "b")]) == 2
     assert "cannot read the evaluation" in capsys.readouterr().err

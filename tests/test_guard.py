@@ -169,6 +169,8 @@ def test_guard_options_and_errors_are_one_line():
         guard_options({"margin": "lots"})
     with pytest.raises(ConfigError, match=r"margin must be in \(0, 1\]"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), margin=1.5)
+    with pytest.raises(ConfigError, match="guard seed must be >= 0"):
+        CovertGuard(Spy(CFG, [[0, 0]] * 3), seed=-1)
     with pytest.raises(ConfigError, match="without a guard"):
         guarded(Spy(CFG, [[0, 0]] * 3), "none", margin=0.3)
     with pytest.raises(ConfigError, match="unknown guard 'shield'"):

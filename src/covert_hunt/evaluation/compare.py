@@ -38,6 +38,7 @@ class Outcomes:
     first_covert: np.ndarray  # index of the first covert step, -1 if never
     start: np.ndarray         # (B, M+1, 2) the start positions [m]: the episodes' identity
     obstacles: np.ndarray     # (B, K, 3)
+    split: str | None = None              # the seed stream's split (None: before seed streams)
     lengths: np.ndarray | None = None     # decisions played
     strict: np.ndarray | None = None      # captured with the target inside the hunters' hull
     collisions: np.ndarray | None = None  # decisions with a hunter in contact
@@ -53,7 +54,8 @@ def load_outcomes(folder: str | Path) -> Outcomes:
             raise ConfigError(f"'{path}' is missing: compare reads folders written by `covert-hunt evaluate` or "
                               "`covert-hunt simulate` (rerun it to write rollout.npz)")
     try:
-        seed = json.loads(paths[0].read_text()).get("seed")
+        recorded = json.loads(paths[0].read_text())
+        seed, split = recorded.get("seed"), recorded.get("split")
         with np.load(paths[1]) as data:
             kl, active, bound = data["kl"], data["active"].astype(bool), float(data["bound"])
             captured, start, obstacles = data["captured"].astype(bool), data["positions"][0], data["obstacles"]
@@ -65,7 +67,7 @@ def load_outcomes(folder: str | Path) -> Outcomes:
     first = first_covert_index(ok, active)
     after = active & (first[None] >= 0) & (np.arange(len(kl))[:, None] >= first[None])
     return Outcomes(str(folder), seed, captured, (after & ~ok).sum(0), after.sum(0), first,
-                    np.asarray(start, float), np.asarray(obstacles, float), **extra)
+                    np.asarray(start, float), np.asarray(obstacles, float), split, **extra)
 
 
 def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
@@ -82,9 +84,13 @@ def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
         same = b.start.shape == o.start.shape and np.allclose(b.start, o.start, atol=1e-3) \
             and b.obstacles.shape == o.obstacles.shape and np.allclose(b.obstacles, o.obstacles, atol=1e-3)
         if not same:
-            raise ConfigError(f"'{b.folder}' and '{o.folder}' did not play the same episodes (evaluation seeds "
-                              f"{b.seed} and {o.seed}, {len(b.captured)} and {len(o.captured)} episodes): evaluate "
-                              "both with the same --split, --seed and --episodes")
+            if (b.seed, b.split, len(b.captured)) == (o.seed, o.split, len(o.captured)):
+                hint = ("their split, seed and episodes agree, so their environments differ: evaluate both with "
+                        "the same --config and --set")
+            else:
+                hint = (f"splits {b.split} and {o.split}, seeds {b.seed} and {o.seed}, {len(b.captured)} and "
+                        f"{len(o.captured)} episodes: evaluate both with the same --split, --seed and --episodes")
+            raise ConfigError(f"'{b.folder}' and '{o.folder}' did not play the same episodes ({hint})")
     cat = {key: [np.concatenate([getattr(x, key) for x in side]) for side in (base, other)]
            for key in ("captured", "violations", "steps", "first_covert")}
     n = len(cat["captured"][0])

@@ -149,6 +149,8 @@ class CovertGuard(Policy):
         super().__init__(cfg or policy.cfg)
         if not 0.0 < margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
+        if int(seed) < 0:  # a NumPy seed
+            raise ConfigError(f"guard seed must be >= 0, got {seed}")
         if headings < 2 or min(clearance, memory, target_uncertainty, target_noise) < 0:
             raise ConfigError("guard needs headings >= 2 and clearance, memory, target_uncertainty, "
                               f"target_noise >= 0; got headings={headings}, clearance={clearance}, "
