@@ -625,3 +625,22 @@ def test_dataset_info_in_a_read_only_folder_prints_the_card(written, capsys, mon
     assert cli.main(["dataset-info", str(written)]) == 0
     printed = capsys.readouterr()
     assert "# Dataset card" in printed.out and "not saved" in printed.err and "Permission denied" in printed.err
+
+
+def test_ctrl_c_during_the_hdf5_write_is_raised_and_leaves_no_file(short, tmp_path, monkeypatch):
+    import signal
+
+    from covert_hunt.data import schema
+
+    _, a, ep, attrs = short
+    hashes = schema._attr_hashes
+
+    def interrupted(values):  # runs inside the write, while h5py holds the file
+        os.kill(os.getpid(), signal.SIGINT)
+        return hashes(values)
+
+    monkeypatch.setattr(schema, "_attr_hashes", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        write_dataset(tmp_path / "i.h5", a, ep, attrs)
+    assert list(tmp_path.iterdir()) == []
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

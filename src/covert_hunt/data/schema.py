@@ -16,7 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from covert_hunt.files import atomic_path
+from covert_hunt.files import atomic_path, deferred_interrupt
 from covert_hunt import __version__
 from covert_hunt.config import EnvConfig
 from covert_hunt.world.core import ENV_ID, ENV_VERSION
@@ -151,7 +151,8 @@ def write_dataset(path: str | Path, arrays: dict, episodes: dict, attrs: dict,
     path.parent.mkdir(parents=True, exist_ok=True)
     n = int(arrays["actions"].shape[0])
     chunk = max(1, min(n, 4096))
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    # an interrupt is raised after the file is closed, so the temporary file is removed, never kept
+    with atomic_path(path) as tmp, deferred_interrupt(), h5py.File(tmp, "w") as f:
         for name, value in arrays.items():
             value = np.asarray(value)
             f.create_dataset(name, data=value, chunks=(chunk,) + value.shape[1:] if n else None,
