@@ -85,6 +85,10 @@ def test_cross_field_rules():
         EnvConfig().override(["dynamics.dt=5", "world.decision_period=2"])
     with pytest.raises(ConfigError, match="start_x/start_y"):
         EnvConfig().override(["world.start_x=5000"])
+    with pytest.raises(ConfigError, match="start circle .* leaves the 1200.0 m arena"):
+        EnvConfig().override(["world.start_spread=900"])
+    with pytest.raises(ConfigError, match="under half the arena"):
+        EnvConfig().override(["world.obstacle_radius_min=4000", "world.obstacle_radius_max=5000"])
     assert EnvConfig().override(["dynamics.dt=0.1"]).dynamics.dt == 0.1
 
 

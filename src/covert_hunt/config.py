@@ -283,6 +283,12 @@ def validate(cfg: EnvConfig) -> EnvConfig:
         raise ConfigError("world.obstacle_radius_min must not exceed world.obstacle_radius_max")
     if not (0 <= w.start_x <= w.arena_size and 0 <= w.start_y <= w.arena_size):
         raise ConfigError(f"world.start_x/start_y must lie inside the arena [0, {w.arena_size}]")
+    if min(w.start_x, w.start_y, w.arena_size - w.start_x, w.arena_size - w.start_y) < w.start_spread:
+        raise ConfigError(f"the hunters' start circle (world.start_spread={w.start_spread} m around "
+                          f"({w.start_x}, {w.start_y})) leaves the {w.arena_size} m arena; lower it or move the start")
+    if 2 * w.obstacle_radius_max >= w.arena_size:
+        raise ConfigError(f"world.obstacle_radius_max ({w.obstacle_radius_max} m) must be under half the arena "
+                          f"({w.arena_size / 2} m) for an obstacle to fit")
     if w.num_hunters == 2 and w.encirclement_max_gap_deg <= 180.0:
         raise ConfigError("with world.num_hunters=2 the largest gap is always >= 180 deg; "
                           "set world.encirclement_max_gap_deg above 180 (e.g. 200)")
