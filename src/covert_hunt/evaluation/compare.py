@@ -60,7 +60,7 @@ def load_outcomes(folder: str | Path) -> Outcomes:
             kl, active, bound = data["kl"], data["active"].astype(bool), float(data["bound"])
             captured, start, obstacles = data["captured"].astype(bool), data["positions"][0], data["obstacles"]
             extra = {key: data[key] for key in ("lengths", "strict", "collisions") if key in data.files}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+    except (OSError, ValueError, KeyError, AttributeError, zipfile.BadZipFile) as exc:
         raise ConfigError(f"cannot read the evaluation in '{folder}' ({exc.__class__.__name__}: {exc}); "
                           "rerun the evaluation") from None
     ok = (kl <= bound) & active

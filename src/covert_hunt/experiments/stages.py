@@ -26,8 +26,8 @@ def read_done(folder: Path) -> dict | None:
     if not marker.exists():
         return None
     try:
-        return json.loads(marker.read_text())
-    except json.JSONDecodeError:
+        return json.loads(marker.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
         return None
 
 

@@ -241,10 +241,10 @@ def run_files(run: str | Path) -> tuple[Path, Path, dict]:
     if not ckpt.exists():
         raise ConfigError(f"no checkpoint at '{ckpt}'; train with `covert-hunt train` (rerun it to resume)")
     try:
-        meta = json.loads(meta_path.read_text())
-    except json.JSONDecodeError:
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
         raise ConfigError(f"'{meta_path}' is not valid JSON; retrain the run") from None
-    if "hyperparameters" not in meta or "algorithm" not in meta:
+    if not isinstance(meta, dict) or "hyperparameters" not in meta or "algorithm" not in meta:
         raise ConfigError(f"'{meta_path}' predates this version's run layout (no 'hyperparameters'); retrain the run")
     return folder, ckpt, meta
 

@@ -92,8 +92,8 @@ def run_algorithm(run: str | Path) -> str:
     if not meta.exists():
         raise ConfigError(f"'{run}' is not a run folder (no config.json); train one with `covert-hunt train`")
     try:
-        return json.loads(meta.read_text())["algorithm"]
-    except (json.JSONDecodeError, KeyError):
+        return json.loads(meta.read_text(encoding="utf-8"))["algorithm"]
+    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
         raise ConfigError(f"'{meta}' is corrupt (no 'algorithm' key); retrain the run") from None
 
 
