@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from covert_hunt.config import ConfigError
 from covert_hunt.files import write_text
 
 
@@ -35,3 +36,15 @@ def dumps(obj, **kw) -> str:
 def write_json(path: str | Path, obj, indent: int = 2) -> Path:
     """Write ``obj`` as strict JSON through ``PATH.PID.partial`` and a rename: never half a file."""
     return write_text(path, dumps(obj, indent=indent))
+
+
+def read_json(path: str | Path, fix: str):
+    """The JSON in ``path``; a missing, undecodable, empty or malformed file is one ConfigError
+    naming it, with ``fix`` (what to do about it)."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"'{path}' is missing; {fix}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise ConfigError(f"'{path}' is empty or not valid JSON; {fix}") from None

@@ -29,6 +29,7 @@ import torch
 
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.files import folder_lock
+from covert_hunt.jsonio import read_json
 from covert_hunt.learn.common import (
     RunLogger,
     added_options,
@@ -80,11 +81,7 @@ def _check_resume(meta_path: Path, meta: dict, added: dict) -> None:
     """ConfigError naming the first difference between a run folder and what is asked of it. An
     option the run's config.json lacks because it was added to the package later counts as the
     value it was trained with (``added``, :func:`~covert_hunt.learn.common.added_options`)."""
-    try:
-        old = json.loads(meta_path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise ConfigError(f"'{meta_path}' is empty or not valid JSON: the run folder is damaged; restore it, "
-                          "or train into a new --out") from None
+    old = read_json(meta_path, "the run folder is damaged: restore it, or train into a new --out")
     if not isinstance(old, dict):
         raise ConfigError(f"'{meta_path}' does not hold a run's config; train into a new --out")
     if old.get("algorithm") != meta["algorithm"]:
@@ -240,10 +237,7 @@ def run_files(run: str | Path) -> tuple[Path, Path, dict]:
                           "train one with `covert-hunt train`")
     if not ckpt.exists():
         raise ConfigError(f"no checkpoint at '{ckpt}'; train with `covert-hunt train` (rerun it to resume)")
-    try:
-        meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
-        raise ConfigError(f"'{meta_path}' is not valid JSON; retrain the run") from None
+    meta = read_json(meta_path, "retrain the run")
     if not isinstance(meta, dict) or "hyperparameters" not in meta or "algorithm" not in meta:
         raise ConfigError(f"'{meta_path}' predates this version's run layout (no 'hyperparameters'); retrain the run")
     return folder, ckpt, meta

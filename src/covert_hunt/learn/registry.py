@@ -6,7 +6,6 @@ progress, stop_after, device) -> checkpoint`` and ``load_policy(run, env_cfg=Non
 from __future__ import annotations
 
 import importlib
-import json
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
@@ -91,10 +90,12 @@ def run_algorithm(run: str | Path) -> str:
     meta = (run if run.is_dir() else run.parent) / "config.json"
     if not meta.exists():
         raise ConfigError(f"'{run}' is not a run folder (no config.json); train one with `covert-hunt train`")
-    try:
-        return json.loads(meta.read_text(encoding="utf-8"))["algorithm"]
-    except (UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError):
-        raise ConfigError(f"'{meta}' is corrupt (no 'algorithm' key); retrain the run") from None
+    from covert_hunt.jsonio import read_json
+
+    recorded = read_json(meta, "retrain the run")
+    if not isinstance(recorded, dict) or "algorithm" not in recorded:
+        raise ConfigError(f"'{meta}' is corrupt (no 'algorithm' key); retrain the run")
+    return recorded["algorithm"]
 
 
 def load_policy(run: str | Path, env_cfg=None, **overrides):
