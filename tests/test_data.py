@@ -640,7 +640,11 @@ def test_ctrl_c_during_the_hdf5_write_is_raised_and_leaves_no_file(short, tmp_pa
         return hashes(values)
 
     monkeypatch.setattr(schema, "_attr_hashes", interrupted)
-    with pytest.raises(KeyboardInterrupt):
-        write_dataset(tmp_path / "i.h5", a, ep, attrs)
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)  # as in a terminal (CI may ignore it)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            write_dataset(tmp_path / "i.h5", a, ep, attrs)
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, before)
     assert list(tmp_path.iterdir()) == []
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

@@ -66,9 +66,10 @@ def folder_lock(folder: str | Path, what: str, name: str = ".lock") -> Iterator[
 def deferred_interrupt() -> Iterator[None]:
     """Hold Ctrl-C back while the block runs, then raise it: a C library writing a file (h5py)
     can swallow a KeyboardInterrupt raised inside it ("Exception ignored ..."), so the command
-    would finish as if nothing happened. Outside the main thread, a no-op."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
+    would finish as if nothing happened. Outside the main thread, or where Ctrl-C is ignored, a
+    no-op."""
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        yield  # (a process that ignores Ctrl-C, e.g. started in the background, keeps ignoring it)
         return
     caught = []
     previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
