@@ -152,6 +152,10 @@ def test_report_only_reports_finished_jobs_and_lists_the_rest(tmp_path):
                       env_overrides=["world.max_steps=20"], episodes=2, dataset_episodes=4)
     results = reproduce(wider, tmp_path, progress=False, report_only=True)
     assert results["rows"][0]["seeds"] == 1
+    # the evidence table counts the seeds that contributed, and its intervals stay in [0, 1]
+    row = results["evidence"][0]
+    assert row["seeds"] == 1 and 0.0 <= row["success"]["low"] <= row["success"]["high"] <= 1.0
+    assert "| bc | trained policy | 1 × 2 |" in (tmp_path / "results.md").read_text()
     assert results["session"]["missing"] == ["bc/seed1"]
     assert "Partial report" in (tmp_path / "results.md").read_text()
     with pytest.raises(ConfigError, match="no finished training job"):
