@@ -181,6 +181,10 @@ def guard_costs(outcomes: dict[str, list[Outcomes]]) -> list[dict]:
     return rows
 
 
+def _rate(value: float) -> str:
+    return f"{100 * value:.2f} %" if np.isfinite(value) else "— (never covert)"
+
+
 def guard_cost_table(rows: list[dict]) -> str:
     if not rows:
         return ""
@@ -190,7 +194,7 @@ def guard_cost_table(rows: list[dict]) -> str:
     for r in rows:
         (b, o), d, (vb, vo) = r["success"], r["success_difference"], r["violations"]
         lines.append(f"| {r['algorithm']} | {r['seeds']} × {r['episodes']} | {100 * b:.1f} → {100 * o:.1f} % | "
-                     f"{_cell(d, True, unit='')} | {100 * d['mdd']:.1f} | {100 * vb:.2f} → {100 * vo:.2f} % |")
+                     f"{_cell(d, True, unit='')} | {100 * d['mdd']:.1f} | {_rate(vb)} → {_rate(vo)} |")
     return ("\nThe guard's cost: each `+guard` row against the same runs unguarded on the same episodes "
             "(seeds and episodes paired).\n\n" + "\n".join(lines) + "\n")
 
@@ -213,8 +217,9 @@ def profile_figure(outcomes: dict[str, list[Outcomes]], path: str | Path) -> Non
         with np.errstate(invalid="ignore", divide="ignore"):
             violations[k] = -(m["violations"].sum(1) / m["covert_steps"].sum(1))[:, None]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), dpi=150)
+    # violations span 0.1 % (guarded) to 70 % (unguarded): a log axis shows both
     for ax, scores, taus, label in ((axes[0], success, np.linspace(0, 1, 101), "success rate τ"),
-                                    (axes[1], violations, -np.linspace(0, 0.1, 101), "violation rate τ")):
+                                    (axes[1], violations, -np.logspace(-4, 0, 101), "violation rate τ")):
         finite = {k: np.nan_to_num(v, nan=-1.0) for k, v in scores.items()}
         profiles, cis = st.performance_profile(finite, taus)
         for name in finite:
@@ -223,6 +228,7 @@ def profile_figure(outcomes: dict[str, list[Outcomes]], path: str | Path) -> Non
             ax.fill_between(100 * x, cis[name][0], cis[name][1], alpha=0.15)
         ax.set_xlabel(f"{label} [%]")
         ax.grid(alpha=0.3)
+    axes[1].set_xscale("log")
     axes[0].set_ylabel("fraction of runs with success > τ")
     axes[1].set_ylabel("fraction of runs with violations < τ")
     axes[1].legend(fontsize=6, loc="lower right")
