@@ -1,6 +1,6 @@
 """Typed, validated configuration of the covert hunting world.
 
-Every physical constant of ``../shared/MODEL.md`` and every parameter of the paper's Table I is a
+Every physical constant of ``docs/model.md`` and every parameter of the paper's Table I is a
 field here, with its default, a one-line docstring (the ``doc`` metadata) and its allowed range.
 Configs load from YAML, take ``section.key=value`` overrides, and fail with one line that names
 the key and what is allowed (:class:`ConfigError`), never with a traceback.
@@ -110,7 +110,7 @@ class WorldConfig:
     wall_block_distance: float = param(
         8.0, "an arena wall nearer the target than this stands in for a hunter in the capture rule "
         "[m]: 2 V_2 T_d, what the target covers in two decisions (docs/model.md); 0: walls never "
-        "block; results before 2026-12-17 used R_2 = 150 m", 0.0, 1e5)
+        "block; runs made before this key existed keep R_2 = 150 m", 0.0, 1e5)
     encirclement_max_gap_deg: float = param(
         180.0, "largest angular gap between hunters seen from the target at capture [deg]",
         1.0, 360.0, lo_open=True)
@@ -118,7 +118,7 @@ class WorldConfig:
                                   0.0, 1e3)
     contact_checks: str = param(
         "substep", "when contacts are resolved: substep (after every RK4 substep, inside the "
-        "integration) or decision (once after each decision, the rule before 2026-12-17)",
+        "integration) or decision (once after each decision, the earlier rule)",
         choices=("substep", "decision"))
     target_sensing_radius: float = param(250.0, "target's passive sonar range [m]", 0.0, 1e5)
     alert_memory: int = param(10, "decisions an alert lasts after the last detection", 0, 100000)
@@ -314,8 +314,8 @@ def describe() -> list[tuple[str, Any, str]]:
 #: keys added to the config after files were written, and the value the code had then (from the
 #: stored section): a dataset or run from before keeps the rule it was made under.
 _ADDED_KEYS = {
-    # before 2026-12-17 a wall within R_2 stood in for a hunter
+    # before this key, a wall within R_2 stood in for a hunter
     ("world", "wall_block_distance"): lambda world: world.get("attack_radius", 150.0),
-    # before 2026-12-17 contacts were resolved once after each decision
+    # before this key, contacts were resolved once after each decision
     ("world", "contact_checks"): lambda world: "decision",
 }

@@ -60,7 +60,7 @@ class AMADPConfig:
     train_steps: int = 10_000
     """gradient steps (Table I: 20 000, at its learning rate of 1e-4; at this preset's 1e-3 three
     seeds of 10 000 steps hunt and stay covert as 20 000 did, in half the time: ≤ 20 min on 2
-    cores, docs/amadp.md, 2026-12-19)"""
+    cores, docs/amadp.md)"""
     batch_size: int = 32
     """windows per batch (Table I)"""
     gamma: float = 0.9
@@ -121,7 +121,7 @@ class AMADPConfig:
     inverse_pairs: int = 8
     """consecutive-state pairs per window the inverse dynamics trains on at each step, drawn at
     random (the same loss of eq. 24 in expectation; its 256-unit MLP on all H - 1 = 39 pairs of
-    every window was a fifth of a training step, docs/amadp.md); 0: all of them, as until 2026-12-19"""
+    every window was a fifth of a training step, docs/amadp.md); 0: all of them"""
     plan_frame: str = "relative"
     """positions in the plan: target (relative to the target at each step), displacement (since
     the plan began) or relative (the target-frame position's change since the plan began: a
@@ -138,17 +138,17 @@ class AMADPConfig:
     covert_guidance: float = 1000.0
     """D-guided sampling (beyond the paper): step [m^2 per unit ln D] down the gradient of a
     penalty on the planned formations' D at every denoising step (learn/guidance.py); 0: off,
-    the paper's sampling. With ``inverse_model=vehicle`` (the default since 2026-12-19) it makes
+    the paper's sampling. With ``inverse_model=vehicle`` (the default) it makes
     the planner covert without a guard: 1.5 % of the steps after the first covert one violate
     the bound against 39.9 % for the paper's execution (docs/amadp.md)"""
     covert_guidance_radius: float = 0.0
     """D-guided sampling for a target this many metres off the planned one, at its worst (the jammer
     further, the transmitters nearer: the covert guard's worst case, learn/guidance.py); 0: the
     planned target itself. A sampling option (``--plan-opt``): give the guard's radius so the
-    planner proposes what the guard keeps (docs/guard_log.md, 2026-12-22c)"""
+    planner proposes what the guard keeps (docs/guard_log.md)"""
     inverse_model: str = "vehicle"
     """how a hunter acts toward its planned next state: learned (f_phi, eq. 23: the paper's) or
-    vehicle (beyond the paper, the default since 2026-12-19: while the target is sensed, steer
+    vehicle (beyond the paper, the default: while the target is sensed, steer
     for the planned position relative to the target's predicted one within the vehicle's speed,
     with the scripted controllers' obstacle repulsion; f_phi, still trained, acts while it is
     not; learn/planner.py)"""

@@ -46,7 +46,7 @@ NAME = "bc"
 @dataclass
 class BCConfig(BaseConfig):
     """BC hyper-parameters: the plain MLP that measured the feature representation
-    (``../shared/diagnostics/bc_features.py``: 2 x 256 ReLU, batch 512, Adam 1e-3, 20 000 steps),
+    (a standalone diagnostic, not shipped: 2 x 256 ReLU, batch 512, Adam 1e-3, 20 000 steps),
     one network per hunter, on the egocentric features with the heading as (cos, sin)."""
 
     # options added after runs were written, at the value those runs had (learn.common.added_options)

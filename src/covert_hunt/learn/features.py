@@ -4,7 +4,7 @@ The environment's observation (eq. 14) gives positions normalised over the whole
 covert capture geometry is a precise *relative* arrangement (jammer ~15-45 m from the target,
 transmitters on a radius set by the jammer's distance): in arena coordinates a network must
 first learn to subtract positions at 2 % precision. Measured with one plain MLP imitating the
-expert (``../shared/diagnostics/bc_features.py``, 50 episodes): 36 % success on the observation
+expert (a standalone 2 x 256 ReLU MLP diagnostic, not shipped; 50 legacy episodes): 36 % success on the observation
 as it is, 94 % on the features below. So every learner reads these features; the observation
 itself stays as eq. 14 defines it.
 

@@ -18,7 +18,7 @@ channels move (the target is not theirs to plan).
 position by ``-weight * ∂P/∂p`` metres (weight 20 moves a transmitter 100 m out by ~0.6 m).
 
 ``radius`` > 0 plans for the covert guard's worst case rather than the planned target itself
-(since 2026-12-22c): D is taken with the jammer ``radius`` metres further and every transmitter
+: D is taken with the jammer ``radius`` metres further and every transmitter
 that much nearer (:func:`~covert_hunt.world.scenario.offset_distances`, the guard's split bound),
 so a planner guided with the guard's own radius proposes formations the guard keeps.
 """

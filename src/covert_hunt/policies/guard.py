@@ -87,7 +87,7 @@ TARGET_FILTERS = ("auto", "exponential", "kalman")
 KALMAN_ACCEL_FRACTION = 1 / 16
 
 #: the Kalman filter's settled prediction errors (standard deviations) the worst case covers by
-#: default, by what the wrapped policy knows of the bound (since 2026-12-22f): one for a policy that
+#: default, by what the wrapped policy knows of the bound: one for a policy that
 #: plans against the bound itself (``Policy.plans_covertly``: the D-guided planners, the scripted
 #: covert controllers), whose formations keep slack; one and a half for any other (BC, OMAR, MACQL),
 #: whose formations sit at the edge of the bound, where the tail of the filter's error decides.
@@ -198,7 +198,7 @@ class CovertGuard(Policy):
         self.budget = margin * covert.covert_bound(self.cfg.covert.epsilon)
         if target_filter == "auto":
             target_filter = "kalman" if target_noise > 0 else "exponential"
-        if target_sigmas is None:  # by what the policy knows of the bound, under noise (2026-12-22f)
+        if target_sigmas is None:  # by what the policy knows of the bound, under noise
             by_policy = KALMAN_SIGMAS if getattr(policy, "plans_covertly", False) else KALMAN_SIGMAS_UNPLANNED
             target_sigmas = by_policy if target_filter == "kalman" else 0.0
         if target_sigmas > 0 and target_filter != "kalman":
@@ -214,7 +214,7 @@ class CovertGuard(Policy):
             self.target_uncertainty = math.hypot(target_uncertainty, target_sigmas * kalman.steady_prediction_std())
             if covert_once == "plausible":
                 self._now_uncertainty = target_sigmas * kalman.steady_prediction_std(ahead=0)
-        # guide_planner's default: on under sensing noise (2026-12-22f), where a planner guided at the
+        # guide_planner's default: on under sensing noise, where a planner guided at the
         # guard's 6.8-m worst case violates a third as often as one guided at none, at its success
         wanted = target_noise > 0 if guide_planner is None else guide_planner
         self.guide_planner = wanted and self._guide(policy, given=guide_planner is not None)  # whether it did
