@@ -11,6 +11,7 @@ import numpy as np
 from covert_hunt.config import ConfigError
 from covert_hunt.evaluation import statistics as st
 from covert_hunt.evaluation.compare import Outcomes, load_outcomes
+from covert_hunt.learn.registry import split_guard, split_sampling
 
 #: The paper's claims as (row, compared with): 1 AMADP over MADiff, 2 over the baselines,
 #: 3 adaptive attention over self-attention and none; each also as the paper executes them.
@@ -164,8 +165,6 @@ def claims_table(rows: list[dict]) -> str:
 
 def guard_costs(outcomes: dict[str, list[Outcomes]]) -> list[dict]:
     """Each ``+guard`` row against the same runs unguarded (seeds paired, episodes paired)."""
-    from covert_hunt.learn.registry import split_guard
-
     rows = []
     for name, runs in outcomes.items():
         base, guarded = split_guard(name.removesuffix(SCRIPTED))
@@ -241,8 +240,6 @@ def profile_figure(outcomes: dict[str, list[Outcomes]], path: str | Path) -> Non
 def executes(row: str) -> str:
     """What a row runs, in words: which execution of a planner (the package's default or the
     paper's), whether the covert guard wraps it, or a scripted controller."""
-    from covert_hunt.learn.registry import split_guard, split_sampling
-
     if row.endswith(SCRIPTED):
         base, guarded = split_guard(row.removesuffix(SCRIPTED))
         return "scripted controller" + (" + covert guard" if guarded else "")
