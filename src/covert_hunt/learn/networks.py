@@ -83,7 +83,7 @@ class AgentAttention(nn.Module):
         q = q.reshape(B, M, h, dh, T).permute(0, 4, 2, 1, 3)
         k = k.reshape(B, n, h, dh, T).permute(0, 4, 2, 1, 3)
         v = v.reshape(B, n, h, dh, T).permute(0, 4, 2, 1, 3)
-        att = torch.softmax(q @ k.transpose(-1, -2) / math.sqrt(dh), dim=-1) @ v       # (B,T,h,M,dh)
+        att = nn.functional.scaled_dot_product_attention(q, k, v)                    # (B,T,h,M,dh)
         att = att.permute(0, 3, 2, 4, 1).reshape(B * M, self.d_k, T)
         return x + self.gate * self.out(att).reshape(B, M, C, T)
 

@@ -68,6 +68,7 @@ import numpy as np
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.physics import covert
 from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, U_REF, Contacts, U, V, VehicleDynamics, X, Y
+from covert_hunt.policies import guard_search
 from covert_hunt.policies.base import Policy, cap_norm, target_velocity_step
 from covert_hunt.policies.decode import decode_hunters
 from covert_hunt.policies.target_filter import TargetKalman
@@ -467,74 +468,79 @@ class CovertGuard(Policy):
         stays under the budget this decision and (held) the next; else the cheapest under the
         bound itself for both; else, forming, the proposal (``keep``) or the cheapest no less covert
         than now (``calm``); once covert, the least D. Returns actions (b, M, 2), whether the budget
-        was met (b,), the choice's D (b,) and its tier (b,), an index in :data:`TIERS`."""
+        was met (b,), the choice's D (b,) and its tier (b,), an index in :data:`TIERS`.
+
+        The C**M combinations are scored by :mod:`~covert_hunt.policies.guard_search` from
+        per-hunter costs and per-pair D terms and separations (the tiers' rules are its
+        :func:`~covert_hunt.policies.guard_search.pick_joint`)."""
         b, M = proposed.shape[:2]
         cand, later = self._candidates(proposed, states)                     # (b, M, C, 2) each
         C = cand.shape[2]
         one = self.advance(states[:, :, None], cand, obstacles)              # (b, M, C, 8)
         two = self.advance(one, later, obstacles)
         step = vel * self.cfg.world.decision_period
-        D1 = self._joint_divergence(one[..., [X, Y]], now + step, 1)
-        D2 = self._joint_divergence(two[..., [X, Y]], now + 2 * step, 2)
+        start = states[..., [X, Y]]
+        terms = [self._pair_terms(one[..., [X, Y]], now + step, 1),
+                 self._pair_terms(two[..., [X, Y]], now + 2 * step, 2)]
+        apart = [self._pair_apart(one[..., [X, Y]], start), self._pair_apart(two[..., [X, Y]], start)]
         turn = np.abs((cand[..., 0] - proposed[:, :, None, 0] + 1.0) % 2.0 - 1.0)
         cost = _CHANGE_COST + turn + 0.5 * np.abs(cand[..., 1] - proposed[:, :, None, 1])
         cost[:, :, 0] = 0.0
-        blocked = self._blocked(one[..., [X, Y]], states[..., [X, Y]], obstacles)
+        blocked = self._blocked(one[..., [X, Y]], start, obstacles)
         cost = np.where(blocked & (np.arange(C) > 0), np.inf, cost)
-        total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
-        total = np.broadcast_to(total, D1.shape[:1] + (C,) * M).reshape(b, -1)
-        start = states[..., [X, Y]]
-        open_ = np.isfinite(total) & self._apart(one[..., [X, Y]], start) & self._apart(two[..., [X, Y]], start)
-        met = (D1 <= self.budget) & (D2 <= self.budget) & open_
         # Under the bound itself (worst case, both decisions) when the margin cannot be kept: the
         # cheapest again. Without this tier a formation that sits between margin and bound was
         # pulled to least D every decision and never closed (BC, sequential detector: 48 % vs 90 %).
-        bound = self.budget / self.margin
-        near = (D1 <= bound) & (D2 <= bound) & open_
-        # Nothing meets the bound either. A formation that has been covert recovers as fast as it
+        # Nothing meets the bound either: a formation that has been covert recovers as fast as it
         # can (least D over the two decisions); one still forming keeps hunting, only never
-        # getting less covert than it is (the cheapest combination with D no higher than now).
-        calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
-        fallback = np.where(reached[:, None], D1 + D2, D1) / self.budget
+        # getting less covert than it is (``calm``) or the policy's own way (``keep``).
+        pick, met, near, d_pick = guard_search.pick_joint(
+            np.stack(terms, 1), cost, np.stack(apart, 1), self.budget, self.budget / self.margin,
+            np.asarray(d_now, float), np.asarray(reached, bool), self.forming == "keep")
         # Recovering with nothing under the bound: two decisions are too short to see a hunter turn
         # round (a 180-degree turn takes about two), so a jammer facing away stops instead of
         # going back for the target, every decision again. Judge recovery over `recovery` decisions.
-        stuck = np.flatnonzero(reached & ~near.any(axis=1))
+        stuck = np.flatnonzero(reached & ~near)
         if self.recovery > 2 and len(stuck):
-            ahead, total_d = two[stuck], D1[stuck] + D2[stuck]
-            apart = open_[stuck]
+            ahead = two[stuck]
+            terms_s, apart_s = [t[stuck] for t in terms], [a[stuck] for a in apart]
             for k in range(3, self.recovery + 1):
                 ahead = self.advance(ahead, later[stuck], obstacles[stuck])
-                total_d = total_d + self._joint_divergence(ahead[..., [X, Y]], now[stuck] + k * step[stuck], k)
-                apart &= self._apart(ahead[..., [X, Y]], start[stuck])
+                terms_s.append(self._pair_terms(ahead[..., [X, Y]], now[stuck] + k * step[stuck], k))
+                apart_s.append(self._pair_apart(ahead[..., [X, Y]], start[stuck]))
             # a plan that drives two hunters through each other is one the world stops: judged last
-            fallback[stuck] = total_d / self.budget + np.where(apart, 0.0, 1e5)
-        score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
-                                                                          np.where(open_, 2e6, 3e6) + fallback)))
-        pick = np.argmin(score, axis=1)
-        if self.forming == "keep":  # forming, nothing under the bound: the policy's own way there
-            pick = np.where(~reached & ~near.any(axis=1), 0, pick)  # joint index 0: every proposal
+            pick[stuck], d_pick[stuck] = guard_search.pick_recovery(np.stack(terms_s, 1), cost[stuck],
+                                                                    np.stack(apart_s, 1), self.budget)
         idx = np.stack(np.unravel_index(pick, (C,) * M), 1)                  # (b, M)
         choice = cand[np.arange(b)[:, None], np.arange(M)[None], idx]
-        met, near = met.any(axis=1), near.any(axis=1)
         tier = np.where(met, MARGIN, np.where(near, BOUND, np.where(reached, RECOVERING, FORMING_TIER)))
-        return choice, met, D1[np.arange(b), pick], tier
+        return choice, met, d_pick, tier
 
-    def _apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """(b, C**M) whether every pair of hunters in a joint combination of candidate positions
-        ``pos`` (b, M, C, 2) stays ``min_separation`` apart, or no nearer than it is now at
-        ``start`` (b, M, 2). Each candidate is predicted alone; two that pass through each other
-        are a plan the world stops at contact, so their predicted D is a fiction."""
+    def _pair_apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """(b, P, C, C) for the P pairs of hunters i < j (in that order): whether candidates
+        (ci, cj) of positions ``pos`` (b, M, C, 2) stay ``min_separation`` apart, or no nearer
+        than the pair is now at ``start`` (b, M, 2). Each candidate is predicted alone; two that
+        pass through each other are a plan the world stops at contact, so their D is a fiction."""
         b, M, C = pos.shape[:3]
         sep = self.cfg.world.min_separation
+        pairs = [(i, j) for i in range(M) for j in range(i + 1, M)]
+        out = np.empty((b, len(pairs), C, C), bool)
+        for p, (i, j) in enumerate(pairs):
+            gap = np.linalg.norm(pos[:, i, :, None] - pos[:, j, None, :], axis=-1)     # (b, C, C)
+            now = np.linalg.norm(start[:, i] - start[:, j], axis=-1)[:, None, None]
+            out[:, p] = (gap >= sep) | (gap >= now - 0.5)
+        return out
+
+    def _apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """(b, C**M) whether every pair of hunters in each joint combination of ``pos`` stays apart
+        (:meth:`_pair_apart`, combined over pairs)."""
+        b, M, C = pos.shape[:3]
         ok = np.ones((b,) + (C,) * M, bool)
-        for i in range(M):
-            for j in range(i + 1, M):
-                gap = np.linalg.norm(pos[:, i, :, None] - pos[:, j, None, :], axis=-1)     # (b, C, C)
-                now = np.linalg.norm(start[:, i] - start[:, j], axis=-1)[:, None, None]
-                shape = [b] + [1] * M
-                shape[1 + i] = shape[1 + j] = C
-                ok &= ((gap >= sep) | (gap >= now - 0.5)).reshape(shape)
+        pairs = [(i, j) for i in range(M) for j in range(i + 1, M)]
+        for (i, j), table in zip(pairs, self._pair_apart(pos, start).transpose(1, 0, 2, 3), strict=True):
+            shape = [b] + [1] * M
+            shape[1 + i] = shape[1 + j] = C
+            ok &= table.reshape(shape)
         return ok.reshape(b, -1)
 
     def _viable(self, states, proposed, target, obstacles) -> np.ndarray:
@@ -543,25 +549,31 @@ class CovertGuard(Policy):
         decisions ahead (the ``viability`` option)."""
         cand, _ = self._candidates(proposed, states)
         two = self.advance(states[:, :, None], cand, obstacles)
-        bound = self.budget / self.margin
-        return self._joint_divergence(two[..., [X, Y]], target, 2).min(axis=1) <= bound
+        terms = self._pair_terms(two[..., [X, Y]], target, 2)[:, None]
+        return guard_search.least_divergence(terms) <= self.budget / self.margin
+
+    def _pair_terms(self, pos: np.ndarray, target: np.ndarray, decisions: int) -> np.ndarray:
+        """(b, M-1, C, C): transmitter i's term of the worst-case D (as :meth:`divergence`, the
+        target's uncertainty growing with the decisions) for the jammer's candidate and its own
+        end position ``pos`` (b, M, C, 2), ``decisions`` ahead of a target predicted at ``target``
+        (b, 2); a joint combination's D is the sum over transmitters."""
+        dist = np.linalg.norm(pos - target[:, None, None], axis=-1)          # (b, M, C)
+        r = self.target_uncertainty * decisions
+        jam = dist[:, :1, :, None] + r                                       # (b, 1, Cj, 1)
+        tx = np.maximum(dist[:, 1:, None, :] - r, 1.0)                       # (b, M-1, 1, Ci)
+        # the jammer's candidate sets the noise every transmitter is heard in
+        return covert.kl_divergence(scenario.snr_of_pairs(tx, jam, self.cfg), self.cfg.covert.channel_uses)
 
     def _joint_divergence(self, pos: np.ndarray, target: np.ndarray, decisions: int) -> np.ndarray:
         """Worst-case D (b, C**M) of every joint combination of the hunters' candidate end
-        positions ``pos`` (b, M, C, 2), ``decisions`` ahead of a target predicted at ``target``
-        (b, 2): as :meth:`divergence`, the target's uncertainty growing with the decisions."""
+        positions ``pos`` (b, M, C, 2) (:meth:`_pair_terms` summed over transmitters)."""
         b, M, C = pos.shape[:3]
-        dist = np.linalg.norm(pos - target[:, None, None], axis=-1)          # (b, M, C)
-        r = self.target_uncertainty * decisions
-        jam = dist[:, 0, :, None] + r                                        # (b, Cj, 1)
+        terms = self._pair_terms(pos, target, decisions)
         D = np.zeros((b,) + (C,) * M)
-        for i in range(1, M):  # the jammer's candidate sets the noise every transmitter is heard in
-            pair = np.stack(np.broadcast_arrays(jam, np.maximum(dist[:, i, None, :] - r, 1.0)), -1)
-            term = covert.kl_divergence(scenario.transmitter_snr(pair, self.cfg),
-                                        self.cfg.covert.channel_uses)[..., 0]  # (b, Cj, Ci)
+        for i in range(1, M):
             shape = [b, C] + [1] * (M - 1)
             shape[1 + i] = C
-            D += term.reshape(shape)
+            D += terms[:, i - 1].reshape(shape)
         return D.reshape(b, -1)
 
 

@@ -92,8 +92,15 @@ def commands_to_actions(heading, speed, vmax) -> np.ndarray:
 def transmitter_snr(distances: np.ndarray, cfg: EnvConfig) -> np.ndarray:
     """beta_T of eq. 8 of every transmitter (..., M-1) from the hunters' distances to the target
     (..., M) [m]; hunter 0 jams, hunters 1..M-1 transmit."""
+    return snr_of_pairs(distances[..., 1:], distances[..., :1], cfg)
+
+
+def snr_of_pairs(tx_distances: np.ndarray, jammer_distances: np.ndarray, cfg: EnvConfig) -> np.ndarray:
+    """beta_T of eq. 8 for transmitter distances and jammer distances [m] broadcast together: each
+    transmitter heard in the jamming noise of the jammer at its distance (every pair of a
+    transmitter's and the jammer's candidates, when their axes differ)."""
     a = cfg.acoustics
-    return covert.snr_at_target(distances[..., 1:], distances[..., :1], f_khz=a.frequency_khz,
+    return covert.snr_at_target(tx_distances, jammer_distances, f_khz=a.frequency_khz,
                                 spreading=a.spreading, bandwidth_hz=a.bandwidth_hz, shipping=a.shipping,
                                 wind_mps=a.wind_mps, tx_power_w=a.tx_power_w, jammer_power_w=a.jammer_power_w)
 

@@ -1,0 +1,220 @@
+"""The covert guard's joint search (:meth:`CovertGuard._search`) as compiled loops over combinations.
+
+A guarded episode has C candidate actions per hunter and C**M joint combinations (39 304 for
+C = 34, M = 3). Everything the search asks of a combination decomposes by hunter or by pair of
+hunters, so the arrays built here are small and per pair:
+
+* ``terms`` (b, K, M-1, C, C): transmitter i's KL term (eq. 10-11) at decision k for the jammer's
+  candidate and its own (the jammer's candidate sets the noise every transmitter is heard in);
+  a combination's D at decision k is their sum over i, added in the order i = 1 .. M-1;
+* ``cost`` (b, M, C): each hunter's change cost, inf where the candidate is blocked;
+* ``apart`` (b, K, P, C, C): whether hunters i < j (P pairs, in that order) stay apart at decision k.
+
+The kernels walk the combinations in C order (the last hunter fastest, as ``np.unravel_index``
+reads a flat index) and keep the first minimum, so they pick exactly what the equivalent
+(b, C**M) NumPy arrays would, with the same floating-point sums; episodes run in parallel.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+#: score offsets of the search's tiers (the budget met, the bound met, no less covert than now, neither)
+_NEAR, _CALM, _OPEN, _CLOSED = 5e5, 1e6, 2e6, 3e6
+#: added to a recovery whose hunters would pass through each other after the second decision
+_CROSSING = 1e5
+
+
+def _pair_index(M: int) -> np.ndarray:
+    """(M, M): the index of pair (i, j), i < j, in the order i = 0 .. M-1, j = i+1 .. M-1."""
+    table = np.zeros((M, M), np.int64)
+    p = 0
+    for i in range(M):
+        for j in range(i + 1, M):
+            table[i, j] = p
+            p += 1
+    return table
+
+
+@numba.njit(cache=True, inline="always")
+def _next(idx, C, levels):
+    """Advance the odometer over hunters 0..``levels``-1 of ``idx`` (M,) to the next combination
+    (the last of them fastest); the lowest hunter whose candidate changed, -1 after the last."""
+    for h in range(levels - 1, -1, -1):
+        idx[h] += 1
+        if idx[h] < C:
+            return h
+        idx[h] = 0
+    return -1
+
+
+@numba.njit(cache=True, inline="always")
+def _fill(terms, cost, apart, pair, b, idx, h0, h1, dp, cp, okp):
+    """Partial sums over hunters 0..h for ``h0`` <= h < ``h1`` (those below h0 are unchanged since
+    the last combination): D at each decision ``dp`` (K, M), cost ``cp`` (M,), pairs apart ``okp``
+    (K, M). Sums run in the order of the full ones (0 + t_1 + ... + t_{M-1}), so they are equal."""
+    for h in range(h0, h1):
+        c = idx[h]
+        cp[h] = (cp[h - 1] if h > 0 else 0.0) + cost[b, h, c]
+        for k in range(dp.shape[0]):
+            if h == 0:
+                dp[k, 0] = 0.0
+                okp[k, 0] = True
+                continue
+            dp[k, h] = dp[k, h - 1] + terms[b, k, h - 1, idx[0], c]
+            ok = okp[k, h - 1]
+            i = 0
+            while ok and i < h:
+                ok = apart[b, k, pair[i, h], idx[i], c]
+                i += 1
+            okp[k, h] = ok
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _pick_joint(terms, cost, apart, pair, budget, bound, d_now, reached, keep_forming):
+    B, M, C = cost.shape
+    pick = np.zeros(B, np.int64)
+    met_any = np.zeros(B, np.bool_)
+    near_any = np.zeros(B, np.bool_)
+    d_pick = np.zeros(B)
+    for b in numba.prange(B):
+        idx = np.zeros(M, np.int64)
+        dp, cp, okp = np.zeros((2, M)), np.zeros(M), np.zeros((2, M), np.bool_)
+        best, best_d, flat, at = np.inf, 0.0, 0, -1
+        best_offset, best_x = -1.0, np.inf
+        met_b, near_b, L = False, False, M - 1
+        last_ok = np.ones(C, np.bool_)
+        h = 0
+        while h >= 0:  # over the other hunters' candidates; the last hunter's C in the loop inside
+            _fill(terms, cost, apart, pair, b, idx, h, L, dp, cp, okp)
+            if L == 0:
+                base1 = base2 = base_cost = 0.0
+                last_ok[:] = True
+            else:
+                base1, base2, base_cost = dp[0, L - 1], dp[1, L - 1], cp[L - 1]
+                last_ok[:] = okp[0, L - 1] and okp[1, L - 1]
+                for i in range(L):
+                    for c in range(C):
+                        last_ok[c] &= apart[b, 0, pair[i, L], idx[i], c] & apart[b, 1, pair[i, L], idx[i], c]
+            j, reached_b, now_b = idx[0], reached[b], d_now[b]
+            for c in range(C):
+                if L == 0:
+                    d1 = d2 = 0.0
+                else:
+                    d1 = base1 + terms[b, 0, L - 1, j, c]
+                    d2 = base2 + terms[b, 1, L - 1, j, c]
+                total = base_cost + cost[b, L, c]
+                open_ = last_ok[c] and np.isfinite(total)
+                met = d1 <= budget and d2 <= budget and open_
+                near = d1 <= bound and d2 <= bound and open_
+                met_b |= met
+                near_b |= near
+                offset = -1.0  # a tier scored by cost
+                if met:
+                    score = total
+                elif near:
+                    score = _NEAR + total
+                elif open_ and not reached_b and d1 <= now_b:
+                    score = _CALM + total
+                else:
+                    # offset + x / budget, both terms >= 0: it cannot beat the best if the offset
+                    # does not, nor within the best's own tier if x does not (rounding is monotonic)
+                    offset = _OPEN if open_ else _CLOSED
+                    x = d1 + d2 if reached_b else d1
+                    if offset >= best or (offset == best_offset and x >= best_x):
+                        continue
+                    score = offset + x / budget
+                if score < best or at < 0:  # np.argmin's choice: the first minimum
+                    best, best_d, at, best_offset = score, d1, flat + c, offset
+                    if offset >= 0.0:
+                        best_x = x
+            flat += C
+            h = _next(idx, C, L)
+        met_any[b], near_any[b] = met_b, near_b
+        if keep_forming and not reached[b] and not near_any[b]:
+            at = 0
+            best_d = 0.0  # combination 0: every hunter's first candidate
+            for i in range(1, M):
+                best_d += terms[b, 0, i - 1, 0, 0]
+        pick[b], d_pick[b] = at, best_d
+    return pick, met_any, near_any, d_pick
+
+
+def pick_joint(terms, cost, apart, budget, bound, d_now, reached, keep_forming):
+    """The search's tiers for b episodes over two decisions (``terms`` (b, 2, M-1, C, C),
+    ``cost`` (b, M, C), ``apart`` (b, 2, P, C, C)).
+
+    Score of a combination (lowest wins): its cost where both decisions meet ``budget``; 5e5 +
+    cost where both meet ``bound``; 1e6 + cost, for a formation not yet ``reached``, where the
+    first decision is no less covert than ``d_now``; else 2e6 (3e6 if not apart or blocked) +
+    (D1 + D2 once reached, D1 before) / budget. ``keep_forming``: an episode not yet reached with
+    nothing under the bound takes combination 0 (every proposal). Returns the flat pick (b,),
+    whether some combination met the budget (b,) and the bound (b,), and D1 at the pick (b,)."""
+    return _pick_joint(np.ascontiguousarray(terms, float), np.ascontiguousarray(cost, float),
+                       np.ascontiguousarray(apart, bool), _pair_index(cost.shape[1]), float(budget), float(bound),
+                       np.ascontiguousarray(d_now, float), np.ascontiguousarray(reached, bool), bool(keep_forming))
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _pick_recovery(terms, cost, apart, pair, budget):
+    B, M, C = cost.shape
+    K = terms.shape[1]
+    pick = np.zeros(B, np.int64)
+    d_pick = np.zeros(B)
+    for b in numba.prange(B):
+        idx = np.zeros(M, np.int64)
+        dp, cp, okp = np.zeros((K, M)), np.zeros(M), np.zeros((K, M), np.bool_)
+        best, best_d, flat, at = np.inf, 0.0, 0, -1
+        h = 0
+        while h >= 0:
+            _fill(terms, cost, apart, pair, b, idx, h, M, dp, cp, okp)
+            d1 = dp[0, M - 1]
+            total_d = d1 + dp[1, M - 1]
+            for k in range(2, K):
+                total_d += dp[k, M - 1]
+            open_ = np.isfinite(cp[M - 1]) and okp[0, M - 1] and okp[1, M - 1]
+            apart_later = open_
+            for k in range(2, K):
+                apart_later = apart_later and okp[k, M - 1]
+            score = (_OPEN if open_ else _CLOSED) + (total_d / budget + (0.0 if apart_later else _CROSSING))
+            if score < best or at < 0:
+                best, best_d, at = score, d1, flat
+            flat += 1
+            h = _next(idx, C, M)
+        pick[b], d_pick[b] = at, best_d
+    return pick, d_pick
+
+
+def pick_recovery(terms, cost, apart, budget):
+    """For formations that have been covert and have nothing under the bound: the least D summed
+    over all K decisions (``terms`` (b, K, M-1, C, C), ``apart`` (b, K, P, C, C)), scored 2e6
+    (3e6 where blocked or not apart over the first two) + sum / budget, plus 1e5 where two
+    hunters would meet in decisions 3..K. Returns the flat pick (b,) and D1 at it (b,)."""
+    return _pick_recovery(np.ascontiguousarray(terms, float), np.ascontiguousarray(cost, float),
+                          np.ascontiguousarray(apart, bool), _pair_index(cost.shape[1]), float(budget))
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _least_divergence(terms):
+    B, _, P, C, _ = terms.shape
+    M = P + 1
+    out = np.empty(B)
+    for b in numba.prange(B):
+        idx = np.zeros(M, np.int64)
+        dp = np.zeros(M)
+        best = np.inf
+        h = 0
+        while h >= 0:
+            for g in range(max(h, 1), M):
+                dp[g] = dp[g - 1] + terms[b, 0, g - 1, idx[0], idx[g]]
+            if dp[M - 1] < best:
+                best = dp[M - 1]
+            h = _next(idx, C, M)
+        out[b] = best
+    return out
+
+
+def least_divergence(terms):
+    """(b,) the least D over every joint combination, for ``terms`` (b, 1, M-1, C, C)."""
+    return _least_divergence(np.ascontiguousarray(terms, float))

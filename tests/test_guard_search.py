@@ -1,0 +1,79 @@
+"""The guard's compiled joint search picks exactly what the (b, C**M) NumPy arrays would."""
+
+import numpy as np
+import pytest
+
+from covert_hunt.policies import guard_search
+
+
+def _joint(per_pair, b, M, C, op):
+    """Combine per-pair tables (b, P, C, C) or per-transmitter terms (b, M-1, C, C) over joint
+    combinations (b, C**M), in the order the search adds them."""
+    out = np.zeros((b,) + (C,) * M) if op == "sum" else np.ones((b,) + (C,) * M, bool)
+    pairs = [(0, i) for i in range(1, M)] if op == "sum" else [(i, j) for i in range(M) for j in range(i + 1, M)]
+    for (i, j), table in zip(pairs, per_pair.transpose(1, 0, 2, 3), strict=True):
+        shape = [b] + [1] * M
+        shape[1 + i] = shape[1 + j] = C
+        if op == "sum":
+            out = out + table.reshape(shape)
+        else:
+            out = out & table.reshape(shape)
+    return out.reshape(b, -1)
+
+
+def _reference(terms, cost, apart, budget, bound, d_now, reached, keep):
+    b, M, C = cost.shape
+    D1, D2 = _joint(terms[:, 0], b, M, C, "sum"), _joint(terms[:, 1], b, M, C, "sum")
+    total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
+    total = np.broadcast_to(total, (b,) + (C,) * M).reshape(b, -1)
+    open_ = np.isfinite(total) & _joint(apart[:, 0], b, M, C, "and") & _joint(apart[:, 1], b, M, C, "and")
+    met = (D1 <= budget) & (D2 <= budget) & open_
+    near = (D1 <= bound) & (D2 <= bound) & open_
+    calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
+    fallback = np.where(reached[:, None], D1 + D2, D1) / budget
+    score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
+                                                                      np.where(open_, 2e6, 3e6) + fallback)))
+    pick = np.argmin(score, axis=1)
+    if keep:
+        pick = np.where(~reached & ~near.any(axis=1), 0, pick)
+    return pick, met.any(1), near.any(1), D1[np.arange(b), pick]
+
+
+@pytest.mark.parametrize("M,C", [(2, 7), (3, 6), (4, 4)])
+@pytest.mark.parametrize("keep", [True, False])
+def test_pick_joint_is_the_arrays_argmin(M, C, keep):
+    rng = np.random.default_rng(M * 10 + C)
+    b, P = 40, M * (M - 1) // 2
+    # a coarse grid of values makes ties, which the first-minimum rule must break as argmin does
+    terms = rng.integers(0, 6, size=(b, 2, M - 1, C, C)) * 0.002
+    cost = 10.0 + rng.integers(0, 3, size=(b, M, C)) * 0.5
+    cost[:, :, 0] = 0.0
+    cost[rng.random((b, M, C)) < 0.1] = np.inf
+    apart = rng.random((b, 2, P, C, C)) > 0.1
+    d_now = rng.random(b) * 0.02
+    reached = rng.random(b) < 0.5
+    got = guard_search.pick_joint(terms, cost, apart, 0.005, 0.01, d_now, reached, keep)
+    want = _reference(terms, cost, apart, 0.005, 0.01, d_now, reached, keep)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, w)
+
+
+def test_pick_recovery_and_least_divergence():
+    rng = np.random.default_rng(1)
+    b, M, C, K = 30, 3, 5, 5
+    terms = rng.integers(0, 8, size=(b, K, M - 1, C, C)) * 0.003
+    cost = 10.0 + rng.random((b, M, C))
+    cost[rng.random((b, M, C)) < 0.1] = np.inf
+    apart = rng.random((b, K, 3, C, C)) > 0.15
+    D = [_joint(terms[:, k], b, M, C, "sum") for k in range(K)]
+    ok = [_joint(apart[:, k], b, M, C, "and") for k in range(K)]
+    total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
+    open_ = np.isfinite(np.broadcast_to(total, (b,) + (C,) * M).reshape(b, -1)) & ok[0] & ok[1]
+    total_d, later = D[0] + D[1], open_.copy()
+    for k in range(2, K):
+        total_d, later = total_d + D[k], later & ok[k]
+    score = np.where(open_, 2e6, 3e6) + (total_d / 0.01 + np.where(later, 0.0, 1e5))
+    pick, d1 = guard_search.pick_recovery(terms, cost, apart, 0.01)
+    np.testing.assert_array_equal(pick, np.argmin(score, axis=1))
+    np.testing.assert_array_equal(d1, D[0][np.arange(b), pick])
+    np.testing.assert_array_equal(guard_search.least_divergence(terms[:, :1]), D[0].min(axis=1))
