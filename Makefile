@@ -35,6 +35,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_sim.py
 	$(BIN)/python benchmarks/bench_data.py
 	$(BIN)/python benchmarks/bench_amadp.py
+	$(BIN)/python benchmarks/bench_learners.py
 
 # Offline-RL learners on Gymnasium Pendulum-v1 (independent of the hunt), ~6 min.
 sanity: $(STAMP)

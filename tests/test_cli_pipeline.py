@@ -93,3 +93,27 @@ def test_train_evader_smoke_and_resume(tmp_path, capsys):
     assert main(["evaluate-evader", "--evader", str(out / "ddpg_evader.npz"), "--episodes", "2",
                  "--hunters", "greedy", *SHORT]) == 0
     capsys.readouterr()
+
+
+def test_seeds_evaluated_together(tmp_path, capsys):
+    """`covert-hunt evaluate RUN RUN` plays both runs on the same episodes in one world, each
+    into its own RUN/eval, with the metrics each would get alone."""
+    data = tmp_path / "mixed.h5"
+    assert main(["collect", "--tier", "mixed", "--episodes", "4", "--seed", "0", "--out", str(data),
+                 "--target", "scripted", "--quiet", *SHORT]) == 0
+    runs = [tmp_path / f"bc{s}" for s in (0, 1)]
+    for s, run in enumerate(runs):
+        assert main(["train", "bc", "--dataset", str(data), "--preset", "quick", "--out", str(run), "--quiet",
+                     "--threads", "1", "--opt", "train_steps=5", "--opt", f"seed={s}", "--opt", "eval_every=0"]) == 0
+    assert main(["evaluate", *map(str, runs), "--episodes", "3", "--target", "scripted", "--split", "validation"]) == 0
+    together = [json.loads((run / "eval" / "metrics.json").read_text()) for run in runs]
+    assert all(m["rollout_shared_by"] == 2 for m in together)
+    for run, joint in zip(runs, together, strict=True):
+        assert main(["evaluate", str(run), "--episodes", "3", "--target", "scripted", "--split", "validation",
+                     "--out", str(run / "alone")]) == 0
+        alone = json.loads((run / "alone" / "metrics.json").read_text())
+        for key in ("success_rate", "violation_rate", "steps_to_capture_mean", "mean_return"):
+            assert alone[key] == joint[key] or (alone[key] != alone[key] and joint[key] != joint[key]), key
+    capsys.readouterr()
+    assert main(["evaluate", *map(str, runs), "--out", str(tmp_path / "one")]) == 2
+    assert "--out names one folder" in capsys.readouterr().err

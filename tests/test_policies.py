@@ -162,3 +162,17 @@ def test_strict_success_needs_the_hunters_alone_round_the_target():
                  captured=np.array([True, True]), lengths=np.array([1, 1]), obstacles=np.zeros((2, 0, 3)),
                  kl_bound=0.0032, max_gap=np.radians(EnvConfig().world.encirclement_max_gap_deg))
     np.testing.assert_array_equal(strict_captures(ro), [True, False])
+
+
+def test_policies_played_together_record_what_each_alone_would(cfg):
+    """rollout_many: several hunter policies on the same episodes in one world, each block as its own rollout."""
+    from covert_hunt.evaluation.rollout import rollout_many
+
+    names = ("covert", "greedy", "noisy-covert")
+    together = rollout_many(cfg, [make_hunter_policy(n, cfg) for n in names], make_target_policy("ddpg", cfg),
+                            4, seed=2, split="validation")
+    for name, ro in zip(names, together, strict=True):
+        alone = rollout(cfg, make_hunter_policy(name, cfg), make_target_policy("ddpg", cfg), 4, seed=2,
+                        split="validation")
+        for key in ("positions", "kl", "covert_ok", "active", "collisions", "captured", "lengths", "obstacles"):
+            np.testing.assert_array_equal(getattr(ro, key), getattr(alone, key), err_msg=f"{name}: {key}")

@@ -197,8 +197,9 @@ def cmd_train(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
-    """Evaluate a trained run: metrics, per-step D trace (Fig. 3b data), trajectory figure."""
-    from covert_hunt.learn.registry import evaluate_run, run_algorithm
+    """Evaluate trained runs: metrics, per-step D trace (Fig. 3b data), trajectory figure. Several
+    runs of one environment (a learner's seeds) are played on the same episodes in one world."""
+    from covert_hunt.learn.registry import evaluate_runs, run_algorithm
     from covert_hunt.threads import set_threads
 
     set_threads(args.threads)
@@ -210,19 +211,23 @@ def cmd_evaluate(args) -> int:
 
         options.update(parse_options(args.plan_opt, "--plan-opt", "--plan-opt covert_guidance=1000"))
     overrides = {"plan_options": options} if options else {}
-    if overrides and run_algorithm(args.run) not in ("amadp", "madiff"):
-        raise ConfigError(f"--sampler/--steps/--replan-every/--plan-opt apply to diffusion planners only, not to "
-                          f"'{run_algorithm(args.run)}'; drop them")
-    out = Path(args.out) if args.out else None
+    for run in args.run:
+        if overrides and run_algorithm(run) not in ("amadp", "madiff"):
+            raise ConfigError(f"--sampler/--steps/--replan-every/--plan-opt apply to diffusion planners only, not to "
+                              f"'{run_algorithm(run)}'; drop them")
+    if args.out and len(args.run) > 1:
+        raise ConfigError(f"--out names one folder but {len(args.run)} runs are evaluated: drop --out (each run "
+                          "writes into its own RUN/eval)")
     guard, options = _guard(args)
-    metrics, _ = evaluate_run(args.run, args.episodes, args.seed, args.target, out, guard=guard,
-                              guard_options=options, env_overrides=args.set, split=args.split, partial=args.partial,
-                              **overrides)
-    _print_table(metrics, f"evaluate {args.run}{'' if guard == 'none' else ' + guard'} vs {args.target}, "
-                          f"{args.episodes} {args.split} episodes")
-    out = out or (Path(args.run) if Path(args.run).is_dir() else Path(args.run).parent) / \
-        ("eval" if guard == "none" else "eval-guard")
-    print(f"wrote {out}/metrics.json, rollout.npz, trajectory.png, kl_per_step.png")
+    results = evaluate_runs(args.run, args.episodes, args.seed, args.target, [args.out] if args.out else None,
+                            guard=guard, guard_options=options, env_overrides=args.set, split=args.split,
+                            partial=args.partial, **overrides)
+    for run, (metrics, _) in zip(args.run, results, strict=True):
+        _print_table(metrics, f"evaluate {run}{'' if guard == 'none' else ' + guard'} vs {args.target}, "
+                              f"{args.episodes} {args.split} episodes")
+        out = Path(args.out) if args.out else (Path(run) if Path(run).is_dir() else Path(run).parent) / \
+            ("eval" if guard == "none" else "eval-guard")
+        print(f"wrote {out}/metrics.json, rollout.npz, trajectory.png, kl_per_step.png")
     return 0
 
 
@@ -388,7 +393,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="evaluate a trained run (any learner)", description=cmd_evaluate.__doc__)
-    p.add_argument("run", help="run folder (or its checkpoint.pt)")
+    p.add_argument("run", nargs="+", help="run folder (or its checkpoint.pt); several: played together")
     p.add_argument("--episodes", type=_int_at_least(1), default=50, help="episodes, simulated and planned as one batch")
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of the split's episode stream")
     p.add_argument("--split", default="test", choices=list(SPLITS),

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from covert_hunt.config import ConfigError
-from covert_hunt.evaluation.rollout import Rollout, guard_tiers, rollout, strict_captures, summarise
+from covert_hunt.evaluation.rollout import Rollout, guard_tiers, rollout_many, strict_captures, summarise
 from covert_hunt.jsonio import write_json
 
 
@@ -35,18 +35,49 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
     ``decision_latency_ms`` is the wall time of one decision for the whole batch (all episodes
     and hunters planned together), ``latency_per_episode_ms`` that divided by the episodes.
     ``extra`` is recorded in the metrics as it is (what was changed for this evaluation)."""
+    return evaluate_policies([policy], episodes, seed, target, [out], figures, [extra], split)[0]
+
+
+def evaluate_policies(policies: list, episodes: int, seed: int, target: str, outs: list, figures: bool = True,
+                      extras: list | None = None, split: str = "test") -> list[tuple[dict, Rollout]]:
+    """:func:`evaluate_policy` of several policies (several seeds of one learner) on the same
+    episodes, played in one world (:func:`~covert_hunt.evaluation.rollout.rollout_many`); each
+    writes into its own folder of ``outs``. The wall time is the joint rollout's, shared out:
+    ``wall_time_s`` is its share, ``rollout_shared_by`` the number of policies played together."""
     from covert_hunt.policies import make_target_policy
 
-    cfg = policy.cfg
+    if len(outs) != len(policies):
+        raise ValueError(f"{len(policies)} policies but {len(outs)} output folders")
+    cfg = policies[0].cfg
     stream = evaluation_stream(split, seed, episodes)
     start = time.perf_counter()
-    ro = rollout(cfg, policy, make_target_policy(target, cfg), episodes, seed, split=split)
-    wall = time.perf_counter() - start
-    metrics = summarise(ro)
-    decisions = int(ro.active.shape[0])
-    metrics.update(algorithm=policy.name, target=target, **stream, wall_time_s=wall,
-                   decision_latency_ms=1e3 * wall / max(decisions, 1),
-                   latency_per_episode_ms=1e3 * wall / max(decisions, 1) / episodes, **(extra or {}))
+    rollouts = rollout_many(cfg, policies, make_target_policy(target, cfg), episodes, seed, split=split)
+    wall = (time.perf_counter() - start) / len(policies)
+    results = []
+    for policy, ro, out, extra in zip(policies, rollouts, outs, extras or [None] * len(policies), strict=True):
+        metrics = summarise(ro)
+        decisions = int(ro.active.shape[0])
+        metrics.update(algorithm=policy.name, target=target, **stream, wall_time_s=wall,
+                       decision_latency_ms=1e3 * wall / max(decisions, 1),
+                       latency_per_episode_ms=1e3 * wall / max(decisions, 1) / episodes, **(extra or {}))
+        if len(policies) > 1:
+            metrics["rollout_shared_by"] = len(policies)
+        _record_policy(metrics, policy, ro)
+        out = Path(out)
+        save_rollout(out, ro)
+        if figures:
+            from covert_hunt.viz import plots
+
+            w = cfg.world
+            plots.episode_figures(ro.positions, ro.obstacles, ro.kl, ro.active, ro.captured, ro.lengths,
+                                  ro.kl_bound, w.decision_period, w.arena_size, w.attack_radius, out)
+        write_json(out / "metrics.json", metrics)
+        results.append((metrics, ro))
+    return results
+
+
+def _record_policy(metrics: dict, policy, ro: Rollout) -> None:
+    """What a planner sampled with and what a guard did, into ``metrics``."""
     planner = getattr(policy, "policy", policy)  # a guard's wrapped policy
     if hasattr(planner, "network_calls"):
         metrics.update(network_calls=planner.network_calls, sampler=planner.scheduler.__class__.__name__,
@@ -58,16 +89,6 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
         metrics["guard"] = {**policy.stats, "target_uncertainty": policy.target_uncertainty,
                             "target_sigmas": policy.target_sigmas, "guide_planner": policy.guide_planner,
                             "tiers": guard_tiers(ro)}
-    out = Path(out)
-    save_rollout(out, ro)
-    if figures:
-        from covert_hunt.viz import plots
-
-        w = cfg.world
-        plots.episode_figures(ro.positions, ro.obstacles, ro.kl, ro.active, ro.captured, ro.lengths, ro.kl_bound,
-                              w.decision_period, w.arena_size, w.attack_radius, out)
-    write_json(out / "metrics.json", metrics)
-    return metrics, ro
 
 
 def save_rollout(out: str | Path, ro: Rollout) -> Path:

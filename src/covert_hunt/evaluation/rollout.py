@@ -9,7 +9,7 @@ import numpy as np
 from covert_hunt.config import EnvConfig
 from covert_hunt.policies.base import Policy
 from covert_hunt.policies.guard import TIERS
-from covert_hunt.world import HuntWorld
+from covert_hunt.world import HuntWorld, seeding
 
 
 @dataclass
@@ -31,22 +31,63 @@ class Rollout:
     guard_tier: np.ndarray | None = None  # (T, B) a covert guard's tier of each decision (guard.TIERS)
 
 
+class PolicyBlocks(Policy):
+    """Several hunter policies on one batch: policy s acts for episodes s·B .. (s+1)·B − 1."""
+
+    def __init__(self, policies: list[Policy], block: int):
+        super().__init__(policies[0].cfg)
+        self.policies, self.block = list(policies), int(block)
+        self.name = "+".join(p.name for p in self.policies)
+
+    def _parts(self, x):
+        return [x[s * self.block:(s + 1) * self.block] for s in range(len(self.policies))]
+
+    def reset(self, batch_size, mask=None):
+        if batch_size != self.block * len(self.policies):
+            raise ValueError(f"PolicyBlocks of {len(self.policies)} x {self.block} episodes reset for {batch_size}")
+        for p, m in zip(self.policies, self._parts(mask) if mask is not None else [None] * len(self.policies),
+                        strict=True):
+            p.reset(self.block, m)
+
+    def act(self, obs):
+        return np.concatenate([np.asarray(p.act(o), dtype=float) for p, o in zip(self.policies, self._parts(obs),
+                                                                               strict=True)])
+
+    @property
+    def tier(self):
+        """The covert guards' tiers (:data:`~covert_hunt.policies.guard.TIERS`) when every policy is guarded."""
+        tiers = [getattr(p, "tier", None) for p in self.policies]
+        return None if any(t is None for t in tiers) else np.concatenate(tiers)
+
+
 def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed: int,
             progress=None, split: str = "test") -> Rollout:
     """Play episodes 0..``episodes``-1 of seed stream (``split``, ``seed``) in one batch until
     every one has ended (:mod:`covert_hunt.world.seeding`: ``test`` reports, ``validation``
     chooses, ``train-eval`` checks a training run)."""
-    world = HuntWorld(cfg, batch_size=episodes)
-    world.reset(seed=seed, stream=split)
-    hunters.reset(episodes)
-    target.reset(episodes)
+    return rollout_many(cfg, [hunters], target, episodes, seed, progress, split)[0]
+
+
+def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes: int, seed: int,
+                 progress=None, split: str = "test") -> list[Rollout]:
+    """:func:`rollout` of several hunter policies (several seeds of a learner, say) on the same
+    episodes in one world of ``len(hunters)`` × ``episodes``: the simulator, the target policy and
+    each step's bookkeeping run once for all of them. Returns one Rollout per policy, each as
+    :func:`rollout` of that policy alone would record it."""
+    S = len(hunters)
+    world = HuntWorld(cfg, batch_size=S * episodes)
+    starts = [seeding.episode_entropy(split, seed, b) for b in range(episodes)]
+    world.reset(seed=seed, stream=split, episode_seeds=starts * S)
+    policy = hunters[0] if S == 1 else PolicyBlocks(hunters, episodes)
+    policy.reset(S * episodes)
+    target.reset(S * episodes)
     pos = [world.vehicles[..., :2].copy()]
     rec = {k: [] for k in ("kl", "covert_ok", "detected", "collisions", "rewards", "active")}
     tiers = []
     while not world.done.all():
-        actions = hunters.act(world.hunter_observations())
-        if getattr(hunters, "tier", None) is not None:  # a covert guard: which of its steps decided
-            tiers.append(hunters.tier.astype(np.int8))
+        actions = policy.act(world.hunter_observations())
+        if getattr(policy, "tier", None) is not None:  # a covert guard: which of its steps decided
+            tiers.append(policy.tier.astype(np.int8))
         reward, _, _, info = world.step(actions, target.act(world.target_observation()))
         pos.append(world.vehicles[..., :2].copy())
         for key, val in (("kl", info.kl), ("covert_ok", info.covert_ok), ("detected", info.detected),
@@ -54,11 +95,18 @@ def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed
             rec[key].append(val)
         if progress is not None:
             progress(int(world.done.sum()))
-    return Rollout(positions=np.stack(pos), **{k: np.stack(v) for k, v in rec.items()},
-                   captured=world.captured.copy(), lengths=world.t.copy(),
-                   obstacles=world.obstacles.copy(), kl_bound=world.kl_bound,
-                   max_gap=float(np.radians(cfg.world.encirclement_max_gap_deg)),
-                   guard_tier=np.stack(tiers) if tiers else None)
+    steps = {k: np.stack(v) for k, v in rec.items()}
+    tier = np.stack(tiers) if tiers else None
+    out = []
+    for s in range(S):
+        rows = slice(s * episodes, (s + 1) * episodes)
+        T = int(world.t[rows].max())  # the length this block alone would have been played for
+        out.append(Rollout(positions=np.stack(pos)[:T + 1, rows], **{k: v[:T, rows] for k, v in steps.items()},
+                           captured=world.captured[rows].copy(), lengths=world.t[rows].copy(),
+                           obstacles=world.obstacles[rows].copy(), kl_bound=world.kl_bound,
+                           max_gap=float(np.radians(cfg.world.encirclement_max_gap_deg)),
+                           guard_tier=None if tier is None else tier[:T, rows]))
+    return out
 
 
 def strict_captures(ro: Rollout) -> np.ndarray:

@@ -14,6 +14,38 @@ import torch
 from torch import nn
 
 
+class _MishFunction(torch.autograd.Function):
+    """mish(x) = x tanh(softplus(x)), written as x n / (n + 2) with n = e^x (e^x + 2): ATen's CPU
+    mish evaluates tanh and log1p per element and was a third of a planner's decision; this is
+    exp and arithmetic, within 4e-7 of it (relative). e^x is taken at min(x, 20), past which
+    tanh(softplus(x)) is 1 in float32."""
+
+    @staticmethod
+    def forward(ctx, x):
+        e = x.clamp(max=20.0).exp()
+        n = e * (e + 2.0)
+        t = n / (n + 2.0)                              # tanh(softplus(x))
+        ctx.save_for_backward(x, e, t)
+        return x * t
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, e, t = ctx.saved_tensors
+        return grad * (t + x * (e / (e + 1.0)) * (1.0 - t * t))   # t + x sigmoid(x) (1 - t^2)
+
+
+class Mish(nn.Module):
+    """Mish (Misra 2019), the U-Net's activation as in Diffuser and MADiff (:class:`_MishFunction`);
+    without autograd the same in place, in four passes over the tensor."""
+
+    def forward(self, x):
+        if torch.is_grad_enabled() and x.requires_grad:
+            return _MishFunction.apply(x)
+        e = x.clamp(max=20.0).exp_()
+        n = (e + 2.0).mul_(e)
+        return n.div_(n + 2.0).mul_(x)
+
+
 def sinusoidal(x: torch.Tensor, dim: int) -> torch.Tensor:
     """Sinusoidal embedding (B,) -> (B, dim) of a scalar (diffusion step or episode time)."""
     half = dim // 2
@@ -29,10 +61,10 @@ class ResidualTemporalBlock(nn.Module):
         super().__init__()
         groups = 8 if c_out % 8 == 0 else 1
         self.conv1 = nn.Sequential(nn.Conv1d(c_in, c_out, kernel, padding=kernel // 2),
-                                   nn.GroupNorm(groups, c_out), nn.Mish())
+                                   nn.GroupNorm(groups, c_out), Mish())
         self.conv2 = nn.Sequential(nn.Conv1d(c_out, c_out, kernel, padding=kernel // 2),
-                                   nn.GroupNorm(groups, c_out), nn.Mish())
-        self.cond = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, c_out))
+                                   nn.GroupNorm(groups, c_out), Mish())
+        self.cond = nn.Sequential(Mish(), nn.Linear(cond_dim, c_out))
         self.skip = nn.Conv1d(c_in, c_out, 1) if c_in != c_out else nn.Identity()
 
     def forward(self, x, cond):
@@ -116,13 +148,13 @@ class TemporalUNet(nn.Module):
         # The state condition carries the whole egocentric picture (target, teammates, obstacles,
         # walls): an MLP as wide as the inverse dynamics', embedded to 4 dim, not squeezed to dim.
         self.state_dim = features if state_dim is None else state_dim
-        self.state_mlp = nn.Sequential(nn.Linear(self.state_dim, state_hidden), nn.Mish(),
-                                       nn.Linear(state_hidden, state_hidden), nn.Mish(),
+        self.state_mlp = nn.Sequential(nn.Linear(self.state_dim, state_hidden), Mish(),
+                                       nn.Linear(state_hidden, state_hidden), Mish(),
                                        nn.Linear(state_hidden, 4 * dim))
         cond_dim = dim * 7  # diffusion step, conditions, episode time (dim each) + the state (4 dim)
-        self.step_mlp = nn.Sequential(nn.Linear(dim, dim * 2), nn.Mish(), nn.Linear(dim * 2, dim))
-        self.return_mlp = nn.Sequential(nn.Linear(conditions, dim), nn.Mish(), nn.Linear(dim, dim))
-        self.time_mlp = nn.Sequential(nn.Linear(dim, dim), nn.Mish(), nn.Linear(dim, dim))
+        self.step_mlp = nn.Sequential(nn.Linear(dim, dim * 2), Mish(), nn.Linear(dim * 2, dim))
+        self.return_mlp = nn.Sequential(nn.Linear(conditions, dim), Mish(), nn.Linear(dim, dim))
+        self.time_mlp = nn.Sequential(nn.Linear(dim, dim), Mish(), nn.Linear(dim, dim))
         chans = [features] + [dim * m for m in mults]
         self.down = nn.ModuleList()
         for c_in, c_out in zip(chans[:-1], chans[1:], strict=True):
@@ -141,7 +173,7 @@ class TemporalUNet(nn.Module):
         # A direct path from the condition (state, diffusion step, returns) to every planned
         # step: the near steps are a regression on the state, which an MLP resolves to a few
         # degrees of heading where the convolutional path alone does not (docs/amadp.md).
-        self.readout = nn.Sequential(nn.Linear(cond_dim, state_hidden), nn.Mish(),
+        self.readout = nn.Sequential(nn.Linear(cond_dim, state_hidden), Mish(),
                                      nn.Linear(state_hidden, horizon * features)) if readout else None
         if readout:
             nn.init.zeros_(self.readout[-1].weight)

@@ -116,27 +116,43 @@ def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str
     the current, the detector), not what the hunters observe. Episodes of the run's own dataset
     are refused (:func:`~covert_hunt.world.seeding.check_disjoint`), and so is a run that has not
     finished training unless ``partial``; the metrics record the checkpoint's step."""
-    from covert_hunt.evaluation.evaluate import evaluate_policy
+    return evaluate_runs([run], episodes, seed, target, [out], figures, guard, guard_options, env_overrides,
+                         split, partial, **overrides)[0]
+
+
+def evaluate_runs(runs: list, episodes: int = 50, seed: int = 0, target: str = "ddpg", outs: list | None = None,
+                  figures: bool = True, guard: str | None = None, guard_options: dict | None = None,
+                  env_overrides: list[str] | None = None, split: str = "test", partial: bool = False,
+                  **overrides) -> list[tuple[dict, Rollout]]:
+    """:func:`evaluate_run` of several runs (the seeds of one learner) on the same episodes in one
+    world (:func:`~covert_hunt.evaluation.evaluate.evaluate_policies`); each writes into its own
+    ``outs`` folder (default as :func:`evaluate_run`). The runs must share one environment."""
+    from covert_hunt.evaluation.evaluate import evaluate_policies
     from covert_hunt.learn.loop import load_run
     from covert_hunt.policies.guard import guarded
     from covert_hunt.world.seeding import check_disjoint
 
-    run = Path(run)
-    check_disjoint(run_dataset_seeding(run), split, seed, episodes, what=f"'{run}'")
     default = "eval" if guard in (None, "none") else "eval-guard"
-    out = Path(out) if out is not None else (run if run.is_dir() else run.parent) / default
-    env_cfg = _changed_env(run, env_overrides) if env_overrides else None
-    loaded = load_run(run, env_cfg)
-    if not loaded.finished and not partial:
-        raise ConfigError(f"'{loaded.folder}' has trained {loaded.step} of {loaded.cfg.train_steps} steps (still "
-                          "training, or interrupted): resume it with the same `covert-hunt train` command, or pass "
-                          "--partial to evaluate its checkpoint as it is")
-    policy = guarded(loaded.policy(**overrides), guard, **(guard_options or {}))
-    extra = {"checkpoint_step": loaded.step, "train_steps": loaded.cfg.train_steps,
-             "training_finished": loaded.finished,
-             **({"env_overrides": list(env_overrides)} if env_overrides else {}),
-             **({"policy_overrides": overrides} if overrides else {})}  # how this evaluation differs
-    return evaluate_policy(policy, episodes, seed, target, out, figures, extra=extra or None, split=split)
+    outs = list(outs) if outs is not None else [None] * len(runs)
+    policies, folders, extras, env = [], [], [], None
+    for run, out in zip(map(Path, runs), outs, strict=True):
+        check_disjoint(run_dataset_seeding(run), split, seed, episodes, what=f"'{run}'")
+        folders.append(Path(out) if out is not None else (run if run.is_dir() else run.parent) / default)
+        loaded = load_run(run, _changed_env(run, env_overrides) if env_overrides else None)
+        if not loaded.finished and not partial:
+            raise ConfigError(f"'{loaded.folder}' has trained {loaded.step} of {loaded.cfg.train_steps} steps (still "
+                              "training, or interrupted): resume it with the same `covert-hunt train` command, or "
+                              "pass --partial to evaluate its checkpoint as it is")
+        if env is not None and loaded.env_cfg != env:
+            raise ConfigError(f"'{run}' was trained in another environment than '{runs[0]}': runs evaluated together "
+                              "share one world; evaluate them one at a time")
+        env = loaded.env_cfg
+        policies.append(guarded(loaded.policy(**overrides), guard, **(guard_options or {})))
+        extras.append({"checkpoint_step": loaded.step, "train_steps": loaded.cfg.train_steps,
+                       "training_finished": loaded.finished,
+                       **({"env_overrides": list(env_overrides)} if env_overrides else {}),
+                       **({"policy_overrides": overrides} if overrides else {})})  # how this evaluation differs
+    return evaluate_policies(policies, episodes, seed, target, folders, figures, extras, split=split)
 
 
 def run_dataset_seeding(run: str | Path) -> dict | None:

@@ -1,0 +1,258 @@
+"""Where a learner's time goes: AMADP's training step and decision, and the covert guard.
+
+    python benchmarks/bench_learners.py [--threads 2] [--episodes 50 200]
+
+Prints, for the paper preset (Table I) with an untrained network on a real dataset batch:
+
+1. the training step's kernels (torch profiler, self time per step) with each one's achieved
+   FLOP/s beside this machine's plain ``torch.matmul`` FLOP/s measured in the same run;
+2. a decision's stages (denoiser with classifier-free guidance's second pass, D-guided sampling,
+   inverse dynamics, features, the rest) for each batch of episodes;
+3. the guard's decision and its joint search against the same search written as (b, C**M) NumPy
+   arrays, on the same inputs.
+
+The reference rows run the same code with ATen's ``nn.Mish`` in place of the package's
+(:class:`covert_hunt.learn.networks.Mish`), interleaved with the current rows in one run, so the
+ratios compare like with like. Run nothing else meanwhile.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections import defaultdict
+from contextlib import contextmanager
+
+import numpy as np
+import torch
+from torch import nn
+from torch.profiler import ProfilerActivity, profile
+from torch.utils.flop_counter import FlopCounterMode
+
+from covert_hunt.config import EnvConfig
+from covert_hunt.data.collect import collect
+from covert_hunt.data.schema import Dataset
+from covert_hunt.learn import amadp, guidance, networks
+from covert_hunt.learn.features import EgoFeatures
+from covert_hunt.policies import guard_search, make_hunter_policy, make_target_policy
+from covert_hunt.policies.guard import CovertGuard
+from covert_hunt.world import HuntWorld
+
+
+def median_time(fn, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def matmul_flops(n: int = 1024) -> float:
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(3):
+        a @ b
+    return 2 * n**3 / median_time(lambda: a @ b, 20)
+
+
+def use_activation(module: nn.Module, reference: bool) -> None:
+    """Every Mish in ``module`` as ATen's (reference) or the package's."""
+    for parent in module.modules():
+        for name, child in parent.named_children():
+            if isinstance(child, (nn.Mish, networks.Mish)):
+                setattr(parent, name, nn.Mish() if reference else networks.Mish())
+
+
+def kernel_table(step, steps: int, peak: float, label: str) -> float:
+    """Self time per step of the heaviest ATen kernels and their FLOP/s; returns the step's FLOP."""
+    with FlopCounterMode(display=False) as counter:
+        step()
+    flops = {str(op).split(".")[-2] if "." in str(op) else str(op): n
+             for op, n in counter.get_flop_counts()["Global"].items()}
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(steps):
+            step()
+    rows = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
+    total = sum(e.self_cpu_time_total for e in rows) / steps / 1e6
+    print(f"  {label}: {total * 1e3:.1f} ms of kernel time a step, "
+          f"{counter.get_total_flops() / 1e9:.2f} GFLOP -> {counter.get_total_flops() / total / 1e9:.0f} GFLOP/s "
+          f"({counter.get_total_flops() / total / peak:.0%} of matmul)")
+    for e in rows[:8]:
+        t = e.self_cpu_time_total / steps / 1e6
+        name = e.key.replace("aten::", "")
+        rate = f"{flops[name] / t / 1e9:6.0f} GFLOP/s ({flops[name] / t / peak:4.0%})" if name in flops else ""
+        print(f"    {name:<34s} {t * 1e3:6.2f} ms {t / total:4.0%}  {rate}")
+    return counter.get_total_flops()
+
+
+@contextmanager
+def stage_timers(totals: dict):
+    """Accumulate the wall time of a planner decision's stages into ``totals``."""
+    patched = []
+
+    def wrap(owner, attr, key):
+        original = getattr(owner, attr)
+
+        def timed(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                totals[key] += time.perf_counter() - t
+
+        setattr(owner, attr, timed)
+        patched.append((owner, attr, original))
+
+    wrap(networks.TemporalUNet, "forward", "denoiser (x2: guidance's unconditioned pass)")
+    wrap(guidance.CovertGuidance, "__call__", "D-guided sampling's gradient")
+    wrap(networks.InverseDynamics, "forward", "inverse dynamics")
+    wrap(EgoFeatures, "__call__", "egocentric features")
+    try:
+        yield
+    finally:
+        for owner, attr, original in reversed(patched):
+            setattr(owner, attr, original)
+
+
+def decision_rows(learner, env_cfg, episodes: int, reference: bool) -> tuple[float, dict]:
+    """Mean wall time of a decision over one replanning period for ``episodes`` episodes, by stage."""
+    use_activation(learner.ema.module, reference)
+    policy = learner.policy(env_cfg)
+    world = HuntWorld(env_cfg, batch_size=episodes)
+    world.reset(seed=0, stream="validation")
+    target = make_target_policy("ddpg", env_cfg)
+    policy.reset(episodes)
+    target.reset(episodes)
+    totals = defaultdict(float)
+    decisions = policy.replan_every
+    with stage_timers(totals):
+        start = time.perf_counter()
+        for _ in range(decisions):
+            world.step(policy.act(world.hunter_observations()), target.act(world.target_observation()))
+        wall = time.perf_counter() - start
+    use_activation(learner.ema.module, False)
+    return wall / decisions, {k: v / decisions for k, v in totals.items()}
+
+
+def numpy_search(terms, cost, apart, budget, bound, d_now, reached, keep_forming):
+    """The guard's tiers as (b, C**M) arrays: the formulation the compiled search replaced."""
+    b, M, C = cost.shape
+
+    def joint(tables, pairs, op):
+        out = np.zeros((b,) + (C,) * M) if op == "sum" else np.ones((b,) + (C,) * M, bool)
+        for (i, j), table in zip(pairs, tables.transpose(1, 0, 2, 3), strict=True):
+            shape = [b] + [1] * M
+            shape[1 + i] = shape[1 + j] = C
+            out = out + table.reshape(shape) if op == "sum" else out & table.reshape(shape)
+        return out.reshape(b, -1)
+
+    tx = [(0, i) for i in range(1, M)]
+    pairs = [(i, j) for i in range(M) for j in range(i + 1, M)]
+    D1, D2 = joint(terms[:, 0], tx, "sum"), joint(terms[:, 1], tx, "sum")
+    total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
+    total = np.broadcast_to(total, (b,) + (C,) * M).reshape(b, -1)
+    open_ = np.isfinite(total) & joint(apart[:, 0], pairs, "and") & joint(apart[:, 1], pairs, "and")
+    met = (D1 <= budget) & (D2 <= budget) & open_
+    near = (D1 <= bound) & (D2 <= bound) & open_
+    calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
+    fallback = np.where(reached[:, None], D1 + D2, D1) / budget
+    score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
+                                                                      np.where(open_, 2e6, 3e6) + fallback)))
+    pick = np.argmin(score, axis=1)
+    return np.where(keep_forming & ~reached & ~near.any(axis=1), 0, pick)
+
+
+def guard_rows(env_cfg, episodes: int) -> None:
+    """The guard's decision (its wrapped policy's time taken out) and its search, kernel vs arrays."""
+    inner = make_hunter_policy("covert", env_cfg)
+    guard = CovertGuard(inner, env_cfg)
+    world = HuntWorld(env_cfg, batch_size=episodes)
+    world.reset(seed=0, stream="validation")
+    target = make_target_policy("ddpg", env_cfg)
+    guard.reset(episodes)
+    target.reset(episodes)
+    captured = {}
+    original = guard_search.pick_joint
+
+    def keep_inputs(*args):
+        captured["args"] = args
+        return original(*args)
+
+    guard_search.pick_joint = keep_inputs
+    times = []
+    try:
+        for _ in range(60):
+            obs = world.hunter_observations()
+            t = time.perf_counter()
+            inner.act(obs)
+            t_inner = time.perf_counter() - t
+            t = time.perf_counter()
+            actions = guard.act(obs)
+            times.append(time.perf_counter() - t - t_inner)
+            world.step(actions, target.act(world.target_observation()))
+    finally:
+        guard_search.pick_joint = original
+    b, M, C = captured["args"][1].shape
+    kernel = median_time(lambda: original(*captured["args"]), 10)
+    arrays = median_time(lambda: numpy_search(*captured["args"]), 3)
+    same = np.array_equal(original(*captured["args"])[0], numpy_search(*captured["args"]))
+    print(f"  guard, {episodes} episodes (covert controller inside, its own time taken out): "
+          f"median {np.median(times[10:]) * 1e3:.1f} ms a decision "
+          f"({guard.stats['guarded'] / guard.stats['decisions']:.0%} of decisions searched)")
+    print(f"    joint search over {C}**{M} = {C ** M:,} combinations x {b} episodes: compiled {kernel * 1e3:.1f} ms, "
+          f"as (b, C**M) arrays {arrays * 1e3:.1f} ms ({arrays / kernel:.1f}x); same picks: {same}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--episodes", type=int, nargs="+", default=[50, 200])
+    args = parser.parse_args()
+    torch.set_num_threads(args.threads)
+    from covert_hunt.threads import set_threads
+    set_threads(args.threads)
+    peak = matmul_flops()
+    print(f"torch.matmul 1024x1024: {peak / 1e9:.0f} GFLOP/s on {args.threads} threads")
+    cfg, env_cfg = amadp.make_config("paper"), EnvConfig()
+    ds = Dataset(*collect(env_cfg, "mixed", 20, seed=0, target="scripted"))
+    learner = amadp.make_learner(cfg, env_cfg)
+    learner.attach(ds)
+    rng = np.random.default_rng(0)
+
+    def step():
+        learner.update(learner.sample(cfg.batch_size, rng), 0)
+
+    print("\n1. AMADP training step (paper preset, batch 32)")
+    for _ in range(3):
+        step()
+    times = {"reference": [], "now": []}
+    for _ in range(5):  # interleaved, so drifts of the machine hit both
+        for kind in times:
+            use_activation(learner.net, kind == "reference")
+            times[kind].append(median_time(lambda: [step() for _ in range(5)], 1) / 5)
+    for kind in times:
+        use_activation(learner.net, kind == "reference")
+        kernel_table(step, 10, peak, f"{kind} ({'nn.Mish' if kind == 'reference' else 'networks.Mish'})")
+    ref, now = statistics.median(times["reference"]), statistics.median(times["now"])
+    print(f"  step: reference {ref * 1e3:.1f} ms, now {now * 1e3:.1f} ms ({ref / now:.2f}x); "
+          f"{cfg.train_steps} steps in {now * cfg.train_steps / 60:.1f} min")
+
+    print(f"\n2. AMADP decision (DDIM {cfg.sampling_steps} steps, replanning every {cfg.replan_every}, "
+          f"decentralised: one joint plan per hunter)")
+    learner.net.eval()
+    for episodes in args.episodes:
+        rows = {kind: decision_rows(learner, env_cfg, episodes, kind == "reference") for kind in ("reference", "now")}
+        for kind, (wall, stages) in rows.items():
+            parts = ", ".join(f"{k} {v * 1e3:.0f}" for k, v in stages.items())
+            print(f"  {episodes} episodes, {kind}: {wall * 1e3:.0f} ms a decision ({wall / episodes * 1e3:.2f} ms an "
+                  f"episode): {parts}, rest {(wall - sum(stages.values())) * 1e3:.0f} ms")
+        print(f"    ratio {rows['reference'][0] / rows['now'][0]:.2f}x")
+
+    print("\n3. Covert guard")
+    for episodes in args.episodes:
+        guard_rows(env_cfg, episodes)
+
+
+if __name__ == "__main__":
+    main()
