@@ -164,8 +164,9 @@ def numpy_search(terms, cost, apart, budget, bound, d_now, reached, keep_forming
 
 
 def guard_rows(env_cfg, episodes: int) -> None:
-    """The guard's decision (its wrapped policy's time taken out) and its search, kernel vs arrays."""
-    inner = make_hunter_policy("covert", env_cfg)
+    """The guard's decision (its wrapped policy's time taken out) and its search, kernel vs arrays,
+    around greedy pursuit: the worst case, a search at nearly every decision."""
+    inner = make_hunter_policy("greedy", env_cfg)  # never covert: nearly every decision is searched
     guard = CovertGuard(inner, env_cfg)
     world = HuntWorld(env_cfg, batch_size=episodes)
     world.reset(seed=0, stream="validation")
@@ -197,7 +198,7 @@ def guard_rows(env_cfg, episodes: int) -> None:
     kernel = median_time(lambda: original(*captured["args"]), 10)
     arrays = median_time(lambda: numpy_search(*captured["args"]), 3)
     same = np.array_equal(original(*captured["args"])[0], numpy_search(*captured["args"]))
-    print(f"  guard, {episodes} episodes (covert controller inside, its own time taken out): "
+    print(f"  guard, {episodes} episodes (greedy pursuit inside, its own time taken out): "
           f"median {np.median(times[10:]) * 1e3:.1f} ms a decision "
           f"({guard.stats['guarded'] / guard.stats['decisions']:.0%} of decisions searched)")
     print(f"    joint search over {C}**{M} = {C ** M:,} combinations x {b} episodes: compiled {kernel * 1e3:.1f} ms, "
@@ -208,6 +209,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--episodes", type=int, nargs="+", default=[50, 200])
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats of each decision row")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     from covert_hunt.threads import set_threads
@@ -242,7 +244,11 @@ def main() -> None:
           f"decentralised: one joint plan per hunter)")
     learner.net.eval()
     for episodes in args.episodes:
-        rows = {kind: decision_rows(learner, env_cfg, episodes, kind == "reference") for kind in ("reference", "now")}
+        runs = {"reference": [], "now": []}
+        for _ in range(args.repeats):  # interleaved; the median of the repeats by wall time
+            for kind in runs:
+                runs[kind].append(decision_rows(learner, env_cfg, episodes, kind == "reference"))
+        rows = {kind: sorted(r, key=lambda row: row[0])[len(r) // 2] for kind, r in runs.items()}
         for kind, (wall, stages) in rows.items():
             parts = ", ".join(f"{k} {v * 1e3:.0f}" for k, v in stages.items())
             print(f"  {episodes} episodes, {kind}: {wall * 1e3:.0f} ms a decision ({wall / episodes * 1e3:.2f} ms an "

@@ -155,7 +155,8 @@ class AMADPConfig:
     sampler: str = "ddim"
     """evaluation sampler: ddpm (all K steps) or ddim"""
     sampling_steps: int = 20
-    """DDIM steps at evaluation (10 loses 20-30 points of success against 20; docs/amadp.md)"""
+    """DDIM steps at evaluation (10 halves a decision's cost; on validation episodes it changed
+    success by -1.5 [-8, +5] points against 20, not shown either way; docs/amadp.md)"""
     replan_every: int = 8
     """decisions between replans (8 x 20 s = 160 s of a 800 s plan)"""
     decentralised: bool = True
