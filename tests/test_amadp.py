@@ -350,3 +350,20 @@ def test_a_guided_planner_evaluated_inside_the_guard_records_the_radius_it_plann
     assert metrics["covert_guidance"] > 0
     assert metrics["covert_guidance_radius"] == metrics["guard"]["target_uncertainty"] > 6.0
     assert metrics["guard"]["target_sigmas"] == 1.0 and metrics["guard"]["guide_planner"] is True
+
+
+def test_mish_is_atens_within_rounding():
+    """networks.Mish: the same function and gradient as torch's, with and without autograd."""
+    import torch.nn.functional as F
+
+    from covert_hunt.learn.networks import Mish
+
+    x = torch.cat([torch.linspace(-60.0, 60.0, 2001), torch.randn(1000) * 4.0])
+    ref = F.mish(x)
+    with torch.no_grad():
+        torch.testing.assert_close(Mish()(x.clone()), ref, rtol=1e-6, atol=1e-6)
+    xg = x.clone().requires_grad_()
+    Mish()(xg).sum().backward()
+    xr = x.clone().requires_grad_()
+    F.mish(xr).sum().backward()
+    torch.testing.assert_close(xg.grad, xr.grad, rtol=1e-5, atol=1e-5)
