@@ -106,6 +106,7 @@ def test_seeds_evaluated_together(tmp_path, capsys):
         assert main(["train", "bc", "--dataset", str(data), "--preset", "quick", "--out", str(run), "--quiet",
                      "--threads", "1", "--opt", "train_steps=5", "--opt", f"seed={s}", "--opt", "eval_every=0"]) == 0
     assert main(["evaluate", *map(str, runs), "--episodes", "3", "--target", "scripted", "--split", "validation"]) == 0
+    assert "over 2 runs x 3 validation episodes" in capsys.readouterr().out
     together = [json.loads((run / "eval" / "metrics.json").read_text()) for run in runs]
     assert all(m["rollout_shared_by"] == 2 for m in together)
     for run, joint in zip(runs, together, strict=True):

@@ -228,6 +228,18 @@ def cmd_evaluate(args) -> int:
         out = Path(args.out) if args.out else (Path(run) if Path(run).is_dir() else Path(run).parent) / \
             ("eval" if guard == "none" else "eval-guard")
         print(f"wrote {out}/metrics.json, rollout.npz, trajectory.png, kl_per_step.png")
+    if len(results) > 1:  # the runs as the seeds of one row: the crossed bootstrap over runs and episodes
+        import numpy as np
+
+        from covert_hunt.evaluation.rollout import strict_captures
+        from covert_hunt.evaluation.statistics import interval
+
+        print(f"over {len(results)} runs x {args.episodes} {args.split} episodes (95 % interval, bootstrap over "
+              "runs and episodes):")
+        for label, outcome in (("success rate", lambda ro: ro.captured),
+                               ("success, target inside the hunters' hull", strict_captures)):
+            est = interval(np.stack([outcome(ro).astype(float) for _, ro in results]))
+            print(f"  {label}: {est.value:.1%} [{est.low:.1%}, {est.high:.1%}]")
     return 0
 
 
