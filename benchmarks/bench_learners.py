@@ -30,6 +30,7 @@ from torch import nn
 from torch.profiler import ProfilerActivity, profile
 from torch.utils.flop_counter import FlopCounterMode
 
+from bench_amadp import _median_time as median_time  # the benchmark beside this one
 from covert_hunt.config import EnvConfig
 from covert_hunt.data.collect import collect
 from covert_hunt.data.schema import Dataset
@@ -38,15 +39,6 @@ from covert_hunt.learn.features import EgoFeatures
 from covert_hunt.policies import guard_search, make_hunter_policy, make_target_policy
 from covert_hunt.policies.guard import CovertGuard
 from covert_hunt.world import HuntWorld
-
-
-def median_time(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
 
 
 def matmul_flops(n: int = 1024) -> float:
@@ -135,34 +127,6 @@ def decision_rows(learner, env_cfg, episodes: int, reference: bool) -> tuple[flo
     return wall / decisions, {k: v / decisions for k, v in totals.items()}
 
 
-def numpy_search(terms, cost, apart, budget, bound, d_now, reached, keep_forming):
-    """The guard's tiers as (b, C**M) arrays: the formulation the compiled search replaced."""
-    b, M, C = cost.shape
-
-    def joint(tables, pairs, op):
-        out = np.zeros((b,) + (C,) * M) if op == "sum" else np.ones((b,) + (C,) * M, bool)
-        for (i, j), table in zip(pairs, tables.transpose(1, 0, 2, 3), strict=True):
-            shape = [b] + [1] * M
-            shape[1 + i] = shape[1 + j] = C
-            out = out + table.reshape(shape) if op == "sum" else out & table.reshape(shape)
-        return out.reshape(b, -1)
-
-    tx = [(0, i) for i in range(1, M)]
-    pairs = [(i, j) for i in range(M) for j in range(i + 1, M)]
-    D1, D2 = joint(terms[:, 0], tx, "sum"), joint(terms[:, 1], tx, "sum")
-    total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
-    total = np.broadcast_to(total, (b,) + (C,) * M).reshape(b, -1)
-    open_ = np.isfinite(total) & joint(apart[:, 0], pairs, "and") & joint(apart[:, 1], pairs, "and")
-    met = (D1 <= budget) & (D2 <= budget) & open_
-    near = (D1 <= bound) & (D2 <= bound) & open_
-    calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
-    fallback = np.where(reached[:, None], D1 + D2, D1) / budget
-    score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
-                                                                      np.where(open_, 2e6, 3e6) + fallback)))
-    pick = np.argmin(score, axis=1)
-    return np.where(keep_forming & ~reached & ~near.any(axis=1), 0, pick)
-
-
 def guard_rows(env_cfg, episodes: int) -> None:
     """The guard's decision (its wrapped policy's time taken out) and its search, kernel vs arrays,
     around greedy pursuit: the worst case, a search at nearly every decision."""
@@ -196,8 +160,9 @@ def guard_rows(env_cfg, episodes: int) -> None:
         guard_search.pick_joint = original
     b, M, C = captured["args"][1].shape
     kernel = median_time(lambda: original(*captured["args"]), 10)
-    arrays = median_time(lambda: numpy_search(*captured["args"]), 3)
-    same = np.array_equal(original(*captured["args"])[0], numpy_search(*captured["args"]))
+    arrays = median_time(lambda: guard_search.pick_joint_arrays(*captured["args"]), 3)
+    same = all(np.array_equal(a, b) for a, b in zip(original(*captured["args"]),
+                                                    guard_search.pick_joint_arrays(*captured["args"]), strict=True))
     print(f"  guard, {episodes} episodes (greedy pursuit inside, its own time taken out): "
           f"median {np.median(times[10:]) * 1e3:.1f} ms a decision "
           f"({guard.stats['guarded'] / guard.stats['decisions']:.0%} of decisions searched)")

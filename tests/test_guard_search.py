@@ -1,4 +1,4 @@
-"""The guard's compiled joint search picks exactly what the (b, C**M) NumPy arrays would."""
+"""The guard's compiled joint search picks exactly what its (b, C**M) array definition does."""
 
 import numpy as np
 import pytest
@@ -21,24 +21,6 @@ def _joint(per_pair, b, M, C, op):
     return out.reshape(b, -1)
 
 
-def _reference(terms, cost, apart, budget, bound, d_now, reached, keep):
-    b, M, C = cost.shape
-    D1, D2 = _joint(terms[:, 0], b, M, C, "sum"), _joint(terms[:, 1], b, M, C, "sum")
-    total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
-    total = np.broadcast_to(total, (b,) + (C,) * M).reshape(b, -1)
-    open_ = np.isfinite(total) & _joint(apart[:, 0], b, M, C, "and") & _joint(apart[:, 1], b, M, C, "and")
-    met = (D1 <= budget) & (D2 <= budget) & open_
-    near = (D1 <= bound) & (D2 <= bound) & open_
-    calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
-    fallback = np.where(reached[:, None], D1 + D2, D1) / budget
-    score = np.where(met, total, np.where(near, 5e5 + total, np.where(calm, 1e6 + total,
-                                                                      np.where(open_, 2e6, 3e6) + fallback)))
-    pick = np.argmin(score, axis=1)
-    if keep:
-        pick = np.where(~reached & ~near.any(axis=1), 0, pick)
-    return pick, met.any(1), near.any(1), D1[np.arange(b), pick]
-
-
 @pytest.mark.parametrize("M,C", [(2, 7), (3, 6), (4, 4)])
 @pytest.mark.parametrize("keep", [True, False])
 def test_pick_joint_is_the_arrays_argmin(M, C, keep):
@@ -53,7 +35,7 @@ def test_pick_joint_is_the_arrays_argmin(M, C, keep):
     d_now = rng.random(b) * 0.02
     reached = rng.random(b) < 0.5
     got = guard_search.pick_joint(terms, cost, apart, 0.005, 0.01, d_now, reached, keep)
-    want = _reference(terms, cost, apart, 0.005, 0.01, d_now, reached, keep)
+    want = guard_search.pick_joint_arrays(terms, cost, apart, 0.005, 0.01, d_now, reached, keep)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_array_equal(g, w)
 

@@ -218,3 +218,34 @@ def _least_divergence(terms):
 def least_divergence(terms):
     """(b,) the least D over every joint combination, for ``terms`` (b, 1, M-1, C, C)."""
     return _least_divergence(np.ascontiguousarray(terms, float))
+
+
+def pick_joint_arrays(terms, cost, apart, budget, bound, d_now, reached, keep_forming):
+    """:func:`pick_joint` written as (b, C**M) arrays: its definition, for tests and the benchmark
+    (a few dozen passes over b × C**M values: the former implementation)."""
+    b, M, C = cost.shape
+
+    def joint(tables, pairs, op):
+        out = np.zeros((b,) + (C,) * M) if op == "sum" else np.ones((b,) + (C,) * M, bool)
+        for (i, j), table in zip(pairs, tables.transpose(1, 0, 2, 3), strict=True):
+            shape = [b] + [1] * M
+            shape[1 + i] = shape[1 + j] = C
+            out = out + table.reshape(shape) if op == "sum" else out & table.reshape(shape)
+        return out.reshape(b, -1)
+
+    transmitters = [(0, i) for i in range(1, M)]
+    pairs = [(i, j) for i in range(M) for j in range(i + 1, M)]
+    D1, D2 = joint(terms[:, 0], transmitters, "sum"), joint(terms[:, 1], transmitters, "sum")
+    total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
+    total = np.broadcast_to(total, (b,) + (C,) * M).reshape(b, -1)
+    open_ = np.isfinite(total) & joint(apart[:, 0], pairs, "and") & joint(apart[:, 1], pairs, "and")
+    met = (D1 <= budget) & (D2 <= budget) & open_
+    near = (D1 <= bound) & (D2 <= bound) & open_
+    calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
+    fallback = np.where(reached[:, None], D1 + D2, D1) / budget
+    score = np.where(met, total, np.where(near, _NEAR + total, np.where(calm, _CALM + total,
+                                                                        np.where(open_, _OPEN, _CLOSED) + fallback)))
+    pick = np.argmin(score, axis=1)
+    if keep_forming:
+        pick = np.where(~reached & ~near.any(axis=1), 0, pick)
+    return pick, met.any(axis=1), near.any(axis=1), D1[np.arange(b), pick]
