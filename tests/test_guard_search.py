@@ -6,21 +6,6 @@ import pytest
 from covert_hunt.policies import guard_search
 
 
-def _joint(per_pair, b, M, C, op):
-    """Combine per-pair tables (b, P, C, C) or per-transmitter terms (b, M-1, C, C) over joint
-    combinations (b, C**M), in the order the search adds them."""
-    out = np.zeros((b,) + (C,) * M) if op == "sum" else np.ones((b,) + (C,) * M, bool)
-    pairs = [(0, i) for i in range(1, M)] if op == "sum" else [(i, j) for i in range(M) for j in range(i + 1, M)]
-    for (i, j), table in zip(pairs, per_pair.transpose(1, 0, 2, 3), strict=True):
-        shape = [b] + [1] * M
-        shape[1 + i] = shape[1 + j] = C
-        if op == "sum":
-            out = out + table.reshape(shape)
-        else:
-            out = out & table.reshape(shape)
-    return out.reshape(b, -1)
-
-
 @pytest.mark.parametrize("M,C", [(2, 7), (3, 6), (4, 4)])
 @pytest.mark.parametrize("keep", [True, False])
 def test_pick_joint_is_the_arrays_argmin(M, C, keep):
@@ -47,8 +32,8 @@ def test_pick_recovery_and_least_divergence():
     cost = 10.0 + rng.random((b, M, C))
     cost[rng.random((b, M, C)) < 0.1] = np.inf
     apart = rng.random((b, K, 3, C, C)) > 0.15
-    D = [_joint(terms[:, k], b, M, C, "sum") for k in range(K)]
-    ok = [_joint(apart[:, k], b, M, C, "and") for k in range(K)]
+    D = [guard_search.combine(terms[:, k], M, "sum") for k in range(K)]
+    ok = [guard_search.combine(apart[:, k], M, "and") for k in range(K)]
     total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
     open_ = np.isfinite(np.broadcast_to(total, (b,) + (C,) * M).reshape(b, -1)) & ok[0] & ok[1]
     total_d, later = D[0] + D[1], open_.copy()

@@ -523,7 +523,7 @@ class CovertGuard(Policy):
         pass through each other are a plan the world stops at contact, so their D is a fiction."""
         b, M, C = pos.shape[:3]
         sep = self.cfg.world.min_separation
-        pairs = [(i, j) for i in range(M) for j in range(i + 1, M)]
+        pairs = guard_search.pairs_of(M)
         out = np.empty((b, len(pairs), C, C), bool)
         for p, (i, j) in enumerate(pairs):
             gap = np.linalg.norm(pos[:, i, :, None] - pos[:, j, None, :], axis=-1)     # (b, C, C)
@@ -534,14 +534,7 @@ class CovertGuard(Policy):
     def _apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
         """(b, C**M) whether every pair of hunters in each joint combination of ``pos`` stays apart
         (:meth:`_pair_apart`, combined over pairs)."""
-        b, M, C = pos.shape[:3]
-        ok = np.ones((b,) + (C,) * M, bool)
-        pairs = [(i, j) for i in range(M) for j in range(i + 1, M)]
-        for (i, j), table in zip(pairs, self._pair_apart(pos, start).transpose(1, 0, 2, 3), strict=True):
-            shape = [b] + [1] * M
-            shape[1 + i] = shape[1 + j] = C
-            ok &= table.reshape(shape)
-        return ok.reshape(b, -1)
+        return guard_search.combine(self._pair_apart(pos, start), pos.shape[1], "and")
 
     def _viable(self, states, proposed, target, obstacles) -> np.ndarray:
         """(b,) whether some joint candidate from vehicle ``states`` (b, M, 8) keeps the step after
@@ -563,18 +556,6 @@ class CovertGuard(Policy):
         tx = np.maximum(dist[:, 1:, None, :] - r, 1.0)                       # (b, M-1, 1, Ci)
         # the jammer's candidate sets the noise every transmitter is heard in
         return covert.kl_divergence(scenario.snr_of_pairs(tx, jam, self.cfg), self.cfg.covert.channel_uses)
-
-    def _joint_divergence(self, pos: np.ndarray, target: np.ndarray, decisions: int) -> np.ndarray:
-        """Worst-case D (b, C**M) of every joint combination of the hunters' candidate end
-        positions ``pos`` (b, M, C, 2) (:meth:`_pair_terms` summed over transmitters)."""
-        b, M, C = pos.shape[:3]
-        terms = self._pair_terms(pos, target, decisions)
-        D = np.zeros((b,) + (C,) * M)
-        for i in range(1, M):
-            shape = [b, C] + [1] * (M - 1)
-            shape[1 + i] = C
-            D += terms[:, i - 1].reshape(shape)
-        return D.reshape(b, -1)
 
 
 def _divergence_off(distances: np.ndarray, r: float, cfg: EnvConfig) -> np.ndarray:

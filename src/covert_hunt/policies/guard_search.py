@@ -197,8 +197,8 @@ def pick_recovery(terms, cost, apart, budget):
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def _least_divergence(terms):
-    B, _, P, C, _ = terms.shape
-    M = P + 1
+    B, _, T, C, _ = terms.shape  # T = M - 1 transmitters
+    M = T + 1
     out = np.empty(B)
     for b in numba.prange(B):
         idx = np.zeros(M, np.int64)
@@ -220,25 +220,33 @@ def least_divergence(terms):
     return _least_divergence(np.ascontiguousarray(terms, float))
 
 
+def pairs_of(M: int) -> list[tuple[int, int]]:
+    """The hunter pairs i < j in the order of ``apart``'s pair axis."""
+    return [(i, j) for i in range(M) for j in range(i + 1, M)]
+
+
+def combine(tables: np.ndarray, M: int, op: str) -> np.ndarray:
+    """(b, C**M) over joint combinations from per-pair tables: ``op`` "sum" adds transmitter
+    terms (b, M-1, C, C) (pairs (0, i), in the order i = 1 .. M-1), "and" joins separations
+    (b, P, C, C) (:func:`pairs_of`)."""
+    b, _, C, _ = tables.shape
+    pairs = [(0, i) for i in range(1, M)] if op == "sum" else pairs_of(M)
+    out = np.zeros((b,) + (C,) * M) if op == "sum" else np.ones((b,) + (C,) * M, bool)
+    for (i, j), table in zip(pairs, tables.transpose(1, 0, 2, 3), strict=True):
+        shape = [b] + [1] * M
+        shape[1 + i] = shape[1 + j] = C
+        out = out + table.reshape(shape) if op == "sum" else out & table.reshape(shape)
+    return out.reshape(b, -1)
+
+
 def pick_joint_arrays(terms, cost, apart, budget, bound, d_now, reached, keep_forming):
     """:func:`pick_joint` written as (b, C**M) arrays: its definition, for tests and the benchmark
     (a few dozen passes over b × C**M values: the former implementation)."""
     b, M, C = cost.shape
-
-    def joint(tables, pairs, op):
-        out = np.zeros((b,) + (C,) * M) if op == "sum" else np.ones((b,) + (C,) * M, bool)
-        for (i, j), table in zip(pairs, tables.transpose(1, 0, 2, 3), strict=True):
-            shape = [b] + [1] * M
-            shape[1 + i] = shape[1 + j] = C
-            out = out + table.reshape(shape) if op == "sum" else out & table.reshape(shape)
-        return out.reshape(b, -1)
-
-    transmitters = [(0, i) for i in range(1, M)]
-    pairs = [(i, j) for i in range(M) for j in range(i + 1, M)]
-    D1, D2 = joint(terms[:, 0], transmitters, "sum"), joint(terms[:, 1], transmitters, "sum")
+    D1, D2 = combine(terms[:, 0], M, "sum"), combine(terms[:, 1], M, "sum")
     total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))
     total = np.broadcast_to(total, (b,) + (C,) * M).reshape(b, -1)
-    open_ = np.isfinite(total) & joint(apart[:, 0], pairs, "and") & joint(apart[:, 1], pairs, "and")
+    open_ = np.isfinite(total) & combine(apart[:, 0], M, "and") & combine(apart[:, 1], M, "and")
     met = (D1 <= budget) & (D2 <= budget) & open_
     near = (D1 <= bound) & (D2 <= bound) & open_
     calm = (D1 <= d_now[:, None]) & open_ & ~reached[:, None]
