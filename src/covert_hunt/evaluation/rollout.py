@@ -95,13 +95,13 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
             rec[key].append(val)
         if progress is not None:
             progress(int(world.done.sum()))
-    steps = {k: np.stack(v) for k, v in rec.items()}
+    positions, steps = np.stack(pos), {k: np.stack(v) for k, v in rec.items()}
     tier = np.stack(tiers) if tiers else None
     out = []
     for s in range(S):
         rows = slice(s * episodes, (s + 1) * episodes)
         T = int(world.t[rows].max())  # the length this block alone would have been played for
-        out.append(Rollout(positions=np.stack(pos)[:T + 1, rows], **{k: v[:T, rows] for k, v in steps.items()},
+        out.append(Rollout(positions=positions[:T + 1, rows], **{k: v[:T, rows] for k, v in steps.items()},
                            captured=world.captured[rows].copy(), lengths=world.t[rows].copy(),
                            obstacles=world.obstacles[rows].copy(), kl_bound=world.kl_bound,
                            max_gap=float(np.radians(cfg.world.encirclement_max_gap_deg)),

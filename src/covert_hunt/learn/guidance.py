@@ -17,8 +17,8 @@ channels move (the target is not theirs to plan).
 ``weight`` is a step in metres^2 per unit of ln D: each denoising step moves a hunter's planned
 position by ``-weight * ∂P/∂p`` metres (weight 20 moves a transmitter 100 m out by ~0.6 m).
 
-``radius`` > 0 plans for the covert guard's worst case rather than the planned target itself
-: D is taken with the jammer ``radius`` metres further and every transmitter
+``radius`` > 0 plans for the covert guard's worst case rather than the planned target itself:
+D is taken with the jammer ``radius`` metres further and every transmitter
 that much nearer (:func:`~covert_hunt.world.scenario.offset_distances`, the guard's split bound),
 so a planner guided with the guard's own radius proposes formations the guard keeps.
 """
