@@ -28,7 +28,7 @@ reproduce: $(STAMP)
 	$(BIN)/covert-hunt reproduce --preset paper --seeds $(SEEDS) --workers $(WORKERS) --out runs/paper --publish docs
 
 test: $(STAMP)
-	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks studies
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
@@ -39,10 +39,10 @@ bench: $(STAMP)
 
 # Offline-RL learners on Gymnasium Pendulum-v1 (independent of the hunt), ~6 min.
 sanity: $(STAMP)
-	$(BIN)/python benchmarks/sanity_offline_rl.py
+	$(BIN)/python studies/sanity_offline_rl.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check --fix src tests benchmarks
+	$(BIN)/ruff check --fix src tests benchmarks studies
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

@@ -13,7 +13,7 @@ actor rectification. "MACQL" names different variants across papers; ours is:
   ``cql_policy_actions=False`` keeps the uniform ones only (OMAR's MPE code, 4x cheaper) — but
   then nothing pushes Q down where the actor is: on Pendulum the conservative Q turns U-shaped
   in the action and the deterministic actor saturates at one bound (-1285, worse than random;
-  with policy actions -125, see ``benchmarks/sanity_offline_rl.py``);
+  with policy actions -125, see ``studies/sanity_offline_rl.py``);
 * actor: delayed, ``-Q1(o, pi(o)) + 1e-3 ||pi(o)||^2`` (:meth:`MACQLLearner.actor_loss`, the one
   method OMAR replaces).
 

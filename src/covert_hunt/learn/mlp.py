@@ -13,7 +13,7 @@ An *update rule* (``BCLearner``, ``MACQLLearner``, ``OMARLearner``) is any objec
 ``modules`` (name -> module or optimizer, all checkpointed), ``actor`` and ``norm``, and
 ``update(batch: Batch, step: int) -> dict`` of logged scalars. It takes plain tensors
 (:class:`Batch`), so the same classes train on other offline data
-(``benchmarks/sanity_offline_rl.py`` trains them on Pendulum with one agent).
+(``studies/sanity_offline_rl.py`` trains them on Pendulum with one agent).
 """
 
 from __future__ import annotations

@@ -173,7 +173,7 @@ class CovertGuard(Policy):
         self.target_uncertainty, self.smoothing, self.viability = target_uncertainty, smoothing, viability
         self.target_sensors = target_sensors
         # the Kalman filter's typical target acceleration: calibrated on the evader's tracks in the
-        # mixed tier (benchmarks/target_filter_calibration.py: least position error at 1/16 of the limit)
+        # mixed tier (studies/target_filter_calibration.py: least position error at 1/16 of the limit)
         self.target_accel = self.cfg.world.target_max_accel * KALMAN_ACCEL_FRACTION if target_accel is None \
             else target_accel
         if recovery < 2:

@@ -13,7 +13,7 @@ filter weighs each measurement against the prediction instead: per axis the stat
 
 with Q the discrete white-noise-acceleration model for an acceleration of standard deviation
 ``accel`` (the guard passes 1/16 of the target's acceleration limit, the least position error on
-the evader's tracks, benchmarks/target_filter_calibration.py: 7.3 m RMS against the measurements'
+the evader's tracks, studies/target_filter_calibration.py: 7.3 m RMS against the measurements'
 14.1 m for sigma = 10 m; a quarter gives 8.6 m):
 Q = accel^2 [[T^4/4, T^3/2], [T^3/2, T^2]]. Both axes share P (the same measurement noise and
 model); the state is (B, 2) positions and velocities. Unsensed decisions only predict.

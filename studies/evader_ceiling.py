@@ -9,7 +9,7 @@ where walls help close the ring), and repeats the scripted and gap-seeking ones 
 as fast as the hunters (V_1 = 0.3 m/s) and faster. The DDPG evader only plays at V_2 = 0.2 m/s,
 the speed it was trained at.
 
-    .venv/bin/python benchmarks/evader_ceiling.py [--episodes 200] [--out results.json]
+    .venv/bin/python studies/evader_ceiling.py [--episodes 200] [--out results.json]
 """
 
 from __future__ import annotations

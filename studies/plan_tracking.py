@@ -1,6 +1,6 @@
 """Are a diffusion planner's violations in its plans or in their execution? Closed loop.
 
-    python benchmarks/plan_tracking.py runs/paper/stages/train-amadp-s0-*/run [--episodes 10]
+    python studies/plan_tracking.py runs/paper/stages/train-amadp-s0-*/run [--episodes 10]
         [--set covert_guidance=300]
 
 Plays ``--episodes`` episodes against the DDPG evader (seed 0) and, at every decision, compares

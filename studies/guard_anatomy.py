@@ -1,8 +1,8 @@
 """Why does a guarded policy still violate the bound? Each violation, classified. Closed loop.
 
-    python benchmarks/guard_anatomy.py runs/paper/stages/train-bc-s2-*/run [--episodes 50]
+    python studies/guard_anatomy.py runs/paper/stages/train-bc-s2-*/run [--episodes 50]
         [--guard-opt margin=0.3 ...]
-    python benchmarks/guard_anatomy.py covert            # a scripted hunter policy by name
+    python studies/guard_anatomy.py covert            # a scripted hunter policy by name
 
 Plays ``--episodes`` episodes (seed 0) of the run's policy inside :class:`CovertGuard` against
 the DDPG evader and, for every step from each episode's first covert step on that violates the

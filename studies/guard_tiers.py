@@ -1,6 +1,6 @@
 """Where a guarded evaluation's violations come from: the guard's tiers, from its metrics.
 
-    python benchmarks/guard_tiers.py runs/paper/stages/guard-*/eval runs/paper/stages/reference-covert+guard-*/eval
+    python studies/guard_tiers.py runs/paper/stages/guard-*/eval runs/paper/stages/reference-covert+guard-*/eval
 
 Every decision of a covert guard is decided by one step of its search (``policies/guard.py``
 ``TIERS``): the proposal kept, the cheapest combination under the budget (``margin``), the cheapest

@@ -1,7 +1,7 @@
 """Where the hunters of an evaluation drive: the measurement behind docs/baselines.md's diagnosis
 of the Q-learners (they pin themselves to the arena's walls).
 
-    python benchmarks/hunter_motion.py runs/paper/stages/train-*/eval
+    python studies/hunter_motion.py runs/paper/stages/train-*/eval
 
 For each evaluation folder (its ``rollout.npz``), over the hunters' active steps: the share of
 hunter-steps within 10 m of a wall, the median distance moved per step (the vehicle's top speed is

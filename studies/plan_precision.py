@@ -1,6 +1,6 @@
 """How precise are a diffusion planner's plans? Measured on dataset windows, not in closed loop.
 
-    python benchmarks/plan_precision.py RUN [--bc BC_RUN] [--dataset data/mixed.h5]
+    python studies/plan_precision.py RUN [--bc BC_RUN] [--dataset data/mixed.h5]
 
 For windows of the dataset (decision past 20 % of the episode, all planned steps present) it
 samples plans from the first step with the window's own conditions (DDIM, the run's settings,

@@ -2,7 +2,7 @@
 guard, 50 episodes against the shipped DDPG evader, then the robustness rows (sigma = 10 m on the
 target position the guard uses; the sequential detector) and D-guided sampling.
 
-    python benchmarks/guard_study.py --runs runs --out runs/guard_study   # resumable, row by row
+    python studies/guard_study.py --runs runs --out runs/guard_study   # resumable, row by row
 
 ``--runs`` holds trained run folders named ALGO_sSEED (e.g. runs/bc_s0, runs/amadp_s2), trained on
 the seed-0 400-episode mixed dataset. Each finished row is a line of OUT/rows.jsonl; rerun to go on.

@@ -7,8 +7,8 @@ swing-up controller (energy pumping, then PD at the top) with heavy action noise
 (``covert_hunt.learn.{bc,macql,omar}``), and each is scored by its average return over 10
 episodes next to the dataset's and the random policy's.
 
-    .venv/bin/python benchmarks/sanity_offline_rl.py [--steps 10000] [--out results.json]
-    .venv/bin/python benchmarks/sanity_offline_rl.py --steps 5000 --only macql --opt cql_alpha=0
+    .venv/bin/python studies/sanity_offline_rl.py [--steps 10000] [--out results.json]
+    .venv/bin/python studies/sanity_offline_rl.py --steps 5000 --only macql --opt cql_alpha=0
 
 Settings: hidden 128, lr 3e-4, batch 256, gamma 0.99, tau 0.005 (OMAR's MA-MuJoCo values, the
 width halved to fit one core), cql_alpha 1, omar_coe 0.9, the MPE rectification (10 samples,

@@ -1,6 +1,6 @@
 """Calibrate the guard's Kalman filter on a dataset's target tracks (no simulation).
 
-    python benchmarks/target_filter_calibration.py data/mixed.h5 --sigma 10 --sensors 1 3
+    python studies/target_filter_calibration.py data/mixed.h5 --sigma 10 --sensors 1 3
 
 The guard's constant-velocity Kalman filter (:mod:`covert_hunt.policies.target_filter`) models the
 target's acceleration as white noise of one typical size. Too large and it follows every noisy

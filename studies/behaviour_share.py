@@ -1,6 +1,6 @@
 """Whose behaviour a learner imitates where it fails: the dataset's behaviour shares near its states.
 
-    python benchmarks/behaviour_share.py data/mixed.h5 runs/paper/stages/train-bc-s*/eval
+    python studies/behaviour_share.py data/mixed.h5 runs/paper/stages/train-bc-s*/eval
 
 A learner that imitates a mixture of behaviour policies acts, in each state, like the mixture's
 transitions near it. This describes a state by two numbers — the decision t and the hunters' mean

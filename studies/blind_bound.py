@@ -1,6 +1,6 @@
 """Can any formation be covert against a target that no hunter senses? (issue 12, docs/guard.md)
 
-    python benchmarks/blind_bound.py [--set KEY=VALUE ...]
+    python studies/blind_bound.py [--set KEY=VALUE ...]
 
 A guard only moves hunters; every transmitter still sends once per step. While the target is
 more than R_1 (``world.sensing_radius``) from every hunter, its position is unknown, so a

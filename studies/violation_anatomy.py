@@ -1,6 +1,6 @@
 """Where an evaluation's covert violations happen, from its ``rollout.npz`` alone (no simulation).
 
-    python benchmarks/violation_anatomy.py runs/paper/stages/train-amadp-s0-*/eval \
+    python studies/violation_anatomy.py runs/paper/stages/train-amadp-s0-*/eval \
         runs/paper/stages/reference-covert-*/eval
 
 For each evaluation folder, over each episode's steps from its first covert step on (the issue's

@@ -1,6 +1,6 @@
 """Why the episodes of an evaluation failed, from its ``rollout.npz`` alone (no simulation).
 
-    python benchmarks/failure_modes.py runs/amadp/eval [runs/bc/eval ...]
+    python studies/failure_modes.py runs/amadp/eval [runs/bc/eval ...]
 
 For each evaluation folder: success, the quartiles of the capture step, the mean hunter-target
 distance every 50 decisions over the captured and the failed episodes (an episode counts while it

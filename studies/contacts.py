@@ -1,6 +1,6 @@
 """Contacts inside the integration against contacts once per decision, on the scripted hunters.
 
-    python benchmarks/contacts.py [--episodes 100] [--seed 0]
+    python studies/contacts.py [--episodes 100] [--seed 0]
 
 For each scripted hunter policy against the shipped DDPG evader, each ``world.contact_checks``
 mode plays the same episodes and reports, over every decision of every episode: the deepest any
