@@ -43,11 +43,11 @@ def main() -> None:
     parser.add_argument("--out", help="write the rows as JSON")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
-    cfg = amadp.make_config("paper")
+    cfg = amadp.SPEC.make_config("paper")
     env_cfg = EnvConfig()
     M = env_cfg.world.num_hunters
     ds = Dataset(*collect(env_cfg, "mixed", 20, seed=0, target="scripted"))  # a real batch, seconds to make
-    learner = amadp.make_learner(cfg, env_cfg)
+    learner = amadp.SPEC.build(cfg, env_cfg)
     learner.attach(ds)
     net = learner.net
     print(f"AMADP paper preset: {sum(p.numel() for p in net.parameters()):,} denoiser parameters, "
@@ -69,7 +69,7 @@ def main() -> None:
             times[kind].append(_median_time(lambda: [train_step() for _ in range(5)], repeats=1) / 5)
     learner.opt = fused_opt
     # the inverse dynamics on every pair of each window (the default until 2026-12-19), interleaved too
-    every = amadp.make_learner(amadp.make_config("paper", inverse_pairs=0), env_cfg)
+    every = amadp.SPEC.build(amadp.SPEC.make_config("paper", inverse_pairs=0), env_cfg)
     every.attach(ds)
     times["all pairs"] = []
     for _ in range(5):
@@ -103,7 +103,7 @@ def main() -> None:
         rows.append(row)
     if args.run:
         from covert_hunt.evaluation.rollout import rollout, summarise
-        from covert_hunt.learn.loop import load_run
+        from covert_hunt.learn.runs import load_run
         from covert_hunt.policies import make_target_policy
 
         run = load_run(args.run)

@@ -181,9 +181,9 @@ def main() -> None:
     set_threads(args.threads)
     peak = matmul_flops()
     print(f"torch.matmul 1024x1024: {peak / 1e9:.0f} GFLOP/s on {args.threads} threads")
-    cfg, env_cfg = amadp.make_config("paper"), EnvConfig()
+    cfg, env_cfg = amadp.SPEC.make_config("paper"), EnvConfig()
     ds = Dataset(*collect(env_cfg, "mixed", 20, seed=0, target="scripted"))
-    learner = amadp.make_learner(cfg, env_cfg)
+    learner = amadp.SPEC.build(cfg, env_cfg)
     learner.attach(ds)
     rng = np.random.default_rng(0)
 

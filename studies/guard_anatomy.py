@@ -28,10 +28,11 @@ import numpy as np
 import torch
 
 from covert_hunt.config import EnvConfig
-from covert_hunt.learn.registry import load_policy
+from covert_hunt.learn.runs import load_policy
 from covert_hunt.physics import covert
 from covert_hunt.policies import make_hunter_policy, make_target_policy
-from covert_hunt.policies.guard import CovertGuard, guard_options
+from covert_hunt.policies.guard import CovertGuard
+from covert_hunt.policies.guard_config import guard_options
 from covert_hunt.world import scenario
 from covert_hunt.world.core import HuntWorld
 

@@ -31,7 +31,7 @@ KEYS = ("success_rate", "violation_rate_after_first_covert", "violation_rate", "
 def policy_for(name: str, runs: Path, cfg: EnvConfig, **overrides):
     if name in ("covert", "noisy-covert", "late-covert", "greedy"):
         return make_hunter_policy(name, cfg)
-    from covert_hunt.learn.registry import load_policy
+    from covert_hunt.learn.runs import load_policy
 
     return load_policy(runs / name, cfg, **overrides)
 

@@ -23,8 +23,8 @@ import torch
 from covert_hunt.data.schema import read_dataset
 from covert_hunt.learn.amadp import WindowBatches, scheduler_config
 from covert_hunt.learn.features import PLAN_UNIT, hide_teammates, plan_origin, to_plan_frame
-from covert_hunt.learn.loop import load_run
 from covert_hunt.learn.planner import make_scheduler, sample_plans
+from covert_hunt.learn.runs import load_run
 
 
 def heading_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ import torch
 
 from covert_hunt.evaluation.rollout import first_covert_index
 from covert_hunt.learn.features import _TGT, PLAN_UNIT, planned_relative_positions
-from covert_hunt.learn.registry import load_policy
+from covert_hunt.learn.runs import load_policy
 from covert_hunt.physics import covert
 from covert_hunt.policies import make_target_policy
 from covert_hunt.world import scenario

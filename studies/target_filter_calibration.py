@@ -22,7 +22,7 @@ import h5py
 import numpy as np
 
 from covert_hunt.config import EnvConfig
-from covert_hunt.policies.guard import KALMAN_ACCEL_FRACTION
+from covert_hunt.policies.guard_config import KALMAN_ACCEL_FRACTION
 from covert_hunt.policies.target_filter import TargetKalman
 
 FRACTIONS = (1 / 64, 1 / 32, 1 / 24, 1 / 16, 1 / 12, 1 / 8, 1 / 4)

@@ -12,6 +12,7 @@ from covert_hunt.learn import amadp
 from covert_hunt.learn.features import PLAN_FEATURES as FEATURES
 from covert_hunt.learn.networks import AgentAttention, InverseDynamics, TemporalUNet
 from covert_hunt.learn.planner import sample_plans
+from covert_hunt.learn.runs import load_policy
 from covert_hunt.policies import make_target_policy
 from covert_hunt.world import HuntWorld
 
@@ -67,8 +68,8 @@ def test_condition_mask_drops_return():
 
 
 def test_loss_ignores_padding(tiny_dataset):
-    cfg = amadp.make_config("quick", horizon=16, dim=8)
-    learner = amadp.make_learner(cfg, tiny_dataset.config)
+    cfg = amadp.SPEC.make_config("quick", horizon=16, dim=8)
+    learner = amadp.SPEC.build(cfg, tiny_dataset.config)
     learner.attach(tiny_dataset)
     net, inv, norm, pn, sched = learner.net, learner.inv, learner.norm, learner.plan_norm, learner.scheduler
     batch = learner.sample(8, np.random.default_rng(0))
@@ -84,8 +85,8 @@ def test_loss_ignores_padding(tiny_dataset):
 def test_inverse_pairs_is_the_full_inverse_loss_on_a_subset_of_pairs(tiny_dataset):
     """inverse_pairs draws pairs per window: every pair, in order, gives the full loss exactly; a
     random draw changes the inverse-dynamics term only."""
-    cfg = amadp.make_config("quick", horizon=16, dim=8, inverse_pairs=3)
-    learner = amadp.make_learner(cfg, tiny_dataset.config)
+    cfg = amadp.SPEC.make_config("quick", horizon=16, dim=8, inverse_pairs=3)
+    learner = amadp.SPEC.build(cfg, tiny_dataset.config)
     learner.attach(tiny_dataset)
     parts = learner.net, learner.inv, learner.norm, learner.plan_norm, learner.scheduler
     batch = learner.sample(8, np.random.default_rng(0))
@@ -128,7 +129,7 @@ def test_tiny_model_overfits_toy_trajectories():
 def test_guidance_changes_samples_and_inpaints_first_step():
     torch.manual_seed(0)
     net = TemporalUNet(FEATURES, 2, 8, dim=8).eval()
-    cfg = amadp.make_config("quick", horizon=8, dim=8)
+    cfg = amadp.SPEC.make_config("quick", horizon=8, dim=8)
     first = torch.rand(3, 2, FEATURES)
     args = dict(returns=torch.ones(3, 1), episode_time=torch.zeros(3), steps=5, temperature=0.5)
     make = amadp.scheduler_config(cfg)
@@ -156,11 +157,11 @@ def test_inverse_dynamics_per_agent():
 
 def test_config_errors():
     with pytest.raises(ConfigError, match="unknown preset"):
-        amadp.make_config("huge")
+        amadp.SPEC.make_config("huge")
     with pytest.raises(ConfigError, match="unknown AMADP option"):
-        amadp.make_config("quick", learning_rat=1.0)
+        amadp.SPEC.make_config("quick", learning_rat=1.0)
     with pytest.raises(ConfigError, match="divisible by 8"):
-        amadp.make_config("quick", horizon=12)
+        amadp.SPEC.make_config("quick", horizon=12)
 
 
 @pytest.mark.parametrize("key,value,match", [
@@ -180,12 +181,12 @@ def test_config_errors():
 ])
 def test_every_bad_value_is_a_one_line_config_error(key, value, match):
     with pytest.raises(ConfigError, match=match) as err:
-        amadp.make_config("paper", **{key: value})
+        amadp.SPEC.make_config("paper", **{key: value})
     assert "\n" not in str(err.value)
 
 
 def test_covert_condition_is_a_second_dropped_condition(tiny_dataset):
-    cfg = amadp.make_config("quick", horizon=16, dim=8)
+    cfg = amadp.SPEC.make_config("quick", horizon=16, dim=8)
     data = amadp.WindowBatches(tiny_dataset, cfg)
     frac = data.windows.covert_fraction
     assert data.conditions.shape == (len(data.windows), 2) and 0 <= frac.min() and frac.max() <= 1
@@ -194,15 +195,16 @@ def test_covert_condition_is_a_second_dropped_condition(tiny_dataset):
     s, n = ep["starts"][0], ep["lengths"][0]
     want = tiny_dataset["covert_ok"][s:s + min(n, 16)].mean()
     assert frac[0] == pytest.approx(want)
-    plain = amadp.WindowBatches(tiny_dataset, amadp.make_config("quick", horizon=16, dim=8, covert_condition=False))
+    cfg = amadp.SPEC.make_config("quick", horizon=16, dim=8, covert_condition=False)
+    plain = amadp.WindowBatches(tiny_dataset, cfg)
     assert plain.conditions.shape == (len(data.windows), 1)
 
 
 def test_resume_equals_uninterrupted_and_policy_acts(tiny_dataset, tmp_path):
-    cfg = amadp.make_config("quick", train_steps=12, horizon=16, dim=8, eval_every=0, checkpoint_every=4)
-    amadp.train(tiny_dataset, cfg, tmp_path / "a", progress=False)
-    amadp.train(tiny_dataset, cfg, tmp_path / "b", progress=False, stop_after=6)
-    amadp.train(tiny_dataset, cfg, tmp_path / "b", progress=False)
+    cfg = amadp.SPEC.make_config("quick", train_steps=12, horizon=16, dim=8, eval_every=0, checkpoint_every=4)
+    amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "a", progress=False)
+    amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "b", progress=False, stop_after=6)
+    amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "b", progress=False)
     sa = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
     sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
     assert sa["step"] == sb["step"] == 12
@@ -213,7 +215,7 @@ def test_resume_equals_uninterrupted_and_policy_acts(tiny_dataset, tmp_path):
     lb = (tmp_path / "b" / "metrics.csv").read_text()
     assert la == lb
 
-    policy = amadp.load_policy(tmp_path / "a", steps=2, replan_every=3)
+    policy = load_policy(tmp_path / "a", expect="amadp", steps=2, replan_every=3)
     env_cfg = policy.cfg
     world = HuntWorld(env_cfg, 3)
     world.reset(seed=1)
@@ -228,13 +230,13 @@ def test_resume_equals_uninterrupted_and_policy_acts(tiny_dataset, tmp_path):
 
 
 def test_covert_features_reach_the_denoiser_and_the_inverse_dynamics(tiny_dataset, tmp_path):
-    cfg = amadp.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0, features="covert")
-    plain = amadp.WindowBatches(tiny_dataset, amadp.make_config("quick", horizon=16, dim=8))
+    cfg = amadp.SPEC.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0, features="covert")
+    plain = amadp.WindowBatches(tiny_dataset, amadp.SPEC.make_config("quick", horizon=16, dim=8))
     data = amadp.WindowBatches(tiny_dataset, cfg)
     assert data.ego.shape[-1] == plain.ego.shape[-1] + 2
     torch.testing.assert_close(data.ego[..., :-2], plain.ego)
-    amadp.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
-    policy = amadp.load_policy(tmp_path / "run", steps=2)
+    amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
+    policy = load_policy(tmp_path / "run", expect="amadp", steps=2)
     assert policy.encoder.covert and policy.encoder.dim == data.ego.shape[-1]
     world = HuntWorld(policy.cfg, 2)
     world.reset(seed=1)
@@ -243,16 +245,16 @@ def test_covert_features_reach_the_denoiser_and_the_inverse_dynamics(tiny_datase
 
 
 def test_command_line_options_are_typed_by_the_config():
-    cfg = amadp.make_config("paper", attention="off", train_steps="5000", learning_rate="1e-4",
+    cfg = amadp.SPEC.make_config("paper", attention="off", train_steps="5000", learning_rate="1e-4",
                             decentralised="false")
     assert (cfg.attention, cfg.train_steps, cfg.learning_rate, cfg.decentralised) == ("off", 5000, 1e-4, False)
     with pytest.raises(ConfigError, match="train_steps"):
-        amadp.make_config("paper", train_steps="many")
+        amadp.SPEC.make_config("paper", train_steps="many")
 
 
 def test_loss_weights_favour_the_near_planned_steps(tiny_dataset):
-    cfg = amadp.make_config("quick", loss_weighting="inverse_variance", action_weight=3.0)
-    learner = amadp.make_learner(cfg, tiny_dataset.config)
+    cfg = amadp.SPEC.make_config("quick", loss_weighting="inverse_variance", action_weight=3.0)
+    learner = amadp.SPEC.build(cfg, tiny_dataset.config)
     learner.attach(tiny_dataset)
     w = learner.weights
     assert w.shape == (cfg.horizon, 9) and torch.all(w > 0)
@@ -293,9 +295,9 @@ def test_the_vehicle_inverse_model_takes_hunters_to_their_planned_positions():
 
 
 def test_sampling_options_change_a_trained_planner_and_nothing_else(tiny_dataset, tmp_path):
-    cfg = amadp.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
-    amadp.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
-    policy = amadp.load_policy(tmp_path / "run", steps=2,
+    cfg = amadp.SPEC.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
+    amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
+    policy = load_policy(tmp_path / "run", expect="amadp", steps=2,
                                plan_options={"inverse_model": "vehicle", "covert_guidance": "100",
                                              "covert_guidance_radius": "9.6"})
     assert policy.inverse_model == "vehicle" and policy.covert_guidance == 100.0
@@ -308,9 +310,9 @@ def test_sampling_options_change_a_trained_planner_and_nothing_else(tiny_dataset
         assert act.shape == (2, 3, 2) and np.all(np.abs(act) <= 1)
         world.step(act, np.zeros((2, 2)))
     with pytest.raises(ConfigError, match="not sampling option.*retrain"):
-        amadp.load_policy(tmp_path / "run", plan_options={"horizon": "32"})
+        load_policy(tmp_path / "run", expect="amadp", plan_options={"horizon": "32"})
     with pytest.raises(ConfigError, match="inverse_model"):
-        amadp.load_policy(tmp_path / "run", plan_options={"inverse_model": "model"})
+        load_policy(tmp_path / "run", expect="amadp", plan_options={"inverse_model": "model"})
 
 
 def test_guidance_at_the_guards_worst_case_is_the_shifted_formations_own():
@@ -340,10 +342,10 @@ def test_guidance_at_the_guards_worst_case_is_the_shifted_formations_own():
 def test_a_guided_planner_evaluated_inside_the_guard_records_the_radius_it_planned_at(tiny_dataset, tmp_path):
     """``--guard-opt guide_planner=true``: the evaluation's metrics say at which radius the planner's
     D-guided sampling ran (the guard's own worst case) and the guard's worst case itself."""
-    from covert_hunt.learn.registry import evaluate_run
+    from covert_hunt.learn.runs import evaluate_run
 
-    cfg = amadp.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
-    amadp.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
+    cfg = amadp.SPEC.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
+    amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
     metrics, _ = evaluate_run(tmp_path / "run", episodes=2, target="scripted", out=tmp_path / "eval", figures=False,
                               guard="covert", guard_options={"guide_planner": True, "target_noise": 10.0},
                               env_overrides=["world.max_steps=4"], steps=2)

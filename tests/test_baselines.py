@@ -16,6 +16,7 @@ from covert_hunt.learn.mlp import (
     clip_grad_per_agent,
     observation_stats,
 )
+from covert_hunt.learn.runs import load_policy
 from covert_hunt.policies import make_target_policy
 from covert_hunt.world import HuntWorld
 
@@ -59,12 +60,12 @@ def test_gradient_clip_is_per_hunter():
     assert net.weights[0].grad[1].max().item() == pytest.approx(1e-3)
 
 
-@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.NAME)
+@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.SPEC.name)
 def test_updates_reduce_loss_on_a_fixed_batch(algo, tiny_dataset):
     torch.manual_seed(0)
     ds = tiny_dataset
     mean, std = observation_stats(ds)
-    cfg = algo.make_config("quick")
+    cfg = algo.SPEC.make_config("quick")
     learner = LEARNERS[algo](cfg, 3, ds["observations"].shape[-1], 2, mean, std)
     b = batch_from_sample(Transitions(ds).sample(128, np.random.default_rng(0)))
 
@@ -87,7 +88,8 @@ def test_omar_differs_from_macql_only_in_the_actor_loss(tiny_dataset):
     assert omar.OMARLearner.actor_loss is not macql.MACQLLearner.actor_loss
     torch.manual_seed(0)
     ds = tiny_dataset
-    learner = omar.OMARLearner(omar.make_config("quick"), 3, ds["observations"].shape[-1], 2, *observation_stats(ds))
+    cfg = omar.SPEC.make_config("quick")
+    learner = omar.OMARLearner(cfg, 3, ds["observations"].shape[-1], 2, *observation_stats(ds))
     b = batch_from_sample(Transitions(ds).sample(64, np.random.default_rng(0)))
     o = learner.norm(b.obs)
     with torch.no_grad():
@@ -100,15 +102,15 @@ def test_omar_differs_from_macql_only_in_the_actor_loss(tiny_dataset):
     assert torch.equal(target[~better], pi[~better]) and better.any()
 
 
-@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.NAME)
+@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.SPEC.name)
 def test_resume_equals_uninterrupted_and_policy_round_trips(algo, tiny_dataset, tmp_path):
-    cfg = algo.make_config("quick", train_steps=100, batch_size=64, eval_every=50, eval_episodes=2,
+    cfg = algo.SPEC.make_config("quick", train_steps=100, batch_size=64, eval_every=50, eval_episodes=2,
                            checkpoint_every=30)
     run = tmp_path / "a"
-    algo.train(tiny_dataset, cfg, run, target="scripted", progress=False)
-    algo.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False, stop_after=70)
+    algo.SPEC.train(tiny_dataset, cfg, run, target="scripted", progress=False)
+    algo.SPEC.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False, stop_after=70)
     assert torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["step"] == 70
-    algo.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False)
+    algo.SPEC.train(tiny_dataset, cfg, tmp_path / "b", target="scripted", progress=False)
     sa = torch.load(run / "checkpoint.pt", weights_only=False)
     sb = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
     assert sa["step"] == sb["step"] == 100
@@ -123,18 +125,19 @@ def test_resume_equals_uninterrupted_and_policy_round_trips(algo, tiny_dataset, 
     assert (run / "config.json").exists() and (run / "train_time.json").exists()
 
     # round trip: the loaded policy is the checkpoint's actor
-    policy = algo.load_policy(run)
-    assert policy.name == algo.NAME
+    policy = load_policy(run, expect=algo.SPEC.name)
+    assert policy.name == algo.SPEC.name
     obs = tiny_dataset["observations"][:16].reshape(8, 2, 3, -1)
     feats = EgoFeatures(tiny_dataset.config)(obs, np.zeros(obs.shape[:-1] + (3,)))  # a first decision: no estimate
-    core = algo.make_learner(cfg, tiny_dataset.config).core
+    core = algo.SPEC.build(cfg, tiny_dataset.config).core
     actor, norm = core.actor, core.norm
     actor.load_state_dict(sa["modules"]["actor"])
     norm.load_state_dict(sa["modules"]["norm"])
     with torch.no_grad():
         expected = actor(norm(torch.as_tensor(feats))).numpy()
     np.testing.assert_allclose(policy.act(obs), expected, rtol=0, atol=1e-6)
-    np.testing.assert_array_equal(algo.load_policy(run / "checkpoint.pt").act(obs), expected.clip(-1, 1))
+    from_file = load_policy(run / "checkpoint.pt", expect=algo.SPEC.name)
+    np.testing.assert_array_equal(from_file.act(obs), expected.clip(-1, 1))
 
     # it acts on a batch of environments
     world = HuntWorld(policy.cfg, 5)
@@ -150,42 +153,42 @@ def test_resume_equals_uninterrupted_and_policy_round_trips(algo, tiny_dataset, 
 
 def test_load_policy_errors(tmp_path, tiny_dataset):
     with pytest.raises(ConfigError, match="no checkpoint"):
-        omar.load_policy(tmp_path / "missing")
-    bc.train(tiny_dataset, bc.make_config("quick", train_steps=2, eval_every=0), tmp_path / "bc",
+        load_policy(tmp_path / "missing", expect="omar")
+    bc.SPEC.train(tiny_dataset, bc.SPEC.make_config("quick", train_steps=2, eval_every=0), tmp_path / "bc",
              progress=False)
     with pytest.raises(ConfigError, match="bc run, not omar"):
-        omar.load_policy(tmp_path / "bc")
+        load_policy(tmp_path / "bc", expect="omar")
     with pytest.raises(ConfigError, match="takes no options"):
-        bc.load_policy(tmp_path / "bc", steps=3)
+        load_policy(tmp_path / "bc", expect="bc", steps=3)
 
 
-@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.NAME)
+@pytest.mark.parametrize("algo", ALGOS, ids=lambda m: m.SPEC.name)
 def test_config_errors_and_typing(algo):
     with pytest.raises(ConfigError, match="unknown preset"):
-        algo.make_config("huge")
+        algo.SPEC.make_config("huge")
     with pytest.raises(ConfigError, match="unknown .* option"):
-        algo.make_config("quick", learning_rat=1.0)
+        algo.SPEC.make_config("quick", learning_rat=1.0)
     with pytest.raises(ConfigError, match="train_steps"):
-        algo.make_config("paper", train_steps="many")
+        algo.SPEC.make_config("paper", train_steps="many")
     with pytest.raises(ConfigError, match="batch_size"):
-        algo.make_config("paper", batch_size=0)
+        algo.SPEC.make_config("paper", batch_size=0)
     with pytest.raises(ConfigError, match="learning_rate"):
-        algo.make_config("paper", learning_rate=[1])
-    cfg = algo.make_config("paper", train_steps="5000", learning_rate="1e-4")
+        algo.SPEC.make_config("paper", learning_rate=[1])
+    cfg = algo.SPEC.make_config("paper", train_steps="5000", learning_rate="1e-4")
     assert (cfg.train_steps, cfg.learning_rate) == (5000, 1e-4)
-    assert algo.make_config("paper").train_steps == (20_000 if algo is bc else 2000)
-    assert algo.make_config("quick").train_steps == 200
+    assert algo.SPEC.make_config("paper").train_steps == (20_000 if algo is bc else 2000)
+    assert algo.SPEC.make_config("quick").train_steps == 200
 
 
 def test_algorithm_specific_options():
-    assert omar.make_config("paper", normalise_q="true").normalise_q is True
+    assert omar.SPEC.make_config("paper", normalise_q="true").normalise_q is True
     with pytest.raises(ConfigError, match="normalise_q"):
-        omar.make_config("paper", normalise_q="yes")
+        omar.SPEC.make_config("paper", normalise_q="yes")
     with pytest.raises(ConfigError, match="omar_coe"):
-        omar.make_config("paper", omar_coe=1.5)
+        omar.SPEC.make_config("paper", omar_coe=1.5)
     with pytest.raises(ConfigError, match="gamma"):
-        macql.make_config("paper", gamma="2")
-    cfg = omar.make_config("paper")
+        macql.SPEC.make_config("paper", gamma="2")
+    cfg = omar.SPEC.make_config("paper")
     assert (cfg.omar_coe, cfg.cql_alpha, cfg.hidden_dim, cfg.learning_rate, cfg.batch_size, cfg.gamma, cfg.tau) \
         == (0.9, 0.5, 64, 0.01, 1024, 0.95, 0.01)
 
@@ -201,9 +204,9 @@ def test_heading_features_make_due_west_one_action(tiny_dataset, tmp_path):
     actor = HeadingActor(3, 5, 16, 2)
     a = actor(obs)
     assert a.shape == (4, 3, 2) and a.abs().max() <= 1.0
-    cfg = macql.make_config("quick", heading_features=True, train_steps=4, eval_every=0, checkpoint_every=2)
-    macql.train(tiny_dataset, cfg, tmp_path / "run", target="scripted", progress=False)
-    policy = macql.load_policy(tmp_path / "run")
+    cfg = macql.SPEC.make_config("quick", heading_features=True, train_steps=4, eval_every=0, checkpoint_every=2)
+    macql.SPEC.train(tiny_dataset, cfg, tmp_path / "run", target="scripted", progress=False)
+    policy = load_policy(tmp_path / "run", expect="macql")
     assert policy.act(np.asarray(tiny_dataset["observations"][:5])).shape == (5, 3, 2)
 
 
@@ -217,7 +220,7 @@ def test_bc_mixture_head_acts_at_the_commonest_behaviour_not_the_average():
     batch = bc.Batch(obs, act, torch.zeros(512, 1), obs, torch.zeros(512))
     headings = {}
     for head in ("mse", "gmm"):
-        cfg = bc.make_config("paper", head=head, hidden_dim=16, learning_rate=1e-2)
+        cfg = bc.SPEC.make_config("paper", head=head, hidden_dim=16, learning_rate=1e-2)
         learner = bc.BCLearner(cfg, 1, 4, 2, np.zeros(4), np.ones(4))
         for step in range(400):
             learner.update(batch, step)
@@ -226,6 +229,6 @@ def test_bc_mixture_head_acts_at_the_commonest_behaviour_not_the_average():
     assert 0.05 < headings["mse"][0] < 0.3                   # between east (0) and north (0.5)
     assert abs(headings["gmm"][0]) < 0.03 and headings["gmm"][1] == pytest.approx(1.0, abs=0.03)
     with pytest.raises(ConfigError, match="heading_features"):
-        bc.make_config("paper", head="gmm", heading_features=False)
+        bc.SPEC.make_config("paper", head="gmm", heading_features=False)
     with pytest.raises(ConfigError, match="head"):
-        bc.make_config("paper", head="mdn")
+        bc.SPEC.make_config("paper", head="mdn")

@@ -621,7 +621,7 @@ def test_dataset_info_in_a_read_only_folder_prints_the_card(written, capsys, mon
     def refuse(path, card):
         raise PermissionError(13, "Permission denied", str(path))
 
-    monkeypatch.setattr(cli, "_write_card", refuse)
+    monkeypatch.setattr(cli.commands, "_write_card", refuse)
     assert cli.main(["dataset-info", str(written)]) == 0
     printed = capsys.readouterr()
     assert "# Dataset card" in printed.out and "not saved" in printed.err and "Permission denied" in printed.err

@@ -5,13 +5,13 @@ import pytest
 
 from covert_hunt.cli import main
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.experiments.reproduce import make_plan
-from covert_hunt.learn.registry import parse_variant, split_guard, with_guard
+from covert_hunt.experiments.presets import make_plan
 from covert_hunt.physics.covert import covert_bound
 from covert_hunt.physics.dynamics import PSI, PSI_REF, U_REF, U, X, Y
 from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.policies.base import Policy
-from covert_hunt.policies.guard import TIERS, CovertGuard, guard_options, guarded
+from covert_hunt.policies.guard import TIERS, CovertGuard, guarded
+from covert_hunt.policies.guard_config import guard_options
 from covert_hunt.policies.target_filter import TargetKalman
 from covert_hunt.world import HuntWorld, scenario
 
@@ -127,12 +127,12 @@ def test_a_violating_formation_is_made_covert_as_predicted_and_as_played():
 
     view = decode_hunters(obs, guard.hunter_layout, CFG.world.arena_size, CFG.world.hunter_max_speed)
     target = world.target_position()
-    held = guard.predict(guard._rebuild_states(obs, view), inward)
+    held = guard.predictor.predict(guard.predictor.rebuild_states(obs, view), inward)
     assert guard.divergence(np.linalg.norm(held - target[:, None], axis=-1))[0] > guard.budget  # it violates
     out = guard.act(obs)
     assert not np.array_equal(out, inward)
     assert guard.predicted_divergence[0] <= guard.budget and TIERS[guard.tier[0]] == "margin"
-    moved = guard.predict(guard._rebuild_states(obs, view), out)
+    moved = guard.predictor.predict(guard.predictor.rebuild_states(obs, view), out)
     assert guard.divergence(np.linalg.norm(moved - target[:, None], axis=-1))[0] <= guard.budget
     _, _, _, info = world.step(out, np.zeros((1, 2)))
     assert info.kl[0] <= world.kl_bound  # and the world agrees
@@ -212,21 +212,21 @@ def test_guard_options_and_errors_are_one_line():
 
 
 def test_guard_rows_in_reproduce_plans():
-    assert split_guard("amadp+guard:attention=off") == ("amadp:attention=off", True)
-    assert with_guard("amadp:attention=off") == "amadp+guard:attention=off"
-    assert parse_variant("amadp+guard:attention=off") == ("amadp", {"attention": "off"})
+    def names(rows):
+        return [str(r) for r in rows]
+
     plan = make_plan("paper", seeds=1)
-    assert "bc+guard" in plan.algorithms and "covert+guard" in plan.references
-    assert "bc+guard" not in make_plan("paper", seeds=1, guard="none").algorithms
+    assert "bc+guard" in names(plan.algorithms) and "covert+guard" in names(plan.references)
+    assert "bc+guard" not in names(make_plan("paper", seeds=1, guard="none").algorithms)
     # the attention ablation is a row of the paper's table, without a +guard twin
-    assert "amadp:attention=off" in plan.algorithms and "amadp+guard:attention=off" not in plan.algorithms
-    assert make_plan("quick", seeds=1, algorithms=["bc", "bc+guard"]).algorithms == ("bc", "bc+guard")
+    assert "amadp:attention=off" in names(plan.algorithms) and "amadp+guard:attention=off" not in names(plan.algorithms)
+    assert names(make_plan("quick", seeds=1, algorithms=["bc", "bc+guard"]).algorithms) == ["bc", "bc+guard"]
     # the demo guards the rows it names (variants by their learner), not its @ row
-    demo = make_plan("demo", seeds=1, algorithms=["amadp", "amadp:attention=off", "omar",
-                                                  "amadp@inverse_model=vehicle"])
-    assert {"amadp+guard", "amadp+guard:attention=off"} <= set(demo.algorithms)
-    assert "omar+guard" not in demo.algorithms and "amadp+guard@inverse_model=vehicle" not in demo.algorithms
-    assert "amadp@inverse_model=learned,covert_guidance=0" in make_plan("demo", seeds=1).algorithms
+    demo = names(make_plan("demo", seeds=1, algorithms=["amadp", "amadp:attention=off", "omar",
+                                                        "amadp@inverse_model=vehicle"]).algorithms)
+    assert {"amadp+guard", "amadp+guard:attention=off"} <= set(demo)
+    assert "omar+guard" not in demo and "amadp+guard@inverse_model=vehicle" not in demo
+    assert "amadp@inverse_model=learned,covert_guidance=0" in names(make_plan("demo", seeds=1).algorithms)
 
 
 def test_simulate_with_the_guard(tmp_path, capsys):
@@ -273,13 +273,13 @@ def test_the_prediction_meets_rocks_and_walls_as_the_world_does():
     from covert_hunt.policies.decode import decode_hunters
 
     view = decode_hunters(obs, guard.hunter_layout, cfg.world.arena_size, cfg.world.hunter_max_speed)
-    predicted = guard.predict(guard._rebuild_states(obs, view), east, view.obstacles)
+    predicted = guard.predictor.predict(guard.predictor.rebuild_states(obs, view), east, view.obstacles)
     world.step(east, np.array([[0.0, -1.0]]))
     played = world.hunter_positions()
     assert predicted[0, 0, 0] == pytest.approx(1200.0) and played[0, 0, 0] == pytest.approx(1200.0)
     assert np.linalg.norm(predicted[0, 1] - [600.0, 300.0]) == pytest.approx(30.0, abs=1e-6)
     np.testing.assert_allclose(predicted[0, :2], played[0, :2], atol=0.05)
-    free = guard.predict(guard._rebuild_states(obs, view), east)       # without the obstacles
+    free = guard.predictor.predict(guard.predictor.rebuild_states(obs, view), east)       # without the obstacles
     assert free[0, 0, 0] > 1200.0 and free[0, 1, 0] > 570.0
 
 
@@ -292,7 +292,7 @@ def test_a_hunter_pressed_against_a_rock_may_slide_along_it_but_not_in():
     rocks = np.array([[[600.0, 300.0, 30.0]]])
     start = np.array([[[570.0, 300.0]]])                                 # on the rock's west face
     ends = np.array([[[[569.8, 310.0], [575.0, 300.0], [560.0, 300.0]]]])  # along, into, away
-    assert guard._blocked(ends, start, rocks).tolist() == [[[False, True, False]]]
+    assert guard.predictor.blocked(ends, start, rocks).tolist() == [[[False, True, False]]]
 
 
 def test_viability_steps_in_before_a_formation_out_of_reach():
@@ -391,7 +391,7 @@ def test_hunters_at_rest_are_offered_turns_on_the_spot():
     guard = CovertGuard(Spy(CFG, [[0, 0]] * 3))
     states = np.zeros((1, 3, 8))
     states[0, 1, U] = CFG.world.hunter_max_speed                         # hunter 1 is moving
-    first, later = guard._candidates(np.zeros((1, 3, 2)), states)
+    first, later = guard.predictor.candidates(np.zeros((1, 3, 2)), states, guard.headings)
     H = guard.headings
     half = slice(2 + H, 2 + 2 * H)
     assert (first[0, [0, 2], half, 1] == -1.0).all() and (later[0, [0, 2], half, 1] == 1.0).all()
@@ -480,19 +480,19 @@ def test_a_blind_guard_waits_or_guards_against_the_worst_unsensed_place():
 
 def test_guide_planner_sets_a_guided_planners_radius_to_the_guards_worst_case():
     """``guide_planner=true``: a planner with D-guided sampling plans at the guard's own radius (3 m
-    without noise, the filter's error in quadrature under noise); a policy without guidance is left
-    as it is; a radius given that differs is a one-line error, not silently replaced."""
+    without noise, the filter's error in quadrature under noise), as the guard's own copy (the
+    planner given is not written into); a policy without guidance is left as it is; a radius given
+    that differs is a one-line error, not silently replaced."""
     planner = Spy(CFG, actions=np.zeros((1, 3, 2)))
     planner.covert_guidance, planner.covert_guidance_radius = 1000.0, 0.0
     guard = CovertGuard(planner, guide_planner=True)
-    assert planner.covert_guidance_radius == guard.target_uncertainty == 3.0
-    planner.covert_guidance_radius = 0.0
+    assert guard.policy.covert_guidance_radius == guard.target_uncertainty == 3.0
+    assert guard.policy is not planner and planner.covert_guidance_radius == 0.0
     noisy = CovertGuard(planner, guide_planner=True, target_noise=10.0)
-    assert planner.covert_guidance_radius == noisy.target_uncertainty > 6.0
+    assert noisy.policy.covert_guidance_radius == noisy.target_uncertainty > 6.0
     unguided = Spy(CFG, actions=np.zeros((1, 3, 2)))
     unguided.covert_guidance, unguided.covert_guidance_radius = 0.0, 0.0
-    CovertGuard(unguided, guide_planner=True)
-    assert unguided.covert_guidance_radius == 0.0
+    assert CovertGuard(unguided, guide_planner=True).policy is unguided
     CovertGuard(make_hunter_policy("covert", CFG), guide_planner=True)  # no planner: nothing to guide
     planner.covert_guidance_radius = 9.6
     with pytest.raises(ConfigError, match="guide_planner.*drop one"):
@@ -501,20 +501,23 @@ def test_guide_planner_sets_a_guided_planners_radius_to_the_guards_worst_case():
 
 
 def test_by_default_a_planner_is_guided_at_the_guards_radius_under_noise_only():
-    """``guide_planner`` left out: off without sensing noise (the planner untouched), on under it (the
+    """``guide_planner`` left out: off without sensing noise (the planner as given), on under it (the
     planner plans at the guard's 1-sigma worst case, the width for a policy that plans covertly);
     a radius the planner was given by hand is kept rather than an error; false turns it off."""
     planner = Spy(CFG, actions=np.zeros((1, 3, 2)))
     planner.covert_guidance, planner.covert_guidance_radius = 1000.0, 0.0
     planner.plans_covertly = True
-    assert not CovertGuard(planner).guide_planner and planner.covert_guidance_radius == 0.0
+    quiet = CovertGuard(planner)
+    assert not quiet.guide_planner and quiet.policy is planner
     noisy = CovertGuard(planner, target_noise=10.0)
     assert noisy.guide_planner and noisy.target_sigmas == 1.0
-    assert planner.covert_guidance_radius == noisy.target_uncertainty
+    assert noisy.policy.covert_guidance_radius == noisy.target_uncertainty and planner.covert_guidance_radius == 0.0
     planner.covert_guidance_radius = 9.6  # by hand (--plan-opt): kept
-    assert not CovertGuard(planner, target_noise=10.0).guide_planner
-    assert planner.covert_guidance_radius == 9.6
+    kept = CovertGuard(planner, target_noise=10.0)
+    assert not kept.guide_planner and kept.policy.covert_guidance_radius == 9.6
     assert not CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0).guide_planner  # nothing to guide
     planner.covert_guidance_radius = 0.0
-    assert not CovertGuard(planner, target_noise=10.0, guide_planner=False).guide_planner
-    assert planner.covert_guidance_radius == 0.0
+    off = CovertGuard(planner, target_noise=10.0, guide_planner=False)
+    assert not off.guide_planner and off.policy.covert_guidance_radius == 0.0
+
+

@@ -14,8 +14,9 @@ from covert_hunt.cli import main
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.data.collect import collect
 from covert_hunt.data.schema import Dataset
-from covert_hunt.learn.loop import load_run, run_lock
+from covert_hunt.learn.loop import run_lock
 from covert_hunt.learn.registry import ALGORITHMS, learner
+from covert_hunt.learn.runs import load_run
 
 TINY = {"amadp": {"train_steps": 8, "horizon": 16, "dim": 8, "sampling_steps": 2},
         "madiff": {"train_steps": 8, "horizon": 16, "dim": 8, "sampling_steps": 2},
@@ -31,8 +32,9 @@ def tiny_dataset():
 
 
 def tiny_config(name, **kw):
-    return learner(name).make_config("quick", **{**TINY[name], "eval_every": 4, "eval_episodes": 2,
-                                                 "checkpoint_every": 3, **kw})
+    """The learner's quick preset shrunk further (a learner not in TINY: its quick preset, 8 steps)."""
+    return learner(name).make_config("quick", **{**TINY.get(name, {"train_steps": 8}), "eval_every": 4,
+                                                 "eval_episodes": 2, "checkpoint_every": 3, **kw})
 
 
 @pytest.mark.parametrize("name", ALGORITHMS)
@@ -174,16 +176,16 @@ def test_bad_command_lines_are_one_line_exit_2(argv, capsys):
 
 def test_filtered_bc_and_the_covert_weight_change_the_data_as_documented(tiny_dataset):
     ep = tiny_dataset.episodes
-    full = learner("bc").make_learner(tiny_config("bc"), tiny_dataset.config)
+    full = learner("bc").build(tiny_config("bc"), tiny_dataset.config)
     full.attach(tiny_dataset)
-    half = learner("bc").make_learner(tiny_config("bc", top_fraction=0.5), tiny_dataset.config)
+    half = learner("bc").build(tiny_config("bc", top_fraction=0.5), tiny_dataset.config)
     half.attach(tiny_dataset)
     best = ep["returns"] >= np.median(ep["returns"])
     assert len(full.data.act) == tiny_dataset.num_transitions
     assert len(half.data.act) == int(ep["lengths"][best].sum()) < len(full.data.act)
-    plain = learner("macql").make_learner(tiny_config("macql"), tiny_dataset.config)
+    plain = learner("macql").build(tiny_config("macql"), tiny_dataset.config)
     plain.attach(tiny_dataset)
-    shaped = learner("macql").make_learner(tiny_config("macql", covert_weight=50.0), tiny_dataset.config)
+    shaped = learner("macql").build(tiny_config("macql", covert_weight=50.0), tiny_dataset.config)
     shaped.attach(tiny_dataset)
     sign = np.where(tiny_dataset["covert_ok"], 1.0, -1.0)[:, None]
     np.testing.assert_allclose((shaped.data.rew - plain.data.rew).numpy(), 50.0 * sign.repeat(3, 1), atol=1e-3)
@@ -192,7 +194,7 @@ def test_filtered_bc_and_the_covert_weight_change_the_data_as_documented(tiny_da
 def test_filtered_planners_train_on_the_best_episodes_windows_only(tiny_dataset):
     ep = tiny_dataset.episodes
     best = np.flatnonzero(ep["returns"] >= np.median(ep["returns"]))
-    half = learner("amadp").make_learner(tiny_config("amadp", top_fraction=0.5), tiny_dataset.config)
+    half = learner("amadp").build(tiny_config("amadp", top_fraction=0.5), tiny_dataset.config)
     half.attach(tiny_dataset)
     episode_of_window = np.repeat(np.arange(len(ep["lengths"])), ep["lengths"])
     drawn = half.data.sample(4096, np.random.default_rng(0))
@@ -222,12 +224,14 @@ def test_the_covert_filter_keeps_the_episodes_covert_after_their_first_covert_st
 
 
 def test_an_option_added_at_its_former_value_keeps_finished_stages_found():
-    from covert_hunt.experiments.reproduce import _resolved_config, make_plan
+    from covert_hunt.experiments.presets import make_plan
+    from covert_hunt.experiments.reproduce import _resolved_config
+    from covert_hunt.rows import Row
 
-    plan = make_plan("quick")
-    assert "min_covert_share" not in _resolved_config(plan, "amadp", {}, 0)  # as before it existed
-    assert _resolved_config(plan, "amadp", {"min_covert_share": 0.8}, 0)["min_covert_share"] == 0.8
-    assert _resolved_config(plan, "amadp", {"min_covert_share": 0.0}, 0)["min_covert_share"] == 0.0  # asked for
+    plan, amadp = make_plan("quick"), Row("amadp")
+    assert "min_covert_share" not in _resolved_config(plan, amadp, {}, 0)  # as before it existed
+    assert _resolved_config(plan, amadp, {"min_covert_share": 0.8}, 0)["min_covert_share"] == 0.8
+    assert _resolved_config(plan, amadp, {"min_covert_share": 0.0}, 0)["min_covert_share"] == 0.0  # asked for
 
 
 def test_atomic_writes_leave_the_old_file_on_failure(tmp_path):
@@ -258,7 +262,7 @@ def test_bc_with_an_ema_acts_with_the_averaged_weights_and_resumes_exactly(tiny_
 
 
 def test_an_unfinished_run_is_not_reported_as_final(tiny_dataset, tmp_path):
-    from covert_hunt.learn.registry import evaluate_run
+    from covert_hunt.learn.runs import evaluate_run
 
     run, cfg = tmp_path / "run", tiny_config("bc")
     learner("bc").train(tiny_dataset, cfg, run, target="scripted", progress=False, stop_after=3)

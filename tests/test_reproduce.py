@@ -13,9 +13,11 @@ import pytest
 
 from covert_hunt.cli import main
 from covert_hunt.config import ConfigError
-from covert_hunt.experiments.reproduce import make_plan, reproduce
+from covert_hunt.experiments.presets import make_plan
+from covert_hunt.experiments.reproduce import reproduce
 from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash
+from covert_hunt.rows import Row
 
 TINY = {"train_steps": 6, "eval_every": 3, "eval_episodes": 2, "checkpoint_every": 2, "sampling_steps": 2}
 TINY_MLP = {k: v for k, v in TINY.items() if k != "sampling_steps"}
@@ -75,8 +77,8 @@ def test_plan_is_typed_and_its_environment_parsed_once():
     with pytest.raises(ConfigError, match="num_obstacle"):
         make_plan("quick", env_overrides=["world.num_obstacle=2"])
     # each preset names its learners: the paper's adds %BC, the floor the learners are held to
-    assert "bc:top_fraction=0.8" in make_plan("paper").algorithms
-    assert "bc:top_fraction=0.8" not in make_plan("quick").algorithms
+    assert Row.parse("bc:top_fraction=0.8") in make_plan("paper").algorithms
+    assert Row.parse("bc:top_fraction=0.8") not in make_plan("quick").algorithms
 
 
 def test_config_hash_ignores_key_order_and_sees_values():
@@ -190,7 +192,7 @@ def test_stages_depend_on_the_evader_weights_and_resolved_defaults(tmp_path):
     with pytest.raises(ConfigError, match="not found"):
         target_identity(f"ddpg:{tmp_path / 'missing.npz'}")
     plan = make_plan("paper")
-    resolved = _resolved_config(plan, "macql", {}, seed=1)
+    resolved = _resolved_config(plan, Row("macql"), {}, seed=1)
     assert resolved["seed"] == 1 and "cql_alpha" in resolved  # defaults, not just overrides, are hashed
 
 
@@ -295,7 +297,7 @@ def test_sampling_rows_evaluate_the_same_trained_run(tmp_path):
     recorded = json.loads((stage / "eval" / "metrics.json").read_text())["policy_overrides"]
     assert recorded["plan_options"] == {"inverse_model": "vehicle", "covert_guidance": "50"}
     guarded = make_plan("paper", algorithms=(row,), guard="covert").algorithms
-    assert guarded == (row, "amadp+guard@inverse_model=vehicle,covert_guidance=50")
+    assert [str(r) for r in guarded] == [row, "amadp+guard@inverse_model=vehicle,covert_guidance=50"]
     for bad, match in (("bc@inverse_model=vehicle", "bc has no sampling options"),
                        ("amadp@horizon=32", "not sampling option"),
                        ("amadp@inverse_model=model", "inverse_model"), ("amadp@", "no sampling option")):
@@ -345,9 +347,9 @@ def test_bad_rows_and_publish_targets_are_refused_before_any_stage(tmp_path, alg
     if publish:
         target = tmp_path / "results.md"
         target.write_text("precious")
-    plan = make_plan("quick", seeds=1, algorithms=algorithms)
-    with pytest.raises(ConfigError, match=needle):
-        reproduce(plan, tmp_path / "out", progress=False, publish=target)
+    with pytest.raises(ConfigError, match=needle):  # a bad row already when the plan is made
+        reproduce(make_plan("quick", seeds=1, algorithms=algorithms), tmp_path / "out", progress=False,
+                  publish=target)
     assert not (tmp_path / "out" / "stages").exists()
     if publish:
         assert target.read_text() == "precious"

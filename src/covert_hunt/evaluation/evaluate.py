@@ -1,5 +1,5 @@
 """The one evaluator every hunter policy is scored by (CLI and reproduce); a trained run is
-loaded and evaluated by :func:`covert_hunt.learn.registry.evaluate_run`."""
+loaded and evaluated by :func:`covert_hunt.learn.runs.evaluate_run`."""
 
 from __future__ import annotations
 

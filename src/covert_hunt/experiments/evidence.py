@@ -11,7 +11,8 @@ import numpy as np
 from covert_hunt.config import ConfigError
 from covert_hunt.evaluation import statistics as st
 from covert_hunt.evaluation.compare import Outcomes, load_outcomes
-from covert_hunt.learn.registry import split_guard, split_sampling
+from covert_hunt.learn.registry import plans
+from covert_hunt.rows import Row
 
 #: The paper's claims as (row, compared with): 1 AMADP over MADiff, 2 over the baselines,
 #: 3 adaptive attention over self-attention and none; each also as the paper executes them.
@@ -167,9 +168,9 @@ def guard_costs(outcomes: dict[str, list[Outcomes]]) -> list[dict]:
     """Each ``+guard`` row against the same runs unguarded (seeds paired, episodes paired)."""
     rows = []
     for name, runs in outcomes.items():
-        base, guarded = split_guard(name.removesuffix(SCRIPTED))
-        base += SCRIPTED if name.endswith(SCRIPTED) else ""
-        if not guarded or base not in outcomes or len(outcomes[base]) != len(runs):
+        row = Row.parse(name.removesuffix(SCRIPTED))
+        base = str(row.unguarded) + (SCRIPTED if name.endswith(SCRIPTED) else "")
+        if not row.guarded or base not in outcomes or len(outcomes[base]) != len(runs):
             continue
         a, b = matrices(outcomes[base]), matrices(runs)
         rows.append({"algorithm": name, "unguarded": base, "seeds": len(runs), "episodes": a["success"].shape[1],
@@ -241,14 +242,12 @@ def executes(row: str) -> str:
     """What a row runs, in words: which execution of a planner (the package's default or the
     paper's), whether the covert guard wraps it, or a scripted controller."""
     if row.endswith(SCRIPTED):
-        base, guarded = split_guard(row.removesuffix(SCRIPTED))
-        return "scripted controller" + (" + covert guard" if guarded else "")
-    base, guarded = split_guard(row)
-    head, sampling = split_sampling(base)
-    learner = head.partition(":")[0]
-    guard = " + covert guard" if guarded else ""
-    if learner not in ("amadp", "madiff"):
+        return "scripted controller" + (" + covert guard" if Row.parse(row.removesuffix(SCRIPTED)).guarded else "")
+    parsed = Row.parse(row)
+    guard = " + covert guard" if parsed.guarded else ""
+    if not plans(parsed.learner):
         return "trained policy" + guard
+    sampling = parsed.sampling_options
     paper = str(sampling.get("inverse_model")) == "learned" and float(sampling.get("covert_guidance", 1)) == 0
     if paper:
         return "paper's execution: learned inverse dynamics, unguided plans" + guard

@@ -9,15 +9,22 @@ import json
 import time
 from pathlib import Path
 
+from covert_hunt.data.collect import collect_to_file
+from covert_hunt.data.schema import read_dataset
+from covert_hunt.evaluation.evaluate import evaluate_policy
 from covert_hunt.experiments.plan import DatasetJob, GuardJob, ReferenceJob, TrainJob
 from covert_hunt.experiments.stages import mark_done, read_done
 from covert_hunt.jsonio import write_json
+from covert_hunt.learn.common import RunLogger
+from covert_hunt.learn.registry import learner
+from covert_hunt.learn.runs import evaluate_run
+from covert_hunt.policies import make_hunter_policy
+from covert_hunt.policies.guard import guarded
+from covert_hunt.threads import set_threads
 
 
 def collect_dataset(job: DatasetJob) -> dict:
     """Collect the offline dataset (written atomically, so an interrupted one is simply redone)."""
-    from covert_hunt.data.collect import collect_to_file
-
     folder = Path(job.dir)
     if (done := read_done(folder)) is not None:
         return {**done, "path": str(folder / "dataset.h5")}  # the folder may have moved since
@@ -38,18 +45,13 @@ def train_and_evaluate(job: TrainJob) -> dict:
     ``train_time_s`` is the training loop's own total over every session that trained this run
     (``run/train_time.json``: time spent after a killed session's last checkpoint is lost with
     the work), so a stage resumed after a kill reports all its training, not its last part."""
-    from covert_hunt.data.schema import read_dataset
-    from covert_hunt.learn.common import RunLogger
-    from covert_hunt.learn.registry import evaluate_run, learner, parse_variant
-    from covert_hunt.threads import set_threads
-
     folder = Path(job.dir)
     if (done := read_done(folder)) is not None:
         if job.guard:
             evaluate_guarded(job.guard)
         return done
     set_threads(job.threads)
-    algo = learner(parse_variant(job.algorithm)[0])  # the variant's options are in job.overrides
+    algo = learner(job.row.learner)  # the variant's options are in job.overrides
     cfg = algo.make_config(job.preset, **{**job.overrides, "seed": job.seed})
     ds = read_dataset(job.dataset)
     run = folder / "run"
@@ -60,7 +62,7 @@ def train_and_evaluate(job: TrainJob) -> dict:
         return {"interrupted": True}
     metrics, _ = evaluate_run(run, job.episodes, job.eval_seed, job.target, out=folder / "eval", figures=False)
     curve = RunLogger(run).read("eval/success_rate")
-    done = mark_done(folder, {"algorithm": job.algorithm, "seed": job.seed, "metrics": metrics,
+    done = mark_done(folder, {"algorithm": str(job.row), "seed": job.seed, "metrics": metrics,
                               "curve": curve, "eval_dir": str(folder / "eval"), **timing})
     if job.guard:  # its +guard row, while this worker holds the run
         evaluate_guarded(job.guard)
@@ -70,9 +72,6 @@ def train_and_evaluate(job: TrainJob) -> dict:
 def evaluate_guarded(job: GuardJob) -> dict:
     """Evaluate a finished training stage's run again: inside the covert guard (a ``+guard`` row)
     and/or with the sampling options of an ``@`` row."""
-    from covert_hunt.learn.registry import evaluate_run
-    from covert_hunt.threads import set_threads
-
     folder = Path(job.dir)
     if (done := read_done(folder)) is not None:
         return done
@@ -84,26 +83,21 @@ def evaluate_guarded(job: GuardJob) -> dict:
     metrics, _ = evaluate_run(Path(job.train_dir) / "run", job.episodes, job.eval_seed, job.target,
                               out=folder / "eval", figures=False, guard=job.guard, guard_options=job.guard_options,
                               env_overrides=job.env_overrides, **sampling)
-    return mark_done(folder, {"algorithm": job.algorithm, "seed": job.seed, "metrics": metrics,
+    return mark_done(folder, {"algorithm": str(job.row), "seed": job.seed, "metrics": metrics,
                               "curve": trained["curve"], "train_time_s": trained["train_time_s"],
                               "eval_dir": str(folder / "eval"), **({"setting": job.setting} if job.setting else {})})
 
 
 def evaluate_reference(job: ReferenceJob) -> dict:
     """Score a scripted hunter controller (the dataset's behaviour policies) with the same evaluator."""
-    from covert_hunt.evaluation.evaluate import evaluate_policy
-    from covert_hunt.learn.registry import split_guard
-    from covert_hunt.policies import make_hunter_policy
-    from covert_hunt.policies.guard import guarded
-
     folder = Path(job.dir)
     setting = {"setting": job.setting} if job.setting else {}
     if (done := read_done(folder)) is not None:
         return {**done, "eval_dir": str(folder / "eval"), **setting}
-    name, guard = split_guard(job.hunters)
-    policy = guarded(make_hunter_policy(name, job.env), "covert" if guard else None, **job.guard_options)
+    policy = guarded(make_hunter_policy(job.row.learner, job.env), "covert" if job.row.guarded else None,
+                     **job.guard_options)
     extra = {"env_overrides": list(job.env_overrides)} if job.env_overrides else None
     metrics, _ = evaluate_policy(policy, job.episodes, job.eval_seed, job.target, folder / "eval", figures=False,
                                  extra=extra)
-    return mark_done(folder, {"algorithm": job.hunters, "metrics": metrics, "eval_dir": str(folder / "eval"),
+    return mark_done(folder, {"algorithm": str(job.row), "metrics": metrics, "eval_dir": str(folder / "eval"),
                               **setting})

@@ -1,7 +1,7 @@
 """What a reproduction is made of, as types: the resolved experiment (:class:`Plan`) and its units
 of work (:class:`DatasetJob`, :class:`TrainJob`, :class:`GuardJob`, :class:`ReferenceJob`).
 
-Every job is a plain dataclass of JSON-able fields, so it pickles to a Ray worker on any node,
+Every job is a plain dataclass of JSON-able fields and rows, so it pickles to a Ray worker on any node,
 and carries ``key``: the part of it that decides its result. A stage folder is named by the hash
 of its key (:func:`~covert_hunt.experiments.stages.stage_dir`); where a job runs, how many threads
 it has and whether it shows progress are not in it.
@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass, field
 from functools import cached_property
 
 from covert_hunt.config import EnvConfig
+from covert_hunt.rows import Row
 
 
 @dataclass(frozen=True)
@@ -38,9 +39,9 @@ class Plan:
 
     preset: str
     seeds: int
-    algorithms: tuple[str, ...]
+    algorithms: tuple[Row, ...]
     """learners (and their variants, ``amadp:attention=off``) trained, ``+guard`` rows included"""
-    references: tuple[str, ...]
+    references: tuple[Row, ...]
     """scripted hunter controllers scored beside them"""
     target: str
     env: tuple[str, ...]
@@ -65,7 +66,8 @@ class Plan:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        d["algorithms"], d["references"], d["env"] = list(self.algorithms), list(self.references), list(self.env)
+        d["algorithms"], d["references"] = [str(r) for r in self.algorithms], [str(r) for r in self.references]
+        d["env"] = list(self.env)
         return d
 
 
@@ -91,7 +93,7 @@ class GuardJob:
     key: dict
     name: str
     dir: str
-    algorithm: str
+    row: Row
     seed: int
     train_dir: str
     episodes: int
@@ -115,7 +117,8 @@ class TrainJob:
     the dataset's hash, the target's identity and the evaluation"""
     name: str
     dir: str
-    algorithm: str
+    row: Row
+    """the trained row (``amadp:attention=off``: no guard, no sampling options)"""
     preset: str
     overrides: dict
     seed: int
@@ -143,7 +146,8 @@ class ReferenceJob:
     key: dict
     name: str
     dir: str
-    hunters: str
+    row: Row
+    """the scripted controller (``covert``, ``covert+guard``)"""
     episodes: int
     target: str
     guard_options: dict = field(default_factory=dict)

@@ -13,9 +13,11 @@ import numpy as np
 from covert_hunt.evaluation.rollout import format_metric
 from covert_hunt.experiments import evidence
 from covert_hunt.experiments.plan import Plan, TrainJob
+from covert_hunt.experiments.presets import make_plan
 from covert_hunt.files import write_text
 from covert_hunt.jsonio import write_json
 from covert_hunt.provenance import provenance
+from covert_hunt.rows import Row
 from covert_hunt.viz import figures, plots
 
 # what the evidence table does not show: per-seed medians of the rest of the metrics and the costs
@@ -91,7 +93,8 @@ def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
     w = plan.env_config.world
     curves: dict[str, list] = {}
     for job in trained:
-        if "+guard" not in job["algorithm"] and "@" not in job["algorithm"]:  # an evaluation row's curve is its run's
+        row = Row.parse(job["algorithm"])
+        if not row.guarded and not row.sampling:  # an evaluation row's curve is its run's
             curves.setdefault(job["algorithm"], []).append(job["curve"])
     figures.success_curves_figure(curves, fig_dir / "fig3c_success_rate.png")
 
@@ -124,10 +127,8 @@ def results_markdown(plan: Plan, dataset: dict, rows: list[dict], session: dict,
     card = dataset["card"]
     seeds = plan.seeds
     cmd = f"covert-hunt reproduce --preset {plan.preset} --seeds {seeds} --workers {session['workers']}"
-    from covert_hunt.experiments.reproduce import make_plan
-
     if plan.algorithms != make_plan(plan.preset, guard=plan.guard).algorithms:  # not the preset's own
-        cmd += " --algorithms " + " ".join(plan.algorithms)
+        cmd += " --algorithms " + " ".join(map(str, plan.algorithms))
     cmd += "".join(f" --opt {k}={v}" for k, v in plan.algo_overrides.items())
     if session.get("missing"):
         cmd += " --report-only"

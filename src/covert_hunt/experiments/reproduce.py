@@ -9,143 +9,26 @@ command: finished stages are skipped, an interrupted training resumes from its c
 
 from __future__ import annotations
 
+import hashlib
 import time
 from contextlib import nullcontext
 from dataclasses import asdict
 from pathlib import Path
 
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.experiments import jobs
-from covert_hunt.experiments.plan import (
-    DatasetJob,
-    DatasetSpec,
-    EvaderSpec,
-    GuardJob,
-    Plan,
-    ReferenceJob,
-    TrainJob,
-)
+from covert_hunt.experiments import jobs, report
+from covert_hunt.experiments.plan import DatasetJob, GuardJob, Plan, ReferenceJob, TrainJob
 from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
 from covert_hunt.files import folder_lock
 from covert_hunt.jsonio import write_json
-from covert_hunt.learn.registry import (
-    ALGORITHMS,
-    SAMPLING_MARK,
-    parse_variant,
-    split_guard,
-    split_sampling,
-    trained_name,
-    with_guard,
-)
-from covert_hunt.policies.guard import GUARD_REVISION, NOISY_REVISION
+from covert_hunt.learn.configs import added_options
+from covert_hunt.learn.evader_ddpg import EvaderTrainConfig, train_evader
+from covert_hunt.learn.registry import learner, plans
+from covert_hunt.policies.ddpg_evader import shipped_weights
+from covert_hunt.policies.guard_config import GUARD_REVISION, NOISY_REVISION
+from covert_hunt.rows import Row
 from covert_hunt.world.seeding import SEED_SCHEME
-
-PRESETS = {
-    # Table I for every learner, the mixed dataset of docs/datasets.md, 200 test episodes, 5 seeds.
-    "paper": {"env": [], "dataset": {"tier": "mixed", "episodes": 400, "seed": 0}, "algo_preset": "paper",
-              "episodes": 200, "seeds": 5,
-              "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
-                             "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
-                             # the same planner runs executed as the paper's: the learned inverse
-                             # dynamics on unguided plans
-                             "amadp@inverse_model=learned,covert_guidance=0",
-                             "madiff@inverse_model=learned,covert_guidance=0"],
-              # claim 3, the attention ablation: rows of the same table without +guard twins
-              "ablations": ["amadp:attention=self", "amadp:attention=off"],
-              "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
-              # off the ceiling: the test episodes again under the ocean current no dataset episode had
-              "settings": {"current": ["world.current=true"]},
-              "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
-    # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
-    # AMADP as shipped (D-guided plans, the vehicle model) beside the paper's execution (the @ row);
-    # guard_rows name rows without their ':' options, so the @ row gets no +guard twin here.
-    "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
-             "episodes": 10, "references": ["covert", "greedy"],
-             "algorithms": [*ALGORITHMS, "amadp@inverse_model=learned,covert_guidance=0",
-                            "madiff@inverse_model=learned,covert_guidance=0"],
-             "evader": {"steps": 2_000, "seed": 0}, "guard": "covert", "guard_rows": ["amadp", "bc", "covert"],
-             "settings": {"current": ["world.current=true"]}},
-    # The same pipeline in seconds (tests): short episodes, a tiny dataset, a few hundred steps.
-    "quick": {"env": ["world.max_steps=120"], "dataset": {"tier": "mixed", "episodes": 16, "seed": 0},
-              "algo_preset": "quick", "episodes": 8, "references": ["covert", "greedy"],
-              "evader": {"steps": 2_000, "seed": 0}, "guard": "none", "settings": {"current": ["world.current=true"]}},
-}
-
-
-def make_plan(preset: str, seeds: int | None = None, algorithms=None, target: str = "ddpg",
-              algo_overrides: dict | None = None, env_overrides: list[str] | None = None,
-              episodes: int | None = None, dataset_episodes: int | None = None, guard: str | None = None,
-              guard_options: dict | None = None) -> Plan:
-    """The resolved experiment: everything that decides its results (and so its stage hashes).
-
-    ``algorithms`` default to the preset's (every learner; the paper preset adds %BC, BC on the
-    covert-seeking episodes, the paper's execution of AMADP and the attention ablation).
-    ``guard`` (default: the preset's; paper and demo ``covert``) adds a ``+guard`` row for every
-    learner and scripted reference: the same policy evaluated inside the covert guard."""
-    if preset not in PRESETS:
-        raise ConfigError(f"unknown reproduce preset '{preset}'; choose one of {', '.join(PRESETS)}")
-    ablations = list(PRESETS[preset].get("ablations", [])) if algorithms is None else []
-    if algorithms is None:
-        algorithms = PRESETS[preset].get("algorithms", ALGORITHMS)
-    if seeds is None:
-        seeds = PRESETS[preset].get("seeds", 3)
-    if seeds < 1:
-        raise ConfigError(f"--seeds must be >= 1, got {seeds}")
-    for name in [*algorithms, *ablations]:
-        parse_variant(name)  # one-line error for an unknown learner or a malformed variant
-        _check_sampling_row(name, PRESETS[preset]["algo_preset"])
-    base = PRESETS[preset]
-    algorithms, references = list(algorithms), list(base["references"])
-    if guard is not None:
-        from covert_hunt.policies.guard import GUARDS
-
-        if guard not in GUARDS:
-            raise ConfigError(f"unknown guard '{guard}'; choose one of {', '.join(GUARDS)}")
-    chosen = base["guard"] if guard is None else guard
-    if chosen == "covert":  # a +guard row beside each (the preset's guard_rows: those only)
-        rows = base.get("guard_rows") if guard is None else None
-        algorithms, references = _with_guard_rows(algorithms, rows), _with_guard_rows(references, rows)
-    algorithms += ablations
-    dataset = DatasetSpec(**{**base["dataset"], **({} if dataset_episodes is None else {"episodes": dataset_episodes})})
-    plan = Plan(preset=preset, seeds=seeds, algorithms=tuple(dict.fromkeys(algorithms)),
-                references=tuple(dict.fromkeys(references)), target=target,
-                env=(*base["env"], *(env_overrides or [])), dataset=dataset, algo_preset=base["algo_preset"],
-                algo_overrides=dict(algo_overrides or {}), episodes=base["episodes"] if episodes is None else episodes,
-                evader=EvaderSpec(**base["evader"]), guard=chosen, guard_options=dict(guard_options or {}),
-                settings={k: list(v) for k, v in base.get("settings", {}).items()})
-    _ = plan.env_config  # a bad environment override fails here, in one line
-    for overrides in plan.settings.values():
-        plan.env_config.override(list(overrides))
-    return plan
-
-
-def _check_sampling_row(name: str, algo_preset: str) -> None:
-    """One line, before any work, for an ``@`` row whose options its learner cannot take."""
-    from covert_hunt.learn.registry import learner
-
-    if SAMPLING_MARK not in name:
-        return
-    base, options = parse_variant(name)[0], split_sampling(name)[1]
-    module = learner(base)
-    if not hasattr(module, "with_sampling_options"):
-        raise ConfigError(f"variant '{name}': {base} has no sampling options (the diffusion planners have); "
-                          "drop the @ part")
-    if not options:
-        raise ConfigError(f"variant '{name}': no sampling option after '@', e.g. amadp@inverse_model=vehicle")
-    module.with_sampling_options(module.make_config(algo_preset), options, base.upper())
-
-
-def _with_guard_rows(names: list[str], rows: list[str] | None) -> list[str]:
-    """``names`` and, after them, the ``+guard`` row of each unguarded one (of ``rows`` only: row
-    names without their ':' options, ``amadp`` for ``amadp:attention=off``; an ``@`` row keeps its
-    sampling options, ``amadp@inverse_model=vehicle``)."""
-    def row(name: str) -> str:
-        head, sep, sampling = name.partition(SAMPLING_MARK)
-        return head.partition(":")[0] + sep + sampling
-
-    return [*names, *(with_guard(a) for a in names
-                      if not split_guard(a)[1] and (rows is None or row(a) in rows))]
 
 
 def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None = None,
@@ -168,12 +51,10 @@ def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None
 
 def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain_evader: bool, progress: bool,
                publish, stop_after: int | None, report_only: bool, threads: int | None) -> dict:
-    from covert_hunt.experiments import report
-
     start = time.perf_counter()
     _check_algorithms(plan)
-    for algorithm in dict.fromkeys(trained_name(a) for a in plan.algorithms):  # every variant's options, now
-        _resolved_config(plan, algorithm, _overrides(plan, algorithm), 0)
+    for trained in _trained_rows(plan):  # every variant's options, now
+        _resolved_config(plan, trained, _overrides(plan, trained), 0)
     if publish is not None and Path(publish).exists() and not Path(publish).is_dir():
         raise ConfigError(f"--publish '{publish}' is a file; pass a folder (e.g. docs) to publish results.md into")
     write_json(out / "plan.json", plan.to_dict())
@@ -224,52 +105,56 @@ def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain
     return results
 
 
+def _trained_rows(plan: Plan) -> list[Row]:
+    """The training runs the plan's rows evaluate, each once, the slow diffusion learners first (so
+    parallel workers finish together)."""
+    trained = list(dict.fromkeys(row.trained for row in plan.algorithms))
+    return sorted(trained, key=lambda row: not plans(row.learner))
+
+
 def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: str, out: Path, threads: int,
                 stop_after: int | None, progress: bool) -> list[TrainJob]:
     """One job per (learner, seed), each with its ``+guard`` evaluation where the plan asks for it."""
     made = []
-    trained_names = list(dict.fromkeys(trained_name(a) for a in plan.algorithms))
-    # the slow diffusion learners first, so parallel workers finish together
-    for algorithm in sorted(trained_names, key=lambda a: parse_variant(a)[0] not in ("amadp", "madiff")):
-        slug = _slug(algorithm)
+    for trained in _trained_rows(plan):
         for seed in range(plan.seeds):
-            overrides = _overrides(plan, algorithm)
-            key = {"algorithm": algorithm, "preset": plan.algo_preset, "overrides": overrides,
-                   "config": _resolved_config(plan, algorithm, overrides, seed), "seed": seed,
+            overrides = _overrides(plan, trained)
+            key = {"algorithm": str(trained), "preset": plan.algo_preset, "overrides": overrides,
+                   "config": _resolved_config(plan, trained, overrides, seed), "seed": seed,
                    "dataset_hash": config_hash(ds_key), **evader, "episodes": plan.episodes, "eval_seed": 0,
                    "split": "test"}
-            folder = stage_dir(out, f"train-{slug}-s{seed}", key)
-            job = TrainJob(key, name=f"{algorithm}/seed{seed}", dir=str(folder), algorithm=algorithm,
+            folder = stage_dir(out, f"train-{trained.slug}-s{seed}", key)
+            job = TrainJob(key, name=f"{trained}/seed{seed}", dir=str(folder), row=trained,
                            preset=plan.algo_preset, overrides=overrides, seed=seed, dataset=dataset,
                            target=target, episodes=plan.episodes, threads=threads, stop_after=stop_after,
                            progress=progress,
                            progress_file=str(folder / "run" / "progress.json"))  # loop.PROGRESS_FILE
-            if with_guard(algorithm) in plan.algorithms:
+            guarded = trained.with_guard()
+            if guarded in plan.algorithms:
                 gkey = {"train": key, "guard": "covert", **_guard_key(plan)}
-                job.guard = GuardJob(gkey, name=f"{with_guard(algorithm)}/seed{seed}",
-                                     dir=str(stage_dir(out, f"guard-{slug}-s{seed}", gkey)),
-                                     algorithm=with_guard(algorithm), seed=seed, train_dir=job.dir,
+                job.guard = GuardJob(gkey, name=f"{guarded}/seed{seed}",
+                                     dir=str(stage_dir(out, f"guard-{trained.slug}-s{seed}", gkey)),
+                                     row=guarded, seed=seed, train_dir=job.dir,
                                      episodes=plan.episodes, target=target, guard_options=plan.guard_options,
                                      threads=threads)
             job.variants = [_variant_job(plan, row, key, job, target, out, threads) for row in plan.algorithms
-                            if SAMPLING_MARK in row and trained_name(row) == algorithm]
-            job.variants += _setting_jobs(plan, algorithm, key, job, target, out, threads)
+                            if row.sampling and row.trained == trained]
+            job.variants += _setting_jobs(plan, trained, key, job, target, out, threads)
             made.append(job)
     return made
 
 
-def _variant_job(plan: Plan, row: str, train_key: dict, job: TrainJob, target: str, out: Path,
+def _variant_job(plan: Plan, row: Row, train_key: dict, job: TrainJob, target: str, out: Path,
                  threads: int) -> GuardJob:
     """An ``@`` row of a training job: its run evaluated with the row's sampling options."""
-    guarded, options = split_guard(row)[1], split_sampling(row)[1]
-    guard = "covert" if guarded else "none"
-    key = {"train": train_key, "plan_options": options, "guard": guard,
-           **(_guard_key(plan) if guarded else {})}
+    guard = "covert" if row.guarded else "none"
+    key = {"train": train_key, "plan_options": row.sampling_options, "guard": guard,
+           **(_guard_key(plan) if row.guarded else {})}
     return GuardJob(key, name=f"{row}/seed{job.seed}",
-                    dir=str(stage_dir(out, f"eval-{_slug(row)}-s{job.seed}", key)),
-                    algorithm=row, seed=job.seed, train_dir=job.dir, episodes=plan.episodes, target=target,
-                    guard_options=plan.guard_options if guarded else {}, threads=threads,
-                    guard=guard, plan_options=options)
+                    dir=str(stage_dir(out, f"eval-{row.slug}-s{job.seed}", key)),
+                    row=row, seed=job.seed, train_dir=job.dir, episodes=plan.episodes, target=target,
+                    guard_options=plan.guard_options if row.guarded else {}, threads=threads,
+                    guard=guard, plan_options=row.sampling_options)
 
 
 def _guard_key(plan: Plan) -> dict:
@@ -282,42 +167,37 @@ def _guard_key(plan: Plan) -> dict:
     return key
 
 
-def _slug(name: str) -> str:
-    """A row's name as a folder name: ``amadp:attention=off`` -> ``amadp-attention-off``."""
-    return name.replace(":", "-").replace("=", "-").replace(",", "-").replace(SAMPLING_MARK, "-at-")
-
-
 def _reference_jobs(plan: Plan, env: dict, evader: dict, target: str, out: Path) -> list[ReferenceJob]:
     """One evaluation of each scripted reference controller (guarded or not)."""
     ref_jobs = []
-    for hunters in plan.references:
-        key = {"hunters": hunters, "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0,
+    for row in plan.references:
+        key = {"hunters": str(row), "env": env, **evader, "episodes": plan.episodes, "eval_seed": 0,
                "split": "test", "seed_scheme": SEED_SCHEME}
-        if split_guard(hunters)[1]:
+        if row.guarded:
             key.update(_guard_key(plan))
-        ref_jobs.append(ReferenceJob(key, name=hunters, dir=str(stage_dir(out, f"reference-{hunters}", key)),
-                                     hunters=hunters, episodes=plan.episodes, target=target,
+        ref_jobs.append(ReferenceJob(key, name=str(row), dir=str(stage_dir(out, f"reference-{row}", key)),
+                                     row=row, episodes=plan.episodes, target=target,
                                      guard_options=key.get("guard_options", {})))
-        if split_guard(hunters)[1]:
+        if row.guarded:
             continue
         for name, overrides in plan.settings.items():  # the harder settings, unguarded rows only
             skey = {**key, "setting": name, "setting_overrides": list(overrides)}
-            ref_jobs.append(ReferenceJob(skey, name=f"{hunters} [{name}]",
-                                         dir=str(stage_dir(out, f"reference-{hunters}-{name}", skey)),
-                                         hunters=hunters, episodes=plan.episodes, target=target,
+            ref_jobs.append(ReferenceJob(skey, name=f"{row} [{name}]",
+                                         dir=str(stage_dir(out, f"reference-{row}-{name}", skey)),
+                                         row=row, episodes=plan.episodes, target=target,
                                          setting=name, env_overrides=list(overrides)))
     return ref_jobs
 
 
-def _setting_jobs(plan: Plan, row: str, train_key: dict, job: TrainJob, target: str, out: Path,
+def _setting_jobs(plan: Plan, row: Row, train_key: dict, job: TrainJob, target: str, out: Path,
                   threads: int) -> list[GuardJob]:
     """A training job's run scored again in each of the plan's harder settings (unguarded)."""
     made = []
     for name, overrides in plan.settings.items():
         key = {"train": train_key, "guard": "none", "setting": name, "setting_overrides": list(overrides)}
         made.append(GuardJob(key, name=f"{row} [{name}]/seed{job.seed}",
-                             dir=str(stage_dir(out, f"setting-{_slug(row)}-{name}-s{job.seed}", key)),
-                             algorithm=row, seed=job.seed, train_dir=job.dir, episodes=plan.episodes, target=target,
+                             dir=str(stage_dir(out, f"setting-{row.slug}-{name}-s{job.seed}", key)),
+                             row=row, seed=job.seed, train_dir=job.dir, episodes=plan.episodes, target=target,
                              guard_options={}, threads=threads, guard="none", setting=name,
                              env_overrides=list(overrides)))
     return made
@@ -326,10 +206,6 @@ def _setting_jobs(plan: Plan, row: str, train_key: dict, job: TrainJob, target: 
 def target_identity(target: str) -> dict:
     """What a stage depends on of the target: its name and, for a DDPG evader, the SHA-256 of its
     weights, so that shipping or retraining an evader invalidates every stage played against it."""
-    import hashlib
-
-    from covert_hunt.policies.ddpg_evader import shipped_weights
-
     if target != "ddpg" and not target.startswith("ddpg:"):
         return {"target": target}
     path = Path(target.split(":", 1)[1]) if ":" in target else shipped_weights()
@@ -338,47 +214,35 @@ def target_identity(target: str) -> dict:
     return {"target": target, "target_sha256": hashlib.sha256(path.read_bytes()).hexdigest()[:16]}
 
 
-def _resolved_config(plan: Plan, algorithm: str, overrides: dict, seed: int) -> dict:
+def _resolved_config(plan: Plan, trained: Row, overrides: dict, seed: int) -> dict:
     """The learner's full hyper-parameters, defaults included: a changed default is a new stage.
     An option added after stages were written (``ADDED_OPTIONS``) that sits at the value it had
     before it existed, unasked, is left out: it changes nothing trained, so finished stages stay."""
-    from covert_hunt.learn.common import added_options
-    from covert_hunt.learn.registry import learner
-
-    cfg = learner(parse_variant(algorithm)[0]).make_config(plan.algo_preset, **overrides, seed=seed)
+    cfg = learner(trained.learner).make_config(plan.algo_preset, **overrides, seed=seed)
     legacy = {k: v for k, v in added_options(type(cfg)).items() if k not in overrides}
     return {k: v for k, v in asdict(cfg).items() if k not in legacy or legacy[k] != v}
 
 
-def _overrides(plan: Plan, algorithm: str) -> dict:
+def _overrides(plan: Plan, trained: Row) -> dict:
     """Overrides that apply to this learner (diffusion-only options are not given to MLP learners),
     then the variant's own (``amadp:attention=off``), which win."""
-    from covert_hunt.learn.registry import learner
-
-    base, variant = parse_variant(algorithm)
-    known = set(learner(base).make_config(plan.algo_preset).__dataclass_fields__)
-    bad = sorted(set(variant) - known)
-    if bad:
-        raise ConfigError(f"variant '{algorithm}': {base} has no option(s) {bad}; check the spelling")
-    return {**{k: v for k, v in plan.algo_overrides.items() if k in known}, **variant}
+    known = set(learner(trained.learner).config.__dataclass_fields__)
+    return {**{k: v for k, v in plan.algo_overrides.items() if k in known}, **trained.training_options}
 
 
 def _check_algorithms(plan: Plan) -> None:
     """Fail in one line before any work if an override is unknown to every learner."""
-    from covert_hunt.learn.registry import learner
-
     known = set()
-    for algorithm in plan.algorithms:
-        known |= set(learner(parse_variant(algorithm)[0]).make_config(plan.algo_preset).__dataclass_fields__)
+    for row in plan.algorithms:
+        known |= set(learner(row.learner).config.__dataclass_fields__)
     bad = sorted(set(plan.algo_overrides) - known)
     if bad:
-        raise ConfigError(f"option(s) {bad} belong to none of {list(plan.algorithms)}; check the spelling")
+        raise ConfigError(f"option(s) {bad} belong to none of {[str(r) for r in plan.algorithms]}; check the "
+                          "spelling")
 
 
 def _retrained_evader(plan: Plan, env_cfg: EnvConfig, out: Path, progress: bool) -> str:
     """Retrain the DDPG evader as a cached stage; the target that plays it."""
-    from covert_hunt.learn.evader_ddpg import EvaderTrainConfig, train_evader
-
     key = {**asdict(plan.evader), "env": env_cfg.to_dict()}
     folder = stage_dir(out, "evader", key)
     if (done := read_done(folder)) is None:

@@ -11,8 +11,7 @@ MADiff differs in one place: ``attention_at="bottleneck+skips"`` with ``attentio
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-from pathlib import Path
+from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
@@ -22,7 +21,8 @@ from diffusers import DDPMScheduler
 from covert_hunt.config import ConfigError
 from covert_hunt.data.samplers import TrajectoryWindows
 from covert_hunt.data.schema import Dataset
-from covert_hunt.learn.common import adam, coerce_option, stored_config
+from covert_hunt.learn.common import adam
+from covert_hunt.learn.configs import check_choices, check_ranges
 from covert_hunt.learn.features import (
     _POS,
     PLAN_FEATURES,
@@ -35,12 +35,10 @@ from covert_hunt.learn.features import (
     target_estimates,
     to_plan_frame,
 )
-from covert_hunt.learn.loop import load_run, train_learner
-from covert_hunt.learn.mlp import ObsNorm, check_choices, check_ranges, make_dataclass_config, top_episode_rows
+from covert_hunt.learn.mlp import ObsNorm, top_episode_rows
 from covert_hunt.learn.networks import InverseDynamics, TemporalUNet
 from covert_hunt.learn.planner import INVERSE_MODELS, DiffusionPlanner
-
-NAME = "amadp"
+from covert_hunt.learn.protocol import LearnerSpec, with_sampling_options
 
 
 @dataclass
@@ -211,11 +209,6 @@ PRESETS = {
 }
 
 
-def make_config(preset: str = "paper", **overrides) -> AMADPConfig:
-    """A preset with typed overrides; ConfigError (one line) on any unknown key or bad value."""
-    return make_dataclass_config(AMADPConfig, PRESETS, preset, overrides, "AMADP")
-
-
 def scheduler_config(cfg: AMADPConfig) -> dict:
     """The recorded arguments of the training scheduler (cosine betas, clipped samples: the
     plan frame's positions span the arena's diagonal, 5.7 PLAN_UNIT)."""
@@ -356,17 +349,6 @@ SAMPLING_OPTIONS = ("sampler", "sampling_steps", "guidance", "target_covert", "r
                     "covert_guidance", "covert_guidance_radius", "inverse_model")
 
 
-def with_sampling_options(cfg: AMADPConfig, options: dict | None, name: str = "AMADP") -> AMADPConfig:
-    """``cfg`` with sampling options changed (strings typed as the option's default); a one-line
-    ConfigError for an option that is not a sampling one or a bad value."""
-    options = dict(options or {})
-    bad = sorted(set(options) - set(SAMPLING_OPTIONS))
-    if bad:
-        raise ConfigError(f"{bad} not sampling option(s) of a trained {name} run (they change what it "
-                          f"learned: retrain); choose from {', '.join(SAMPLING_OPTIONS)}")
-    return replace(cfg, **{k: coerce_option(name, k, v, getattr(cfg, k)) for k, v in options.items()})
-
-
 def make_policy(env_cfg, net, inv, norm, plan_norm, cfg: AMADPConfig, target_return: float, name: str = "amadp",
                 **overrides) -> DiffusionPlanner:
     """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
@@ -437,26 +419,11 @@ class AMADPLearner:
     def policy(self, env_cfg, plan_options: dict | None = None, **overrides) -> DiffusionPlanner:
         """The EMA denoiser's planner; ``plan_options``: config-named sampling options
         (``SAMPLING_OPTIONS``); ``overrides``: the planner's own arguments (steps, guidance, ...)."""
-        cfg = with_sampling_options(self.cfg, plan_options, self.name.upper())
+        cfg = with_sampling_options(self.cfg, plan_options, SAMPLING_OPTIONS, self.name.upper())
         return make_policy(env_cfg, self.ema.module, self.inv, self.norm, self.plan_norm, cfg,
                            self.extra["target_return"],
                            name=self.name, **overrides)
 
 
-def make_learner(cfg: AMADPConfig, env_cfg) -> AMADPLearner:
-    return AMADPLearner(cfg, env_cfg, NAME)
-
-
-def config_from_dict(values: dict) -> AMADPConfig:
-    return stored_config(AMADPConfig, values, "AMADP")
-
-
-def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None, device: str = "cpu") -> Path:
-    """Train (or resume) in ``out``; returns the checkpoint (:func:`covert_hunt.learn.loop.train_learner`)."""
-    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
-
-
-def load_policy(run: str | Path, env_cfg=None, **overrides) -> DiffusionPlanner:
-    """The EMA planner of a run folder (or checkpoint file) as a policy."""
-    return load_run(run, env_cfg, expect=NAME).policy(**overrides)
+SPEC = LearnerSpec("amadp", AMADPConfig, PRESETS, lambda cfg, env_cfg: AMADPLearner(cfg, env_cfg, "amadp"),
+                   sampling_options=SAMPLING_OPTIONS)

@@ -11,7 +11,6 @@ than the MSE head: docs/baselines.md).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import ClassVar
 
 import torch
@@ -19,28 +18,23 @@ from torch import distributions as D
 from torch.nn import functional as F
 
 from covert_hunt.config import ConfigError
-from covert_hunt.learn.common import adam, stored_config
-from covert_hunt.learn.loop import load_run, train_learner
+from covert_hunt.learn.common import adam
+from covert_hunt.learn.configs import check_choices, check_ranges
 from covert_hunt.learn.mlp import (
     DEMO,
     QUICK,
     AgentMLP,
     BaseConfig,
     Batch,
-    MLPHunterPolicy,
     MLPLearner,
     ObsNorm,
     action_features,
     action_from_features,
-    check_choices,
-    check_ranges,
     make_actor,
-    make_dataclass_config,
     optimise,
     per_agent_mean,
 )
-
-NAME = "bc"
+from covert_hunt.learn.protocol import LearnerSpec
 
 
 @dataclass
@@ -96,10 +90,6 @@ class BCConfig(BaseConfig):
 
 
 PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 3000}}
-
-
-def make_config(preset: str = "paper", **overrides) -> BCConfig:
-    return make_dataclass_config(BCConfig, PRESETS, preset, overrides, "BC")
 
 
 class MixtureActor(AgentMLP):
@@ -172,20 +162,4 @@ class BCLearner:
         return {"train/bc_loss": loss.item()}
 
 
-def make_learner(cfg: BCConfig, env_cfg) -> MLPLearner:
-    return MLPLearner(NAME, BCLearner, cfg, env_cfg)
-
-
-def config_from_dict(values: dict) -> BCConfig:
-    return stored_config(BCConfig, values, "BC")
-
-
-def train(ds, cfg: BCConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None, device: str = "cpu") -> Path:
-    """Train (or resume) in ``out``; returns the checkpoint (see :func:`covert_hunt.learn.loop.train_learner`)."""
-    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
-
-
-def load_policy(run: str | Path, env_cfg=None, **overrides) -> MLPHunterPolicy:
-    """The BC actor of a run folder (or checkpoint file) as a policy."""
-    return load_run(run, env_cfg, expect=NAME).policy(**overrides)
+SPEC = LearnerSpec("bc", BCConfig, PRESETS, lambda cfg, env_cfg: MLPLearner("bc", BCLearner, cfg, env_cfg))

@@ -1,27 +1,18 @@
-"""The one training loop and the one run loader of every offline learner.
-
-A *learner* (AMADP, MADiff, BC, MACQL, OMAR) is built by its module's ``make_learner(cfg,
-env_cfg)`` and offers:
-
-* ``modules``: name -> ``nn.Module`` or optimizer, everything a checkpoint holds;
-* ``extra``: a JSON-able dict fitted to the data and needed to act (e.g. AMADP's return
-  condition), saved in the checkpoint and in ``config.json``;
-* ``attach(ds)``: fit normalisers and samplers to a dataset (training only);
-* ``sample(batch_size, rng)`` -> batch of tensors; ``update(batch, step)`` -> logged scalars;
-* ``policy(env_cfg, **overrides)`` -> a :class:`~covert_hunt.policies.base.Policy`.
+"""The one training loop of every offline learner (:class:`~covert_hunt.learn.protocol.Learner`).
 
 A run folder holds ``config.json`` (``algorithm``, ``hyperparameters``, ``env``, ``dataset``,
 ``extra``, ``provenance``), ``checkpoint.pt`` (modules, step, every RNG state, the training
-time so far: exact resume), ``metrics.csv`` + TensorBoard and ``train_time.json``. Resuming
-with a different algorithm, hyper-parameter or dataset is refused with the difference named;
-a second process training into the same folder is refused while the first holds its lock.
+time so far: exact resume), ``metrics.csv`` + TensorBoard and ``train_time.json``
+(:mod:`covert_hunt.learn.runs` reads it back). Resuming with a different algorithm,
+hyper-parameter or dataset is refused with the difference named; a second process training into
+the same folder is refused while the first holds its lock.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -30,14 +21,8 @@ import torch
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.files import folder_lock
 from covert_hunt.jsonio import read_json
-from covert_hunt.learn.common import (
-    RunLogger,
-    added_options,
-    load_checkpoint,
-    read_checkpoint,
-    save_checkpoint,
-    write_json,
-)
+from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
+from covert_hunt.learn.configs import added_options
 
 
 def resolve_device(device: str) -> torch.device:
@@ -105,7 +90,7 @@ PROGRESS_FILE = "progress.json"
 
 
 #: the loop's own clocks in a checkpoint's extra (not the learner's)
-_CLOCKS = ("train_time_s", "eval_time_s")
+CLOCKS = ("train_time_s", "eval_time_s")
 
 
 def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str = "ddpg", progress: bool = True,
@@ -144,7 +129,7 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
                                   "another version; delete it to start over, or restore it") from None
             step, trained_s = state["step"], state["extra"].get("train_time_s", 0.0)
             evaluated_s = state["extra"].get("eval_time_s", 0.0)
-            learner.extra.update({k: v for k, v in state["extra"].items() if k not in _CLOCKS})
+            learner.extra.update({k: v for k, v in state["extra"].items() if k not in CLOCKS})
             logger.truncate_after(step)
         else:
             write_json(meta_path, {**meta, "extra": learner.extra, "provenance": provenance()})
@@ -204,62 +189,3 @@ def _set_aside_evaluations(out: Path) -> None:
         while target.exists():
             target, n = out / f"{name}-step{step}-{n}", n + 1
         folder.rename(target)
-
-
-@dataclass
-class LoadedRun:
-    """A trained run: its algorithm, hyper-parameters, environment and learner (weights loaded)."""
-
-    algorithm: str
-    cfg: object
-    env_cfg: object
-    learner: object
-    folder: Path
-    step: int = 0
-    """the checkpoint's training step (``cfg.train_steps`` once training has finished)"""
-
-    @property
-    def finished(self) -> bool:
-        return self.step >= self.cfg.train_steps
-
-    def policy(self, env_cfg=None, **overrides):
-        return self.learner.policy(env_cfg or self.env_cfg, **overrides)
-
-
-def run_files(run: str | Path) -> tuple[Path, Path, dict]:
-    """(folder, checkpoint, config.json contents) of a run folder or a checkpoint inside one."""
-    run = Path(run)
-    folder = run if run.is_dir() else run.parent
-    ckpt = run / "checkpoint.pt" if run.is_dir() else run
-    meta_path = folder / "config.json"
-    if not meta_path.exists():
-        raise ConfigError(f"no checkpoint in '{folder}': it is not a run folder (no config.json); "
-                          "train one with `covert-hunt train`")
-    if not ckpt.exists():
-        raise ConfigError(f"no checkpoint at '{ckpt}'; train with `covert-hunt train` (rerun it to resume)")
-    meta = read_json(meta_path, "retrain the run")
-    if not isinstance(meta, dict) or "hyperparameters" not in meta or "algorithm" not in meta:
-        raise ConfigError(f"'{meta_path}' predates this version's run layout (no 'hyperparameters'); retrain the run")
-    return folder, ckpt, meta
-
-
-def load_run(run: str | Path, env_cfg=None, expect: str | None = None) -> LoadedRun:
-    """The one loader: any learner's run folder (or checkpoint file) with its weights."""
-    from covert_hunt.learn.registry import learner as learner_module
-
-    folder, ckpt, meta = run_files(run)
-    if expect is not None and meta["algorithm"] != expect:
-        raise ConfigError(f"'{folder}' is a {meta['algorithm']} run, not {expect}")
-    module = learner_module(meta["algorithm"])
-    cfg = module.config_from_dict(meta["hyperparameters"])
-    env_cfg = env_cfg or EnvConfig.from_stored(meta["env"])
-    learner = module.make_learner(cfg, env_cfg)
-    state = read_checkpoint(ckpt)
-    try:
-        for key, m in learner.modules.items():
-            m.load_state_dict(state["modules"][key])
-    except (KeyError, RuntimeError, ValueError) as err:
-        raise ConfigError(f"checkpoint '{ckpt}' does not fit its config.json ({str(err).splitlines()[0][:120]}); "
-                          "retrain the run") from None
-    learner.extra.update({k: v for k, v in state.get("extra", {}).items() if k not in _CLOCKS})
-    return LoadedRun(meta["algorithm"], cfg, env_cfg, learner, folder, int(state.get("step", 0)))

@@ -25,31 +25,26 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import ClassVar
 
 import torch
 
-from covert_hunt.learn.common import adam, stored_config
-from covert_hunt.learn.loop import load_run, train_learner
+from covert_hunt.learn.common import adam
+from covert_hunt.learn.configs import check_ranges
 from covert_hunt.learn.mlp import (
     DEMO,
     QUICK,
     BaseConfig,
     Batch,
-    MLPHunterPolicy,
     MLPLearner,
     ObsNorm,
     TwinCritic,
-    check_ranges,
     make_actor,
-    make_dataclass_config,
     optimise,
     per_agent_mean,
     soft_update,
 )
-
-NAME = "macql"
+from covert_hunt.learn.protocol import LearnerSpec
 
 
 @dataclass
@@ -99,10 +94,6 @@ class MACQLConfig(BaseConfig):
 
 
 PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 300, "eval_every": 150, "batch_size": 256}}
-
-
-def make_config(preset: str = "paper", **overrides) -> MACQLConfig:
-    return make_dataclass_config(MACQLConfig, PRESETS, preset, overrides, "MACQL")
 
 
 class MACQLLearner:
@@ -188,20 +179,4 @@ class MACQLLearner:
         return scalars
 
 
-def make_learner(cfg: MACQLConfig, env_cfg) -> MLPLearner:
-    return MLPLearner(NAME, MACQLLearner, cfg, env_cfg)
-
-
-def config_from_dict(values: dict) -> MACQLConfig:
-    return stored_config(MACQLConfig, values, "MACQL")
-
-
-def train(ds, cfg: MACQLConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None, device: str = "cpu") -> Path:
-    """Train (or resume) in ``out``; returns the checkpoint (see :func:`covert_hunt.learn.loop.train_learner`)."""
-    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
-
-
-def load_policy(run: str | Path, env_cfg=None, **overrides) -> MLPHunterPolicy:
-    """The MACQL actor of a run folder (or checkpoint file) as a policy."""
-    return load_run(run, env_cfg, expect=NAME).policy(**overrides)
+SPEC = LearnerSpec("macql", MACQLConfig, PRESETS, lambda cfg, env_cfg: MLPLearner("macql", MACQLLearner, cfg, env_cfg))

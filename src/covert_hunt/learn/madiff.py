@@ -15,37 +15,12 @@ published MADiff replans every step; ``--opt replan_every=1`` does that at 8x th
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from covert_hunt.data.schema import Dataset
 from covert_hunt.learn import amadp
-from covert_hunt.learn.amadp import (  # noqa: F401 (the protocol)
-    SAMPLING_OPTIONS,
-    AMADPConfig,
-    AMADPLearner,
-    config_from_dict,
-    with_sampling_options,
-)
-from covert_hunt.learn.loop import load_run, train_learner
+from covert_hunt.learn.amadp import AMADPConfig, AMADPLearner
+from covert_hunt.learn.protocol import LearnerSpec
 
-NAME = "madiff"
 MADIFF = {"attention": "self", "attention_at": "bottleneck+skips"}
-PRESETS = {name: {**preset, **MADIFF} for name, preset in amadp.PRESETS.items()}
+"""what MADiff changes of AMADP's presets (any option may still be overridden)"""
 
-
-def make_config(preset: str = "paper", **overrides) -> AMADPConfig:
-    """AMADP's presets with MADiff's attention; any option may still be overridden."""
-    return amadp.make_config(preset, **{**MADIFF, **overrides})
-
-
-def make_learner(cfg: AMADPConfig, env_cfg) -> AMADPLearner:
-    return AMADPLearner(cfg, env_cfg, NAME)
-
-
-def train(ds: Dataset, cfg: AMADPConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None, device: str = "cpu") -> Path:
-    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
-
-
-def load_policy(run: str | Path, env_cfg=None, **overrides):
-    return load_run(run, env_cfg, expect=NAME).policy(**overrides)
+SPEC = LearnerSpec("madiff", AMADPConfig, amadp.PRESETS, lambda cfg, env_cfg: AMADPLearner(cfg, env_cfg, "madiff"),
+                   defaults=MADIFF, sampling_options=amadp.SAMPLING_OPTIONS)

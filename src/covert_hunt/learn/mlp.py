@@ -19,7 +19,7 @@ An *update rule* (``BCLearner``, ``MACQLLearner``, ``OMARLearner``) is any objec
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -27,7 +27,7 @@ import torch
 from torch import nn
 
 from covert_hunt.config import ConfigError
-from covert_hunt.learn.common import coerce_option
+from covert_hunt.learn.configs import check_choices, check_ranges
 from covert_hunt.learn.features import EgoFeatures, TargetTracker, target_estimates
 from covert_hunt.policies.base import Policy
 
@@ -87,37 +87,6 @@ class BaseConfig:
         check_ranges(self, {"learning_rate": (0.0, None), "hidden_dim": (1, None), "hidden_layers": (1, None),
                             "grad_clip": (0.0, None), "train_steps": (1, None), "batch_size": (1, None),
                             "eval_every": (0, None), "eval_episodes": (1, None), "checkpoint_every": (1, None)})
-
-
-def check_ranges(cfg, ranges: dict) -> None:
-    """ConfigError naming the first field outside its inclusive [lo, hi] (None: unbounded)."""
-    for key, (lo, hi) in ranges.items():
-        v = getattr(cfg, key)
-        bad = isinstance(v, float) and not math.isfinite(v)
-        if bad or (lo is not None and v < lo) or (hi is not None and v > hi):
-            span = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
-            raise ConfigError(f"{type(cfg).__name__} option '{key}' must be {span}, got {v}")
-
-
-def check_choices(cfg, choices: dict) -> None:
-    """ConfigError naming the first field whose value is not one of its allowed strings."""
-    for key, allowed in choices.items():
-        v = getattr(cfg, key)
-        if v not in allowed:
-            raise ConfigError(f"{type(cfg).__name__} option '{key}' must be one of {', '.join(allowed)}, got '{v}'")
-
-
-def make_dataclass_config(cls, presets: dict, preset: str, overrides: dict, name: str):
-    """``cls(**presets[preset], **overrides)`` with typed overrides; ConfigError (one line) on
-    an unknown preset, an unknown option or a value of the wrong type."""
-    if preset not in presets:
-        raise ConfigError(f"unknown preset '{preset}'; choose one of {', '.join(presets)}")
-    known = {f.name: f.default for f in fields(cls)}
-    bad = sorted(set(overrides) - set(known))
-    if bad:
-        raise ConfigError(f"unknown {name} option(s) {bad}; allowed: {', '.join(sorted(known))}")
-    typed = {k: coerce_option(name, k, v, known[k]) for k, v in overrides.items()}
-    return cls(**{**presets[preset], **typed})
 
 
 # ----------------------------------------------------------------------------- networks

@@ -20,24 +20,18 @@ loss).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import torch
 
-from covert_hunt.learn.common import stored_config
-from covert_hunt.learn.loop import load_run, train_learner
+from covert_hunt.learn.configs import check_ranges
 from covert_hunt.learn.macql import MACQLConfig, MACQLLearner
 from covert_hunt.learn.mlp import (
     DEMO,
     QUICK,
-    MLPHunterPolicy,
     MLPLearner,
-    check_ranges,
-    make_dataclass_config,
     per_agent_mean,
 )
-
-NAME = "omar"
+from covert_hunt.learn.protocol import LearnerSpec
 
 
 @dataclass
@@ -74,10 +68,6 @@ class OMARConfig(MACQLConfig):
 PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 500, "eval_every": 250, "batch_size": 256}}
 
 
-def make_config(preset: str = "paper", **overrides) -> OMARConfig:
-    return make_dataclass_config(OMARConfig, PRESETS, preset, overrides, "OMAR")
-
-
 class OMARLearner(MACQLLearner):
     """MACQL with the rectified actor loss."""
 
@@ -110,20 +100,4 @@ class OMARLearner(MACQLLearner):
                       "train/rectified_fraction": better.float().mean().item()}
 
 
-def make_learner(cfg: OMARConfig, env_cfg) -> MLPLearner:
-    return MLPLearner(NAME, OMARLearner, cfg, env_cfg)
-
-
-def config_from_dict(values: dict) -> OMARConfig:
-    return stored_config(OMARConfig, values, "OMAR")
-
-
-def train(ds, cfg: OMARConfig, out: str | Path, target: str = "ddpg", progress: bool = True,
-          stop_after: int | None = None, device: str = "cpu") -> Path:
-    """Train (or resume) in ``out``; returns the checkpoint (see :func:`covert_hunt.learn.loop.train_learner`)."""
-    return train_learner(NAME, make_learner, cfg, ds, out, target, progress, stop_after, device)
-
-
-def load_policy(run: str | Path, env_cfg=None, **overrides) -> MLPHunterPolicy:
-    """The OMAR actor of a run folder (or checkpoint file) as a policy."""
-    return load_run(run, env_cfg, expect=NAME).policy(**overrides)
+SPEC = LearnerSpec("omar", OMARConfig, PRESETS, lambda cfg, env_cfg: MLPLearner("omar", OMARLearner, cfg, env_cfg))

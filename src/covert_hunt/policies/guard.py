@@ -61,54 +61,31 @@ defaults, dated.
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
 
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.physics import covert
-from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, U_REF, Contacts, U, V, VehicleDynamics, X, Y
+from covert_hunt.physics.dynamics import X, Y
 from covert_hunt.policies import guard_search
 from covert_hunt.policies.base import Policy, cap_norm, target_velocity_step
 from covert_hunt.policies.decode import decode_hunters
+from covert_hunt.policies.guard_config import (
+    GUARDS,
+    KALMAN_ACCEL_FRACTION,
+    KALMAN_SIGMAS,
+    KALMAN_SIGMAS_UNPLANNED,
+    GuardConfig,
+)
+from covert_hunt.policies.guard_predict import HunterPredictor
 from covert_hunt.policies.target_filter import TargetKalman
 from covert_hunt.world import scenario
 
 #: most joint combinations examined per guarded episode and decision; with M hunters the
 #: number of candidate actions per hunter is the largest C with C**M under it (C = 34 for M = 3).
 MAX_COMBINATIONS = 50_000
-
-#: how the guard estimates the target's motion: the hunters' exponential velocity filter, or a
-#: Kalman filter of position and velocity for a known sensing noise (``target_noise``); ``auto``:
-#: the Kalman filter when there is sensing noise, the exponential one (exact) when there is none
-TARGET_FILTERS = ("auto", "exponential", "kalman")
-
-#: the Kalman filter's typical target acceleration as a fraction of the target's limit: least position
-#: error on the mixed tier's 400 target tracks under sigma = 10 m (7.3 m RMS, against 8.6 m at 1/4)
-KALMAN_ACCEL_FRACTION = 1 / 16
-
-#: the Kalman filter's settled prediction errors (standard deviations) the worst case covers by
-#: default, by what the wrapped policy knows of the bound: one for a policy that
-#: plans against the bound itself (``Policy.plans_covertly``: the D-guided planners, the scripted
-#: covert controllers), whose formations keep slack; one and a half for any other (BC, OMAR, MACQL),
-#: whose formations sit at the edge of the bound, where the tail of the filter's error decides.
-#: Under sigma = 10 m, each is the width that holds those policies (docs/guard.md, "Where it stands").
-KALMAN_SIGMAS = 1.0
-KALMAN_SIGMAS_UNPLANNED = 1.5
-
-#: what the guard does while the formation has never been covert and nothing meets the bound:
-#: ``keep`` (the default), the proposal untouched; ``calm``, the cheapest combination no less covert than now
-FORMING = ("keep", "calm")
-
-#: how the guard judges that a formation has met the bound once (and is no longer forming) under
-#: sensing noise: at the target's estimate (the default), or wherever the target plausibly is
-#: (best case within ``target_sigmas`` of the filter's error); the same without noise
-COVERT_ONCE = ("estimate", "plausible")
-
-#: what the guard does while no hunter senses the target (after ``memory`` decisions of dead
-#: reckoning): ``wait``, nothing (D is unknown; the default), or ``worst``, guard as if the target
-#: were where an unsensed target would hear the transmissions best
-BLIND_RULES = ("wait", "worst")
 
 #: which step of the search decided each decision (``CovertGuard.tier``, the evaluation's per-tier
 #: violations): the target unknown (no guarding); the proposal kept (its worst-case D under the
@@ -123,10 +100,6 @@ BLIND, KEPT, MARGIN, BOUND, FORMING_TIER, RECOVERING = range(len(TIERS))
 #: first changes as few hunters as it can, then changes them as little as it can.
 _CHANGE_COST = 10.0
 
-#: a hunter slower than this [m/s] (a tenth of V_1 = 0.3 m/s) is at rest: it is offered turns on the spot
-_AT_REST = 0.03
-
-
 class CovertGuard(Policy):
     """Wraps ``policy`` so that every decision's predicted D stays under ``margin`` * 2 eps^2.
 
@@ -139,54 +112,26 @@ class CovertGuard(Policy):
     the index in :data:`TIERS` of the step that decided each episode's actions.
     """
 
-    def __init__(self, policy: Policy, cfg: EnvConfig | None = None, margin: float = 0.5,
-                 headings: int = 16, clearance: float = 5.0, memory: int = 15,
-                 target_uncertainty: float = 3.0, smoothing: float = 0.6,
-                 target_noise: float = 0.0, target_filter: str = "auto", viability: bool = True,
-                 recovery: int = 5, forming: str = "keep", target_sensors: int = 1,
-                 target_accel: float | None = None, target_sigmas: float | None = None,
-                 covert_once: str = "estimate", blind: str = "wait", guide_planner: bool | None = None,
-                 seed: int = 0):
+    def __init__(self, policy: Policy, cfg: EnvConfig | None = None, config: GuardConfig | None = None,
+                 **options):
         super().__init__(cfg or policy.cfg)
-        if not 0.0 < margin <= 1.0:
-            raise ConfigError(f"guard margin must be in (0, 1], got {margin}")
-        if int(seed) < 0:  # a NumPy seed
-            raise ConfigError(f"guard seed must be >= 0, got {seed}")
-        if headings < 2 or min(clearance, memory, target_uncertainty, target_noise) < 0:
-            raise ConfigError("guard needs headings >= 2 and clearance, memory, target_uncertainty, "
-                              f"target_noise >= 0; got headings={headings}, clearance={clearance}, "
-                              f"memory={memory}, target_uncertainty={target_uncertainty}, "
-                              f"target_noise={target_noise}")
-        if not 0.0 < smoothing <= 1.0:
-            raise ConfigError(f"guard smoothing must be in (0, 1], got {smoothing}")
-        if target_filter not in TARGET_FILTERS:
-            raise ConfigError(f"guard target_filter must be one of {', '.join(TARGET_FILTERS)}, got '{target_filter}'")
-        if target_filter == "kalman" and target_noise <= 0:
-            raise ConfigError("guard target_filter=kalman filters sensing noise: give target_noise > 0 "
-                              "(without noise the exponential filter is exact)")
-        if target_sensors < 1:
-            raise ConfigError(f"guard target_sensors must be >= 1 measurement per decision, got {target_sensors}")
-        if target_sigmas is not None and target_sigmas < 0:
-            raise ConfigError(f"guard target_sigmas must be >= 0 standard deviations, got {target_sigmas}")
-        if target_accel is not None and target_accel < 0:
-            raise ConfigError(f"guard target_accel must be >= 0 m/s^2 (or left out: calibrated), got {target_accel}")
+        self.config = config if config is not None else GuardConfig(**options)  # checked, in one line
+        c = self.config
+        margin, headings, clearance = c.margin, c.headings, c.clearance
+        memory, target_uncertainty, smoothing = c.memory, c.target_uncertainty, c.smoothing
+        target_noise, target_filter, viability = c.target_noise, c.target_filter, c.viability
+        recovery, forming, target_sensors = c.recovery, c.forming, c.target_sensors
+        target_accel, target_sigmas, covert_once = c.target_accel, c.target_sigmas, c.covert_once
+        blind, guide_planner, seed = c.blind, c.guide_planner, c.seed
         self.target_uncertainty, self.smoothing, self.viability = target_uncertainty, smoothing, viability
         self.target_sensors = target_sensors
         # the Kalman filter's typical target acceleration: calibrated on the evader's tracks in the
         # mixed tier (studies/target_filter_calibration.py: least position error at 1/16 of the limit)
         self.target_accel = self.cfg.world.target_max_accel * KALMAN_ACCEL_FRACTION if target_accel is None \
             else target_accel
-        if recovery < 2:
-            raise ConfigError(f"guard recovery must be >= 2 decisions, got {recovery}")
         self.recovery = recovery
-        if forming not in FORMING:
-            raise ConfigError(f"guard forming must be one of {', '.join(FORMING)}, got '{forming}'")
         self.forming = forming
-        if covert_once not in COVERT_ONCE:
-            raise ConfigError(f"guard covert_once must be one of {', '.join(COVERT_ONCE)}, got '{covert_once}'")
         self.covert_once_rule = covert_once
-        if blind not in BLIND_RULES:
-            raise ConfigError(f"guard blind must be one of {', '.join(BLIND_RULES)}, got '{blind}'")
         self.blind = blind
         axis = np.arange(25.0, self.cfg.world.arena_size, 50.0)  # where a lost target may be: a 50-m grid
         self._arena_grid = np.stack(np.meshgrid(axis, axis), -1).reshape(-1, 2)
@@ -218,30 +163,34 @@ class CovertGuard(Policy):
         # guide_planner's default: on under sensing noise, where a planner guided at the
         # guard's 6.8-m worst case violates a third as often as one guided at none, at its success
         wanted = target_noise > 0 if guide_planner is None else guide_planner
-        self.guide_planner = wanted and self._guide(policy, given=guide_planner is not None)  # whether it did
+        guided = self._guided(policy, given=guide_planner is not None) if wanted else None
+        self.guide_planner = guided is not None  # whether it did
+        if guided is not None:
+            self.policy = guided
         self.rng = np.random.default_rng(seed)
-        self.dynamics = VehicleDynamics(self.cfg.dynamics)
+        self.predictor = HunterPredictor(self.cfg, self.hunter_layout, clearance)
         self._vel = self._prev = self._last = self._age = self._reached = None
         self.proposed_divergence = self.predicted_divergence = self.met = self.doomed = None
         self.predicted_target = self.tier = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
 
-    def _guide(self, policy: Policy, given: bool = True) -> bool:
-        """``guide_planner``: a wrapped diffusion planner with D-guided sampling on plans for this
+    def _guided(self, policy: Policy, given: bool = True) -> Policy | None:
+        """``guide_planner``: a diffusion planner with D-guided sampling, as a copy that plans for this
         guard's worst case (``covert_guidance_radius`` = ``target_uncertainty``, 3 m without noise,
-        6.79 m under sigma = 10 m), so that its proposals are ones the guard keeps; any other policy
-        is left as it is. By default (not ``given``) a radius the planner was given is kept. Returns
-        whether it set the planner's radius."""
+        6.79 m under sigma = 10 m), so that its proposals are ones the guard keeps; the policy given
+        is not changed. None for any other policy, and by default (not ``given``) for a planner
+        given a radius of its own (kept)."""
         if getattr(policy, "covert_guidance", 0.0) <= 0 or not hasattr(policy, "covert_guidance_radius"):
-            return False
+            return None
         if not given and policy.covert_guidance_radius != 0.0:
-            return False
+            return None
         if policy.covert_guidance_radius not in (0.0, self.target_uncertainty):
             raise ConfigError(f"guard guide_planner=true sets the planner's covert_guidance_radius to the guard's "
                               f"{self.target_uncertainty:.2f} m, but it was given "
                               f"{policy.covert_guidance_radius} m: drop one of the two")
-        policy.covert_guidance_radius = self.target_uncertainty
-        return True
+        guided = copy.copy(policy)  # the networks shared
+        guided.covert_guidance_radius = self.target_uncertainty
+        return guided
 
     # ------------------------------------------------------------------ memory
     def reset(self, batch_size, mask=None):
@@ -317,101 +266,12 @@ class CovertGuard(Policy):
         its 272 violations after the first covert step in the 2.1 % of those steps."""
         return _divergence_off(distances, -self._now_uncertainty, self.cfg)
 
-    # -------------------------------------------------------------- prediction
-    def _rebuild_states(self, obs: np.ndarray, view) -> np.ndarray:
-        """Each hunter's vehicle state (B, M, 8) as its observation gives it: position, heading
-        and velocity (taken as through-water: the current is not observed), no turn rate, the
-        autopilot's references at the present heading and surge."""
-        heading = self.hunter_layout.take(np.asarray(obs, float), "heading")
-        psi = np.arctan2(heading[..., 1], heading[..., 0])
-        c, s = np.cos(psi), np.sin(psi)
-        vx, vy = view.velocity[..., 0], view.velocity[..., 1]
-        st = np.zeros(view.hunters.shape[:2] + (STATE_DIM,))
-        st[..., X], st[..., Y], st[..., PSI], st[..., PSI_REF] = view.hunters[..., 0], view.hunters[..., 1], psi, psi
-        st[..., U], st[..., V] = c * vx + s * vy, -s * vx + c * vy
-        st[..., U_REF] = np.maximum(st[..., U], 0.0)
-        return st
-
-    def advance(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
-        """Vehicle states (b, ..., 8) after one decision from ``states`` under ``actions`` (b, ..., 2).
-
-        With ``obstacles`` (b, K, 3), episode b's as the hunters observe them, each vehicle meets
-        the rocks and the walls as the world resolves them (at every substep; teammates are not
-        modelled: each candidate is predicted on its own)."""
-        w = self.cfg.world
-        run = np.array(np.broadcast_to(states, actions.shape[:-1] + (STATE_DIM,)))
-        commands = scenario.actions_to_commands(actions, w.hunter_max_speed)
-        if obstacles is None or w.contact_checks != "substep":
-            self.dynamics.advance(run, commands, w.hunter_max_speed, w.hunter_max_accel, np.zeros(2),
-                                  w.decision_period)
-            return run
-        per_episode = int(np.prod(run.shape[1:-1]))
-        rocks = np.ascontiguousarray(np.repeat(obstacles, per_episode, axis=0), dtype=float)
-        flat = run.reshape(-1, STATE_DIM)
-        n = len(flat)
-        self.dynamics.advance_flat(flat, np.ascontiguousarray(commands.reshape(n, 2)), np.full(n, w.hunter_max_speed),
-                                   np.full(n, w.hunter_max_accel), np.zeros((n, 2)), np.ones(n, dtype=bool),
-                                   w.decision_period, contacts=Contacts(rocks, 0, w.arena_size, 0.0))
-        return flat.reshape(run.shape)
-
     @property
     def covert_once(self) -> np.ndarray | None:
         """(B,) whether each episode's formation has met the bound, by the guard's own estimate of
         the target: what the ``forming`` tier reads (step 4 above; docs/guard.md's step 6), a
         formation not yet covert being "forming"; None before the first decision."""
         return None if self._reached is None else self._reached.copy()
-
-    def predict(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
-        """Positions [m] (b, ..., 2) after one decision from ``states`` (b, ..., 8) under ``actions``
-        (b, ..., 2), among ``obstacles`` (b, K, 3) when given (:meth:`advance`)."""
-        return self.advance(states, actions, obstacles)[..., [X, Y]]
-
-    def _candidates(self, proposed: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The candidates' actions for this decision and for the next ones, (B, M, C, 2) each: the
-        proposal, stop, each bearing at full speed, and each bearing at half speed — or, for a
-        hunter at rest (``states`` (B, M, 8)), each bearing turned to in place and then driven
-        at full speed. Held for every decision but that last kind: a vehicle starts slowly
-        (a = 0.01 m/s^2) and turns round only in about 2.6 decisions, so a hunter stopped facing
-        a wall or a teammate found no held candidate that freed it within the lookahead; from
-        rest it turns on the spot (the reference's acceleration cap is u_ref r_ref)."""
-        B, M = proposed.shape[:2]
-        H = self.headings
-        heading = np.broadcast_to(np.linspace(-1.0, 1.0, H, endpoint=False), (B, M, H))
-        full, half, still = (np.stack([heading, np.full((B, M, H), v)], -1) for v in (1.0, 0.0, -1.0))
-        rest = (np.hypot(states[..., U], states[..., V]) < _AT_REST)[..., None, None]
-        stop = np.stack([proposed[..., 0], -np.ones((B, M))], -1)[:, :, None]
-        first = np.concatenate([proposed[:, :, None], stop, full, np.where(rest, still, half)], 2)
-        later = np.concatenate([proposed[:, :, None], stop, full, np.where(rest, full, half)], 2)
-        return first, later
-
-    def _room(self, pos: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
-        """Distance [m] from positions (b, ..., 2) to the nearest wall or obstacle surface."""
-        size = self.cfg.world.arena_size
-        room = np.minimum(pos, size - pos).min(axis=-1)
-        if obstacles.shape[1]:
-            rocks = obstacles.reshape((len(obstacles),) + (1,) * (pos.ndim - 2) + obstacles.shape[1:])
-            gap = np.linalg.norm(pos[..., None, :] - rocks[..., :2], axis=-1) - rocks[..., 2]
-            room = np.minimum(room, np.where(rocks[..., 2] > 0, gap, np.inf).min(axis=-1))
-        return room
-
-    def _blocked(self, pos: np.ndarray, start: np.ndarray, obstacles: np.ndarray) -> np.ndarray:
-        """Candidate end positions (b, M, C, 2) that come within ``clearance`` of a wall, an
-        obstacle or a teammate's present position (``min_separation`` + ``clearance``), nearer than
-        the hunter is now (``start`` (b, M, 2)): a hunter already close to one may still move
-        (by a metre of slack, along it), but not further in."""
-        room = self._room(pos, obstacles)
-        # a metre of slack: a hunter pressed against a rock (room ~0) may still slide along it
-        blocked = (room < self.clearance) & (room < self._room(start, obstacles)[..., None] - 1.0)
-        # Teammates, where they are now: each candidate is predicted alone, and a hunter that drives
-        # into a teammate is stopped by it (the world's contacts), so the prediction would lie.
-        M, sep = start.shape[1], self.cfg.world.min_separation
-        for j in range(M):
-            gap = np.linalg.norm(pos - start[:, None, j, None], axis=-1)          # (b, M, C)
-            gap_now = np.linalg.norm(start - start[:, j, None], axis=-1)[..., None]
-            into = (gap < sep + self.clearance) & (gap < gap_now - 1.0)
-            into[:, j] = False
-            blocked |= into
-        return blocked
 
     # -------------------------------------------------------------------- act
     def act(self, obs):
@@ -429,8 +289,8 @@ class CovertGuard(Policy):
             known[lost] = np.isfinite(now[lost, 0])
         nxt = now + vel * w.decision_period
         self.predicted_target = np.where(known[:, None], nxt, np.nan)
-        states = self._rebuild_states(obs, view)
-        pos = self.predict(states, proposed, view.obstacles)
+        states = self.predictor.rebuild_states(obs, view)
+        pos = self.predictor.predict(states, proposed, view.obstacles)
         d_next = self.divergence(np.linalg.norm(pos - nxt[:, None], axis=-1))
         if self._reached is None or len(self._reached) != len(proposed):
             self._reached = np.zeros(len(proposed), bool)
@@ -439,7 +299,7 @@ class CovertGuard(Policy):
         if self.viability:  # a covert step into a formation no next action keeps under the bound is not covert
             check = np.flatnonzero(known & ~over)
             if len(check):
-                ahead = self.advance(states[check], proposed[check], view.obstacles[check])
+                ahead = self.predictor.advance(states[check], proposed[check], view.obstacles[check])
                 later = now[check] + 2 * vel[check] * w.decision_period
                 self.doomed[check] = ~self._viable(ahead, proposed[check], later, view.obstacles[check])
                 over |= self.doomed
@@ -474,10 +334,10 @@ class CovertGuard(Policy):
         per-hunter costs and per-pair D terms and separations (the tiers' rules are its
         :func:`~covert_hunt.policies.guard_search.pick_joint`)."""
         b, M = proposed.shape[:2]
-        cand, later = self._candidates(proposed, states)                     # (b, M, C, 2) each
+        cand, later = self.predictor.candidates(proposed, states, self.headings)                     # (b, M, C, 2) each
         C = cand.shape[2]
-        one = self.advance(states[:, :, None], cand, obstacles)              # (b, M, C, 8)
-        two = self.advance(one, later, obstacles)
+        one = self.predictor.advance(states[:, :, None], cand, obstacles)              # (b, M, C, 8)
+        two = self.predictor.advance(one, later, obstacles)
         step = vel * self.cfg.world.decision_period
         start = states[..., [X, Y]]
         terms = [self._pair_terms(one[..., [X, Y]], now + step, 1),
@@ -486,7 +346,7 @@ class CovertGuard(Policy):
         turn = np.abs((cand[..., 0] - proposed[:, :, None, 0] + 1.0) % 2.0 - 1.0)
         cost = _CHANGE_COST + turn + 0.5 * np.abs(cand[..., 1] - proposed[:, :, None, 1])
         cost[:, :, 0] = 0.0
-        blocked = self._blocked(one[..., [X, Y]], start, obstacles)
+        blocked = self.predictor.blocked(one[..., [X, Y]], start, obstacles)
         cost = np.where(blocked & (np.arange(C) > 0), np.inf, cost)
         # Under the bound itself (worst case, both decisions) when the margin cannot be kept: the
         # cheapest again. Without this tier a formation that sits between margin and bound was
@@ -505,7 +365,7 @@ class CovertGuard(Policy):
             ahead = two[stuck]
             terms_s, apart_s = [t[stuck] for t in terms], [a[stuck] for a in apart]
             for k in range(3, self.recovery + 1):
-                ahead = self.advance(ahead, later[stuck], obstacles[stuck])
+                ahead = self.predictor.advance(ahead, later[stuck], obstacles[stuck])
                 terms_s.append(self._pair_terms(ahead[..., [X, Y]], now[stuck] + k * step[stuck], k))
                 apart_s.append(self._pair_apart(ahead[..., [X, Y]], start[stuck]))
             # a plan that drives two hunters through each other is one the world stops: judged last
@@ -540,8 +400,8 @@ class CovertGuard(Policy):
         """(b,) whether some joint candidate from vehicle ``states`` (b, M, 8) keeps the step after
         under the bound itself, worst case for a target predicted at ``target`` (b, 2) two
         decisions ahead (the ``viability`` option)."""
-        cand, _ = self._candidates(proposed, states)
-        two = self.advance(states[:, :, None], cand, obstacles)
+        cand, _ = self.predictor.candidates(proposed, states, self.headings)
+        two = self.predictor.advance(states[:, :, None], cand, obstacles)
         terms = self._pair_terms(two[..., [X, Y]], target, 2)[:, None]
         return guard_search.least_divergence(terms) <= self.budget / self.margin
 
@@ -562,41 +422,6 @@ def _divergence_off(distances: np.ndarray, r: float, cfg: EnvConfig) -> np.ndarr
     """The step's D (...,) for hunter-target distances (..., M) with the target ``r`` metres off:
     r > 0, the worst case (the jammer r further, every transmitter r closer); r < 0, the best case."""
     return scenario.step_divergence(scenario.offset_distances(distances, r), cfg)
-
-
-#: the guard's options, typed, for ``--guard-opt KEY=VALUE`` and reproduce variants
-GUARD_OPTIONS = {"margin": float, "headings": int, "clearance": float, "memory": int,
-                 "target_uncertainty": float, "smoothing": float, "target_noise": float, "target_filter": str,
-                 "viability": bool, "recovery": int, "forming": str, "target_sensors": int,
-                 "target_accel": float, "target_sigmas": float, "covert_once": str, "blind": str, "guide_planner": bool,
-                 "seed": int}
-
-GUARDS = ("none", "covert")
-
-#: the guard's behaviour, dated: part of every guarded stage's key in ``covert-hunt reproduce``, so a
-#: changed guard re-evaluates the ``+guard`` rows instead of reusing the former guard's. Bump it
-#: with any change to what the guard returns.
-GUARD_REVISION = "2026-12-20b"   # b: the Kalman filter by default under sensing noise
-
-#: the revision of what the guard does under sensing noise alone (``target_noise`` > 0): part of the
-#: key of noisy guarded stages only, so a change to the filter leaves the noise-free rows' stages valid
-NOISY_REVISION = "2026-12-22f"   # 20c: the filter's acceleration calibrated; 20d: its error in the worst
-#                                  case; 22f: that width by the policy, and planners guided at it
-
-
-def guard_options(items: dict[str, str] | None) -> dict:
-    """Typed guard options from ``{key: text}``; an unknown key or a bad value is a one-line error."""
-    out = {}
-    for key, text in (items or {}).items():
-        if key not in GUARD_OPTIONS:
-            raise ConfigError(f"unknown guard option '{key}'; choose from {', '.join(GUARD_OPTIONS)}")
-        try:
-            if GUARD_OPTIONS[key] is bool and str(text).lower() not in ("true", "false"):
-                raise ValueError
-            out[key] = str(text).lower() == "true" if GUARD_OPTIONS[key] is bool else GUARD_OPTIONS[key](text)
-        except (TypeError, ValueError):
-            raise ConfigError(f"guard option {key}={text!r} is not a {GUARD_OPTIONS[key].__name__}") from None
-    return out
 
 
 def guarded(policy: Policy, guard: str | None, cfg: EnvConfig | None = None, **options) -> Policy:

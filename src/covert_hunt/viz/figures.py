@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from covert_hunt.learn.registry import split_guard
+from covert_hunt.rows import Row
 from covert_hunt.viz.plots import plt
 
 ALGO_COLOURS = {"amadp": "tab:red", "madiff": "tab:blue", "omar": "tab:green", "macql": "tab:orange",
@@ -51,9 +51,10 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
     all_steps = [s for per_seed in curves.values() for c in per_seed for s, _ in c]
     curves = {algo: [c for c in per_seed if c] for algo, per_seed in curves.items()}
     curves = {algo: per_seed for algo, per_seed in curves.items() if per_seed}
-    heads = [algo.partition(":") for algo in curves]
-    styles = variant_styles([b for b, _, _ in heads], [bool(v) for _, _, v in heads])
-    for per_seed, (base, _, variant), style in zip(curves.values(), heads, styles, strict=True):
+    heads = [Row.parse(algo) for algo in curves]
+    styles = variant_styles([r.learner for r in heads], [bool(r.training) for r in heads])
+    for per_seed, row, style in zip(curves.values(), heads, styles, strict=True):
+        base, variant = row.learner, str(row).partition(":")[2]
         steps = sorted({s for c in per_seed for s, _ in c})
         table = np.array([[dict(c).get(s, np.nan) for s in steps] for c in per_seed])
         stats = [mean_ci95(table[:, j]) for j in range(len(steps))]
@@ -86,15 +87,14 @@ def kl_comparison_figure(traces: dict, kl_bound: float, decision_period: float, 
     act, on the same axes, so neither hides the other."""
     panels = {False: {}, True: {}}
     for algo, trace in traces.items():
-        panels[split_guard(algo.split()[0])[1]][algo] = trace
+        panels[Row.parse(algo.split()[0]).guarded][algo] = trace
     shown = [(guarded, rows) for guarded, rows in panels.items() if rows]
     fig, axes = plt.subplots(1, len(shown), figsize=(6.4 * len(shown), 4.4), dpi=150, sharey=True, squeeze=False)
     for ax, (guarded, rows) in zip(axes[0], shown, strict=True):
-        names = [split_guard(algo.split()[0])[0] for algo in rows]  # "bc+guard:top_fraction=0.8", "covert (scripted)"
-        heads = [name.partition("@")[0].partition(":") for name in names]
-        styles = variant_styles([b for b, _, _ in heads],
-                                [bool(v) or "@" in n for (_, _, v), n in zip(heads, names, strict=True)])
-        for (algo, (kl, active)), (base, _, _), style in zip(rows.items(), heads, styles, strict=True):
+        heads = [Row.parse(algo.split()[0]) for algo in rows]  # "bc+guard:top_fraction=0.8", "covert (scripted)"
+        styles = variant_styles([r.learner for r in heads], [bool(r.training or r.sampling) for r in heads])
+        for (algo, (kl, active)), head, style in zip(rows.items(), heads, styles, strict=True):
+            base = head.learner
             kl = np.where(active, kl, np.nan)
             keep = np.isfinite(kl).sum(1) > 0
             steps = np.arange(1, kl.shape[0] + 1)[keep]
