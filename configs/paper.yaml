@@ -72,3 +72,7 @@ reward:
   nu: 10.0  # nu: collision / covertness reward magnitude (eq. 17-18)
   desired_distance: 120.0  # d_g*: centroid-target distance for the bonus [m]
   distance_unit: 1000.0  # metres per distance unit inside eq. 16 (1 km)
+sensing:
+  target_noise: 0.0  # sigma [m] of one measurement of the target's position, per axis (0: exact, the paper's)
+  target_sensors: 1  # independent measurements the formation fuses each decision: sigma / sqrt(k)
+  dropout: 0.0  # probability that a decision's measurement is lost although a hunter is within R_1

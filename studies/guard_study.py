@@ -1,4 +1,4 @@
-"""The covert guard's measurements (issue 12; docs/guard_log.md, the first study): every policy with and without the
+"""The covert guard's measurements (issue 12; docs/log/guard.md, the first study): every policy with and without the
 guard, 50 episodes against the shipped DDPG evader, then the robustness rows (sigma = 10 m on the
 target position the guard uses; the sequential detector) and D-guided sampling.
 
@@ -42,7 +42,8 @@ KINDS = ("default", "robustness", "guidance")
 def rows(runs: Path, kinds=KINDS):
     """(key, policy name, guard options or None, env overrides, loader overrides) of every row of
     the chosen kinds: ``default`` (every policy with and without the guard), ``robustness`` (the
-    noisy target position, the sequential detector) and ``guidance`` (D-guided sampling)."""
+    noisy target position, sensed by every policy; the sequential detector) and ``guidance``
+    (D-guided sampling)."""
     learners = sorted(p.name for p in runs.glob("*_s[0-9]") if (p / "checkpoint.pt").exists())
     if "default" in kinds:
         for name in ["covert", "noisy-covert", "late-covert", "greedy", *learners]:
@@ -50,7 +51,7 @@ def rows(runs: Path, kinds=KINDS):
                 yield name, guard, [], {}
     if "robustness" in kinds:  # every BC seed, AMADP's first (its evaluations take minutes each here)
         for name in ["covert", *[n for n in learners if n.startswith("bc") or n == "amadp_s0"]]:
-            yield name, {"target_noise": 10.0}, [], {}
+            yield name, {}, ["sensing.target_noise=10"], {}  # the guarded policy senses the noisy target too
             for guard in (None, {}):
                 yield name, guard, ["covert.detector=sequential"], {}
     if "guidance" in kinds:

@@ -7,7 +7,7 @@ Every decision of a covert guard is decided by one step of its search (``policie
 under the bound itself (``bound``), and, with nothing under the bound, ``forming`` or
 ``recovering``. For each evaluation folder (its ``metrics.json``, written by every guarded
 evaluation since 2026-12-22) this prints, over the steps after each episode's first covert step,
-each tier's share of the steps and the violations it made. docs/guard_log.md quotes the figures.
+each tier's share of the steps and the violations it made. docs/log/guard.md quotes the figures.
 """
 
 from __future__ import annotations

@@ -6,12 +6,12 @@ The guard's constant-velocity Kalman filter (:mod:`covert_hunt.policies.target_f
 target's acceleration as white noise of one typical size. Too large and it follows every noisy
 measurement; too small and it lags the target's turns. This replays every episode's true target
 track (``positions[:, M]`` of the dataset, the evader the hunters chase), adds Gaussian noise of
-``sigma`` / sqrt(k) metres (k fused measurements a decision, the guard's ``target_sensors``), and
+``sigma`` / sqrt(k) metres (k fused measurements a decision, the world's ``sensing.target_sensors``), and
 prints the filter's position error against the truth for a range of accelerations, given as
 fractions of the target's acceleration limit (the guard's ``KALMAN_ACCEL_FRACTION``). Decisions
 before the 20th of an episode (the filter's start-up) are left out.
 
-docs/guard_log.md quotes its figures (the guard's default, 1/16, is the least error on the mixed tier).
+docs/log/guard.md quotes its figures (the guard's default, 1/16, is the least error on the mixed tier).
 """
 
 from __future__ import annotations

@@ -347,8 +347,8 @@ def test_a_guided_planner_evaluated_inside_the_guard_records_the_radius_it_plann
     cfg = amadp.SPEC.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
     amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
     metrics, _ = evaluate_run(tmp_path / "run", episodes=2, target="scripted", out=tmp_path / "eval", figures=False,
-                              guard="covert", guard_options={"guide_planner": True, "target_noise": 10.0},
-                              env_overrides=["world.max_steps=4"], steps=2)
+                              guard="covert", guard_options={"guide_planner": True},
+                              env_overrides=["world.max_steps=4", "sensing.target_noise=10"], steps=2)
     assert metrics["covert_guidance"] > 0
     assert metrics["covert_guidance_radius"] == metrics["guard"]["target_uncertainty"] > 6.0
     assert metrics["guard"]["target_sigmas"] == 1.0 and metrics["guard"]["guide_planner"] is True

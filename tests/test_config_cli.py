@@ -1,5 +1,6 @@
 """Configuration validation, YAML round trip, and the ``covert-hunt`` command line."""
 
+import dataclasses
 import json
 
 import pytest
@@ -182,7 +183,7 @@ def test_missing_file(tmp_path):
 def test_describe_covers_every_field():
     rows = describe()
     keys = [k for k, _, _ in rows]
-    flat = {f"{s}.{k}" for s, sec in EnvConfig().to_dict().items() for k in sec}
+    flat = {f"{s}.{k}" for s, sec in dataclasses.asdict(EnvConfig()).items() for k in sec}
     assert set(keys) == flat and len(keys) == len(flat)
     assert all(doc for _, _, doc in rows)
 

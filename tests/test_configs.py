@@ -20,6 +20,9 @@ def test_the_scenario_configs_change_only_what_they_name():
     assert current == EnvConfig().override(["world.current=true"]) and current != EnvConfig()
     sequential = EnvConfig.from_yaml(CONFIGS / "sequential_detector.yaml")
     assert sequential == EnvConfig().override(["covert.detector=sequential"])
+    noisy = EnvConfig.from_yaml(CONFIGS / "noisy_sensing.yaml")
+    assert noisy == EnvConfig().override(["sensing.target_noise=10", "sensing.target_sensors=3",
+                                          "sensing.dropout=0.05"])
 
 
 def test_config_yaml_reads_back_with_each_key_commented(tmp_path, capsys):

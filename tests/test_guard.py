@@ -16,6 +16,7 @@ from covert_hunt.policies.target_filter import TargetKalman
 from covert_hunt.world import HuntWorld, scenario
 
 CFG = EnvConfig().override(["world.num_obstacles=0"])
+NOISY = CFG.override(["sensing.target_noise=10"])  # every policy, the guard too, senses the target so
 
 
 class Spy(Policy):
@@ -169,45 +170,47 @@ def test_guard_options_and_errors_are_one_line():
         guard_options({"margin": "lots"})
     with pytest.raises(ConfigError, match=r"margin must be in \(0, 1\]"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), margin=1.5)
-    with pytest.raises(ConfigError, match="guard seed must be >= 0"):
-        CovertGuard(Spy(CFG, [[0, 0]] * 3), seed=-1)
+    for moved in ("target_noise", "target_sensors", "seed"):  # now the world's sensing model
+        with pytest.raises(ConfigError, match=f"guard option '{moved}' is now the world's sensing model"):
+            guard_options({moved: "10"})
     with pytest.raises(ConfigError, match="without a guard"):
         guarded(Spy(CFG, [[0, 0]] * 3), "none", margin=0.3)
     with pytest.raises(ConfigError, match="unknown guard 'shield'"):
         guarded(Spy(CFG, [[0, 0]] * 3), "shield")
     with pytest.raises(ConfigError, match="target_filter must be one of auto, exponential, kalman"):
-        CovertGuard(Spy(CFG, [[0, 0]] * 3), target_filter="kalmann", target_noise=10.0)
-    with pytest.raises(ConfigError, match="give target_noise > 0"):
+        CovertGuard(Spy(NOISY, [[0, 0]] * 3), target_filter="kalmann")
+    with pytest.raises(ConfigError, match="set sensing.target_noise > 0"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), target_filter="kalman")
-    # auto: the Kalman filter exactly when the guard is told of sensing noise
+    # auto: the Kalman filter exactly when the hunters sense the target with noise
     assert CovertGuard(Spy(CFG, [[0, 0]] * 3)).target_filter == "exponential"
-    assert CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0).target_filter == "kalman"
-    # k fused measurements a decision: the guard reads their mean, sigma / sqrt(k)
-    fused = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sensors=4)
-    assert fused.sensing_sigma == pytest.approx(5.0)
+    assert CovertGuard(Spy(NOISY, [[0, 0]] * 3)).target_filter == "kalman"
+    # k fused measurements a decision: the hunters observe their mean, sigma / sqrt(k), and so does the filter
+    fused = CovertGuard(Spy(CFG.override(["sensing.target_noise=10", "sensing.target_sensors=4"]), [[0, 0]] * 3))
+    assert fused._new_kalman(1).steady_prediction_std() < CovertGuard(Spy(NOISY, [[0, 0]] * 3))._new_kalman(
+        1).steady_prediction_std()
     assert fused.target_accel == pytest.approx(CFG.world.target_max_accel / 16)  # calibrated default
     # under noise the worst case covers the filter's error by default: one standard deviation for a
     # policy that plans against the bound itself, one and a half for any other
     assert CovertGuard(Spy(CFG, [[0, 0]] * 3)).target_uncertainty == 3.0
-    default = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0)
+    default = CovertGuard(Spy(NOISY, [[0, 0]] * 3))
     assert default.target_sigmas == 1.5 and 9.0 < default.target_uncertainty < 10.5
-    planned = CovertGuard(make_hunter_policy("covert", CFG), target_noise=10.0)
+    planned = CovertGuard(make_hunter_policy("covert", NOISY))
     assert planned.target_sigmas == 1.0 and 6.0 < planned.target_uncertainty < 7.5
     for name in ("noisy-covert", "late-covert"):  # the covert controller, degraded, still plans for the bound
-        assert CovertGuard(make_hunter_policy(name, CFG), target_noise=10.0).target_sigmas == 1.0
-    assert CovertGuard(make_hunter_policy("greedy", CFG), target_noise=10.0).target_sigmas == 1.5
-    assert CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=0.0).target_uncertainty == 3.0
-    widened = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=2.0)
+        assert CovertGuard(make_hunter_policy(name, NOISY)).target_sigmas == 1.0
+    assert CovertGuard(make_hunter_policy("greedy", NOISY)).target_sigmas == 1.5
+    assert CovertGuard(Spy(NOISY, [[0, 0]] * 3), target_sigmas=0.0).target_uncertainty == 3.0
+    widened = CovertGuard(Spy(NOISY, [[0, 0]] * 3), target_sigmas=2.0)
     spread = TargetKalman(1, CFG.world.decision_period, 10.0, widened.target_accel,
                           CFG.world.target_max_speed).steady_prediction_std()
     assert widened.target_uncertainty == pytest.approx(np.hypot(3.0, 2.0 * spread))
     with pytest.raises(ConfigError, match="target_sigmas widens the worst case by the Kalman filter"):
-        CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sigmas=1.0, target_filter="exponential")
-    with pytest.raises(ConfigError, match="target_sensors must be >= 1"):
-        CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_sensors=0)
+        CovertGuard(Spy(NOISY, [[0, 0]] * 3), target_sigmas=1.0, target_filter="exponential")
+    with pytest.raises(ConfigError, match="sensing.target_sensors"):
+        CFG.override(["sensing.target_sensors=0"])
     with pytest.raises(ConfigError, match="target_accel must be >= 0"):
-        CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, target_accel=-1.0)
-    assert guard_options({"target_sensors": "3", "target_accel": "0.002"}) == {"target_sensors": 3,
+        CovertGuard(Spy(NOISY, [[0, 0]] * 3), target_accel=-1.0)
+    assert guard_options({"target_sigmas": "3", "target_accel": "0.002"}) == {"target_sigmas": 3.0,
                                                                               "target_accel": 0.002}
 
 
@@ -244,7 +247,8 @@ def test_a_guarded_rollout_tells_which_tier_each_violation_came_from():
 
     cfg = EnvConfig().override(["world.max_steps=120"])
     target = make_target_policy("ddpg", cfg)
-    played = rollout(cfg, CovertGuard(make_hunter_policy("noisy-covert", cfg), target_noise=10.0), target, 4, 1)
+    noisy = cfg.override(["sensing.target_noise=10"])
+    played = rollout(noisy, CovertGuard(make_hunter_policy("noisy-covert", noisy)), target, 4, 1)
     tiers = guard_tiers(played)
     assert list(tiers) == list(TIERS) and played.guard_tier.shape == played.kl.shape
     assert sum(t["share_of_steps"] for t in tiers.values()) == pytest.approx(1.0)
@@ -371,8 +375,8 @@ def test_covert_once_plausible_counts_a_formation_that_may_have_met_the_bound():
     d = probe.divergence(np.stack([np.full_like(radii, 20.0), radii, radii], -1))
     r = radii[np.argmin(np.abs(d - 1.1 * bound))]
     just_over = np.array([[20.0, r, r]])                     # jammer and transmitters [m] from the target
-    estimate = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0)
-    plausible = CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0, covert_once="plausible")
+    estimate = CovertGuard(Spy(NOISY, [[0, 0]] * 3))
+    plausible = CovertGuard(Spy(NOISY, [[0, 0]] * 3), covert_once="plausible")
     assert estimate._covert_now(just_over)[0] > bound >= plausible._covert_now(just_over)[0]
     filtered = TargetKalman(1, CFG.world.decision_period, 10.0, plausible.target_accel,
                             CFG.world.target_max_speed).steady_prediction_std(ahead=0)
@@ -436,7 +440,7 @@ def test_a_pair_pinned_on_a_wall_is_freed():
 
 
 def test_no_formation_is_covert_against_a_target_no_hunter_senses():
-    """docs/guard_log.md, blind steps: an unsensed target is beyond R_1 of the jammer, and there every
+    """docs/log/guard.md, blind steps: an unsensed target is beyond R_1 of the jammer, and there every
     transmitter would need to be farther from it than most of the arena allows."""
     cfg = EnvConfig()
     r1 = cfg.world.sensing_radius
@@ -488,7 +492,7 @@ def test_guide_planner_sets_a_guided_planners_radius_to_the_guards_worst_case():
     guard = CovertGuard(planner, guide_planner=True)
     assert guard.policy.covert_guidance_radius == guard.target_uncertainty == 3.0
     assert guard.policy is not planner and planner.covert_guidance_radius == 0.0
-    noisy = CovertGuard(planner, guide_planner=True, target_noise=10.0)
+    noisy = CovertGuard(planner, NOISY, guide_planner=True)
     assert noisy.policy.covert_guidance_radius == noisy.target_uncertainty > 6.0
     unguided = Spy(CFG, actions=np.zeros((1, 3, 2)))
     unguided.covert_guidance, unguided.covert_guidance_radius = 0.0, 0.0
@@ -509,15 +513,15 @@ def test_by_default_a_planner_is_guided_at_the_guards_radius_under_noise_only():
     planner.plans_covertly = True
     quiet = CovertGuard(planner)
     assert not quiet.guide_planner and quiet.policy is planner
-    noisy = CovertGuard(planner, target_noise=10.0)
+    noisy = CovertGuard(planner, NOISY)
     assert noisy.guide_planner and noisy.target_sigmas == 1.0
     assert noisy.policy.covert_guidance_radius == noisy.target_uncertainty and planner.covert_guidance_radius == 0.0
     planner.covert_guidance_radius = 9.6  # by hand (--plan-opt): kept
-    kept = CovertGuard(planner, target_noise=10.0)
+    kept = CovertGuard(planner, NOISY)
     assert not kept.guide_planner and kept.policy.covert_guidance_radius == 9.6
-    assert not CovertGuard(Spy(CFG, [[0, 0]] * 3), target_noise=10.0).guide_planner  # nothing to guide
+    assert not CovertGuard(Spy(NOISY, [[0, 0]] * 3)).guide_planner  # nothing to guide
     planner.covert_guidance_radius = 0.0
-    off = CovertGuard(planner, target_noise=10.0, guide_planner=False)
+    off = CovertGuard(planner, NOISY, guide_planner=False)
     assert not off.guide_planner and off.policy.covert_guidance_radius == 0.0
 
 

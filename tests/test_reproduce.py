@@ -280,7 +280,7 @@ def test_guarded_stages_depend_on_the_guard_revision(tmp_path, monkeypatch):
     assert before.dir == after.dir and before.guard.dir != after.guard.dir  # training kept, +guard redone
     assert refs_before["covert"] == refs_after["covert"] and refs_before["covert+guard"] != refs_after["covert+guard"]
     # a change to the noise filter re-evaluates the noisy guarded stages only
-    noisy = make_plan("quick", algorithms=("bc",), guard="covert", guard_options={"target_noise": 10.0})
+    noisy = make_plan("quick", algorithms=("bc",), guard="covert", env_overrides=["sensing.target_noise=10"])
     noisy_before, plain_before = rep._train_jobs(noisy, *args)[0].guard.dir, after.guard.dir
     monkeypatch.setattr(rep, "NOISY_REVISION", "a later filter")
     assert rep._train_jobs(noisy, *args)[0].guard.dir != noisy_before

@@ -8,6 +8,7 @@ import pytest
 from conftest import random_actions
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.physics.dynamics import PSI, PSI_REF, U_REF, U, V, X, Y
+from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.policies.scripted_evader import ScriptedEvader, StationaryTarget
 from covert_hunt.policies.scripted_hunters import CovertEncirclement, GreedyPursuit
 from covert_hunt.world import HuntWorld, scenario
@@ -581,3 +582,71 @@ def test_batch_equals_single_runs_bit_for_bit_with_every_target(seed, target_pol
             np.testing.assert_array_equal(w.vehicles[0], batch.vehicles[b])
     np.testing.assert_array_equal(batch.t, [w.t[0] for w, _, _ in singles])
     assert contacts > 0 or (target_policy, seed) == ("stationary", 7)  # a still target: seed 7 touches nothing
+
+
+# ------------------------------------------------------------------------------------ sensing
+def _target_entries(world):
+    """The target's entry of every hunter's observation: position [m] (B, M, 2) and flag (B, M)."""
+    obs = world.hunter_observations()
+    seen = world.hunter_layout.take(obs, "target").astype(float)
+    size = world.cfg.world.arena_size
+    return (seen[..., :2] + 1.0) * size / 2.0, seen[..., 2]
+
+
+def _random_walk(cfg, batch, steps, seed=3):
+    """A world stepped with random hunters and a scripted target; the observations' target entries."""
+    world = HuntWorld(cfg, batch_size=batch)
+    world.reset(seed=seed)
+    hunters, target = make_hunter_policy("random", cfg), make_target_policy("scripted", cfg)
+    hunters.reset(batch)
+    target.reset(batch)
+    entries, truth = [], []
+    for _ in range(steps):
+        entries.append(_target_entries(world))
+        truth.append(world.target_position())
+        world.step(hunters.act(world.hunter_observations()), target.act(world.target_observation()))
+    return world, entries, truth
+
+
+def test_sensing_is_exact_by_default_and_a_noise_free_config_stores_no_sensing_section():
+    cfg = EnvConfig()
+    assert cfg.sensing.exact and "sensing" not in cfg.to_dict()
+    assert EnvConfig.from_stored(cfg.to_dict()) == cfg  # files from before the section read as exact
+    noisy = cfg.override(["sensing.target_noise=10"])
+    assert noisy.to_dict()["sensing"]["target_noise"] == 10.0 and EnvConfig.from_stored(noisy.to_dict()) == noisy
+    world, entries, truth = _random_walk(cfg.override(["world.max_steps=5"]), 4, 3)
+    for (pos, flag), true in zip(entries, truth, strict=True):
+        sensed = flag[:, 0] == 1.0
+        np.testing.assert_allclose(pos[sensed], np.broadcast_to(true[:, None], pos.shape)[sensed], atol=0.05)
+
+
+def test_sensing_noise_is_what_every_hunter_observes_and_changes_no_other_draw():
+    """sigma / sqrt(k) of Gaussian error on the shared target position, a new draw each decision,
+    the same for every hunter; the world's own draws (channel, current) are those of exact sensing,
+    so a run whose policies ignore the target plays out identically."""
+    base = EnvConfig().override(["world.max_steps=40", "world.current=true"])
+    noisy = base.override(["sensing.target_noise=12", "sensing.target_sensors=4"])
+    exact_world, exact, _ = _random_walk(base, 64, 30)
+    noisy_world, seen, truth = _random_walk(noisy, 64, 30)
+    np.testing.assert_array_equal(exact_world.vehicles, noisy_world.vehicles)
+    np.testing.assert_array_equal(exact_world.current_state, noisy_world.current_state)
+    errors = []
+    for (pos, flag), true in zip(seen, truth, strict=True):
+        sensed = flag[:, 0] == 1.0
+        assert np.all(pos[:, :1] == pos)  # one fused measurement, shared by the formation
+        errors.append(pos[sensed, 0] - true[sensed])
+    errors = np.concatenate(errors)
+    assert errors.std() == pytest.approx(12.0 / 2.0, rel=0.1) and abs(errors.mean()) < 0.5
+    both = (seen[5][1][:, 0] == 1.0) & (seen[6][1][:, 0] == 1.0)
+    lag = np.corrcoef(seen[5][0][both, 0, 0] - truth[5][both, 0], seen[6][0][both, 0, 0] - truth[6][both, 0])[0, 1]
+    assert both.sum() > 30 and abs(lag) < 0.4  # a new draw each decision
+
+
+def test_sensing_dropout_loses_that_share_of_the_measurements():
+    cfg = EnvConfig().override(["world.max_steps=40", "sensing.dropout=0.25"])
+    world, entries, _ = _random_walk(cfg, 64, 30)
+    exact_world, exact_entries, _ = _random_walk(cfg.override(["sensing.dropout=0"]), 64, 30)
+    within = np.concatenate([flag[:, 0] for _, flag in exact_entries]) == 1.0
+    kept = np.concatenate([flag[:, 0] for _, flag in entries])[within] == 1.0
+    assert kept.mean() == pytest.approx(0.75, abs=0.05)
+    assert np.array_equal(world.target_sensed(), _target_entries(world)[1][:, 0] == 1.0)

@@ -145,6 +145,28 @@ class RewardConfig:
 
 
 @dataclass
+class SensingConfig:
+    """How the hunters sense the target's position while one of them is within R_1 of it
+    (docs/model.md, "Sensing"): exact by default, as in the paper."""
+
+    target_noise: float = param(0.0, "sigma [m] of one measurement of the target's position, per axis "
+                                "(Gaussian, independent each decision; 0: exact, the paper's)", 0.0, 1e4)
+    target_sensors: int = param(1, "independent measurements the formation fuses each decision (its "
+                                "sonars): the position it shares has sigma target_noise / sqrt(k)", 1, 64)
+    dropout: float = param(0.0, "probability that a decision's measurement is lost although a hunter is "
+                           "within R_1 (the target then unsensed for that decision)", 0.0, 0.99)
+
+    @property
+    def exact(self) -> bool:
+        return self == SensingConfig()
+
+    @property
+    def sigma(self) -> float:
+        """sigma [m] of the fused position the hunters observe."""
+        return self.target_noise / math.sqrt(self.target_sensors)
+
+
+@dataclass
 class EnvConfig:
     """The whole world: one object, serialised with every dataset and run."""
 
@@ -153,9 +175,15 @@ class EnvConfig:
     acoustics: AcousticsConfig = field(default_factory=AcousticsConfig)
     covert: CovertConfig = field(default_factory=CovertConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
 
     def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+        """Every section; ``sensing`` only where it is not exact, so the datasets, runs and stage
+        keys of exact sensing read as they were written before the section existed."""
+        d = dataclasses.asdict(self)
+        if self.sensing.exact:
+            del d["sensing"]
+        return d
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)

@@ -6,6 +6,7 @@ so ``covert-hunt config`` or ``--help`` starts in a fraction of a second.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -39,7 +40,7 @@ def _guard(args) -> tuple[str, dict]:
 def cmd_config(args) -> int:
     """Print every config key with its default and meaning."""
     cfg = _load_config(args)
-    values = {f"{s}.{k}": v for s, sec in cfg.to_dict().items() for k, v in sec.items()}
+    values = {f"{s}.{k}": v for s, sec in dataclasses.asdict(cfg).items() for k, v in sec.items()}  # every section
     if args.yaml:  # a file `--config` reads back, each key's meaning beside it as a comment
         import yaml
 

@@ -125,7 +125,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=_int_at_least(1), default=2, help="threads for torch and the simulator")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="change one key of the run's environment for this evaluation, e.g. --set "
-                        "world.wall_block_distance=8 (repeatable; not what the hunters observe)")
+                        "world.wall_block_distance=8 or sensing.target_noise=10 (repeatable; not the "
+                        "observation's size)")
     _add_guard_args(p)
     p.set_defaults(func=cmd_evaluate)
 

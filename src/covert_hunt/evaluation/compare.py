@@ -5,7 +5,7 @@ the start, the obstacles and the target's first draws come from the seed — so 
 paired episode by episode, and the difference of two success rates is measured with most of the
 episode-to-episode variation removed. With 50 episodes one success rate near 90 % has a standard
 error of about 4 points; the paired difference of a planner guarded and unguarded over three
-seeds of 50, about 2 (docs/guard_log.md, "paired differences"). A criterion like issue 12's "success
+seeds of 50, about 2 (docs/log/guard.md, "paired differences"). A criterion like issue 12's "success
 within 3 points of the same policy unguarded" is read here as a difference with its standard error.
 
 :func:`load_outcomes` reads an evaluation folder (``metrics.json`` and ``rollout.npz``, as

@@ -162,7 +162,7 @@ def _guard_key(plan: Plan) -> dict:
     (the noisy revision only where the target is sensed with noise, so a change to the noise filter
     re-evaluates those stages alone)."""
     key = {"guard_options": plan.guard_options, "guard_revision": GUARD_REVISION}
-    if float(plan.guard_options.get("target_noise", 0.0)) > 0:
+    if plan.env_config.sensing.target_noise > 0:
         key["noisy_revision"] = NOISY_REVISION
     return key
 

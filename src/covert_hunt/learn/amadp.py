@@ -54,11 +54,11 @@ class AMADPConfig:
     """K, DDPM steps (Table I)"""
     learning_rate: float = 1e-3
     """Adam learning rate (Table I: 1e-4; 1e-3 halves the planned-position error at 3 000 steps
-    of this small denoiser, docs/amadp.md)"""
+    of this small denoiser, docs/log/amadp.md)"""
     train_steps: int = 10_000
     """gradient steps (Table I: 20 000, at its learning rate of 1e-4; at this preset's 1e-3 three
     seeds of 10 000 steps hunt and stay covert as 20 000 did, in half the time: ≤ 20 min on 2
-    cores, docs/amadp.md)"""
+    cores, docs/log/amadp.md)"""
     batch_size: int = 32
     """windows per batch (Table I)"""
     gamma: float = 0.9
@@ -86,7 +86,7 @@ class AMADPConfig:
     channels the inverse dynamics reads as the action (Diffuser's action_weight, 10 there)"""
     readout: bool = True
     """a direct MLP path from the condition (state, step, returns) to every planned step beside
-    the U-Net's convolutions (beyond the paper; docs/amadp.md)"""
+    the U-Net's convolutions (beyond the paper; docs/log/amadp.md)"""
     condition_dropout: float = 0.25
     """Bernoulli p of dropping y(tau) (eq. 24; Decision Diffuser default)"""
     guidance: float = 1.2
@@ -103,7 +103,7 @@ class AMADPConfig:
     top_fraction: float = 0.8
     """train on the windows of the episodes whose return is in this top fraction only (%BC's
     filter, Chen et al. 2021, for the planner; beyond the paper); 1: the whole dataset, as the
-    paper (0.8 lifts seed 0 from 74 % to 92 % success, docs/amadp.md)"""
+    paper (0.8 lifts seed 0 from 74 % to 92 % success, docs/log/amadp.md)"""
     min_covert_share: float = 0.0
     """first keep only the episodes that are covert in at least this share of their steps from
     their first covert step on (a covert filter before top_fraction's; beyond the paper); 0: all"""
@@ -119,11 +119,11 @@ class AMADPConfig:
     inverse_pairs: int = 8
     """consecutive-state pairs per window the inverse dynamics trains on at each step, drawn at
     random (the same loss of eq. 24 in expectation; its 256-unit MLP on all H - 1 = 39 pairs of
-    every window was a fifth of a training step, docs/amadp.md); 0: all of them"""
+    every window was a fifth of a training step, docs/log/amadp.md); 0: all of them"""
     plan_frame: str = "relative"
     """positions in the plan: target (relative to the target at each step), displacement (since
     the plan began) or relative (the target-frame position's change since the plan began: a
-    planned step is metres, not a 300-m frame); learn/features.py, measured in docs/amadp.md"""
+    planned step is metres, not a 300-m frame); learn/features.py, measured in docs/log/amadp.md"""
     plan_normaliser: bool = False
     """standardise every plan channel by its dataset mean and std (Decision Diffuser's normaliser);
     False: the plan frame's own units"""
@@ -138,12 +138,12 @@ class AMADPConfig:
     penalty on the planned formations' D at every denoising step (learn/guidance.py); 0: off,
     the paper's sampling. With ``inverse_model=vehicle`` (the default) it makes
     the planner covert without a guard: 1.5 % of the steps after the first covert one violate
-    the bound against 39.9 % for the paper's execution (docs/amadp.md)"""
+    the bound against 39.9 % for the paper's execution (docs/log/amadp.md)"""
     covert_guidance_radius: float = 0.0
     """D-guided sampling for a target this many metres off the planned one, at its worst (the jammer
     further, the transmitters nearer: the covert guard's worst case, learn/guidance.py); 0: the
     planned target itself. A sampling option (``--plan-opt``): give the guard's radius so the
-    planner proposes what the guard keeps (docs/guard_log.md)"""
+    planner proposes what the guard keeps (docs/log/guard.md)"""
     inverse_model: str = "vehicle"
     """how a hunter acts toward its planned next state: learned (f_phi, eq. 23: the paper's) or
     vehicle (beyond the paper, the default: while the target is sensed, steer

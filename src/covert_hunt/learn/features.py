@@ -48,7 +48,7 @@ stays (always 0) so that the layout does not depend on the option.
 
 Why the covert features: the covert geometry is a threshold on a nonlinear function of two distances (the jammer's
 and each transmitter's); the expert acts on exactly that function, so a network that must
-rebuild it from positions imitates the ring but not the radius (docs/amadp.md, "Where the
+rebuild it from positions imitates the ring but not the radius (docs/log/amadp.md, "Where the
 violations are").
 
 ``UNIT`` = 150 m, the capture radius R_2: the capture geometry spans about +-1. Translating the
@@ -65,7 +65,7 @@ frame (``PLAN_UNIT`` = 300 m) the target's entry is its displacement since the p
 the hunter's own position is either relative to the target at the same step (``target``: an
 encirclement is one fixed pattern wherever it happens) or its displacement since the plan
 began (``displacement``: a plan is motion, continuous from its inpainted first step). Both are
-measured in docs/amadp.md.
+measured in docs/log/amadp.md.
 """
 
 from __future__ import annotations

@@ -172,7 +172,7 @@ class TemporalUNet(nn.Module):
         self.final = nn.Conv1d(mid, features, 1)
         # A direct path from the condition (state, diffusion step, returns) to every planned
         # step: the near steps are a regression on the state, which an MLP resolves to a few
-        # degrees of heading where the convolutional path alone does not (docs/amadp.md).
+        # degrees of heading where the convolutional path alone does not (docs/log/amadp.md).
         self.readout = nn.Sequential(nn.Linear(cond_dim, state_hidden), Mish(),
                                      nn.Linear(state_hidden, horizon * features)) if readout else None
         if readout:

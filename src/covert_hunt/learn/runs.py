@@ -108,7 +108,7 @@ def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str
     (:func:`~covert_hunt.policies.guard.guarded`) and :func:`evaluate_policy` it; ``out``
     defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded). ``env_overrides``
     (``section.key=value``) change the run's environment for this evaluation only (a capture rule,
-    the current, the detector), not what the hunters observe. Episodes of the run's own dataset
+    the current, the detector, the sensing of the target), not the observation's size. Episodes of the run's own dataset
     are refused (:func:`~covert_hunt.world.seeding.check_disjoint`), and so is a run that has not
     finished training unless ``partial``; the metrics record the checkpoint's step."""
     return evaluate_runs([run], episodes, seed, target, [out], figures, guard, guard_options, env_overrides,

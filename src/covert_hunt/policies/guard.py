@@ -38,9 +38,10 @@ decisions, then stops guarding (``blind="wait"``: without a target position D is
 R_1 = 800 m in the 1.2 km arena the target is nearly always sensed), or guards as if the target
 were at the point of the arena beyond R_1 of every hunter where D is highest (``blind="worst"``).
 
-Under sensing noise (``target_noise`` metres of Gaussian noise on every target position it uses;
-``target_sensors`` = k fuses k independent measurements a decision) it filters the target's
-position and velocity with a Kalman filter that knows the noise (:mod:`~covert_hunt.policies.target_filter`;
+Under sensing noise (the world's sensing model, ``sensing.target_noise`` sigma [m] per measurement
+and ``sensing.target_sensors`` = k fused a decision: every policy observes the target so; the guard
+reads the same observations) it filters the target's position and velocity with a Kalman filter
+that knows the noise (:mod:`~covert_hunt.policies.target_filter`;
 ``target_filter``), and widens the worst case to hypot(``target_uncertainty``, z sigma_pred), sigma_pred
 the filter's settled one-decision prediction error per axis (6.1 m for sigma = 10 m) and z =
 ``target_sigmas``: by default 1 for a policy that plans against the bound itself
@@ -55,7 +56,7 @@ What it cannot guarantee: its predictions are one decision ahead from a rebuilt 
 vehicle's internal reference filter and the current are not observed), the target's next position
 is an extrapolation, and a formation too far from covert cannot be mended in one decision;
 ``stats`` counts interventions and decisions where no candidate met the budget. docs/guard.md
-gives the options and where the guard stands; docs/guard_log.md every measurement behind its
+gives the options and where the guard stands; docs/log/guard.md every measurement behind its
 defaults, dated.
 """
 
@@ -119,12 +120,14 @@ class CovertGuard(Policy):
         c = self.config
         margin, headings, clearance = c.margin, c.headings, c.clearance
         memory, target_uncertainty, smoothing = c.memory, c.target_uncertainty, c.smoothing
-        target_noise, target_filter, viability = c.target_noise, c.target_filter, c.viability
-        recovery, forming, target_sensors = c.recovery, c.forming, c.target_sensors
-        target_accel, target_sigmas, covert_once = c.target_accel, c.target_sigmas, c.covert_once
-        blind, guide_planner, seed = c.blind, c.guide_planner, c.seed
+        target_filter, viability, recovery = c.target_filter, c.viability, c.recovery
+        forming, target_accel, target_sigmas = c.forming, c.target_accel, c.target_sigmas
+        covert_once, blind, guide_planner = c.covert_once, c.blind, c.guide_planner
+        noisy = self.cfg.sensing.target_noise > 0  # what the hunters observe (config.SensingConfig)
+        if target_filter == "kalman" and not noisy:
+            raise ConfigError("guard target_filter=kalman filters sensing noise: set sensing.target_noise > 0 "
+                              "(without noise the exponential filter is exact)")
         self.target_uncertainty, self.smoothing, self.viability = target_uncertainty, smoothing, viability
-        self.target_sensors = target_sensors
         # the Kalman filter's typical target acceleration: calibrated on the evader's tracks in the
         # mixed tier (studies/target_filter_calibration.py: least position error at 1/16 of the limit)
         self.target_accel = self.cfg.world.target_max_accel * KALMAN_ACCEL_FRACTION if target_accel is None \
@@ -143,14 +146,14 @@ class CovertGuard(Policy):
         self.headings = max(2, min(headings, (per_hunter - 2) // 2))
         self.budget = margin * covert.covert_bound(self.cfg.covert.epsilon)
         if target_filter == "auto":
-            target_filter = "kalman" if target_noise > 0 else "exponential"
+            target_filter = "kalman" if noisy else "exponential"
         if target_sigmas is None:  # by what the policy knows of the bound, under noise
             by_policy = KALMAN_SIGMAS if getattr(policy, "plans_covertly", False) else KALMAN_SIGMAS_UNPLANNED
             target_sigmas = by_policy if target_filter == "kalman" else 0.0
         if target_sigmas > 0 and target_filter != "kalman":
-            raise ConfigError("guard target_sigmas widens the worst case by the Kalman filter's error: give "
-                              "target_noise > 0 and target_filter auto or kalman")
-        self.target_noise, self.target_filter, self.target_sigmas = target_noise, target_filter, target_sigmas
+            raise ConfigError("guard target_sigmas widens the worst case by the Kalman filter's error: set "
+                              "sensing.target_noise > 0 and guard target_filter auto or kalman")
+        self.target_filter, self.target_sigmas = target_filter, target_sigmas
         self._kalman = None
         self._now_uncertainty = 0.0   # how far "covert once" lets the target be off its estimate now [m]
         if target_sigmas > 0:
@@ -162,12 +165,11 @@ class CovertGuard(Policy):
                 self._now_uncertainty = target_sigmas * kalman.steady_prediction_std(ahead=0)
         # guide_planner's default: on under sensing noise, where a planner guided at the
         # guard's 6.8-m worst case violates a third as often as one guided at none, at its success
-        wanted = target_noise > 0 if guide_planner is None else guide_planner
+        wanted = noisy if guide_planner is None else guide_planner
         guided = self._guided(policy, given=guide_planner is not None) if wanted else None
         self.guide_planner = guided is not None  # whether it did
         if guided is not None:
             self.policy = guided
-        self.rng = np.random.default_rng(seed)
         self.predictor = HunterPredictor(self.cfg, self.hunter_layout, clearance)
         self._vel = self._prev = self._last = self._age = self._reached = None
         self.proposed_divergence = self.predicted_divergence = self.met = self.doomed = None
@@ -213,21 +215,13 @@ class CovertGuard(Policy):
     def _new_kalman(self, batch_size: int) -> TargetKalman:
         """The guard's Kalman filter of the target for ``batch_size`` episodes (its noise and model)."""
         w = self.cfg.world
-        return TargetKalman(batch_size, w.decision_period, self.sensing_sigma, self.target_accel,
+        return TargetKalman(batch_size, w.decision_period, self.cfg.sensing.sigma, self.target_accel,
                             w.target_max_speed)
-
-    @property
-    def sensing_sigma(self) -> float:
-        """The noise [m] of the target position the guard reads: ``target_noise`` per measurement,
-        the mean of ``target_sensors`` independent ones (each hunter's sonar, shared) sigma / sqrt(k)."""
-        return self.target_noise / math.sqrt(self.target_sensors)
 
     def _target(self, view) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The target now [m] and its estimated velocity [m/s], (B, 2) each, and whether it is known."""
         w = self.cfg.world
-        seen = view.target
-        if self.target_noise > 0:
-            seen = seen + self.rng.normal(0.0, self.sensing_sigma, size=seen.shape)
+        seen = view.target  # as sensed: exact, or with the world's sensing noise
         if self.target_filter == "kalman":  # filtered position and velocity, the noise known
             seen, self._vel = self._kalman.step(seen, view.sensed)
         else:

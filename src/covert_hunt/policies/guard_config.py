@@ -13,7 +13,7 @@ from dataclasses import dataclass, fields
 from covert_hunt.config import ConfigError
 
 #: how the guard estimates the target's motion: the hunters' exponential velocity filter, or a
-#: Kalman filter of position and velocity for a known sensing noise (``target_noise``); ``auto``:
+#: Kalman filter of position and velocity for a known sensing noise (``sensing.target_noise``); ``auto``:
 #: the Kalman filter when there is sensing noise, the exponential one (exact) when there is none
 TARGET_FILTERS = ("auto", "exponential", "kalman")
 
@@ -61,8 +61,6 @@ class GuardConfig:
     """metres off its prediction the worst case places the target"""
     smoothing: float = 0.6
     """the exponential velocity filter's weight of the newest measurement"""
-    target_noise: float = 0.0
-    """sigma [m] of the target position the guard reads (0: exact)"""
     target_filter: str = "auto"
     """one of TARGET_FILTERS"""
     viability: bool = True
@@ -71,8 +69,6 @@ class GuardConfig:
     """decisions the way back to the bound is summed over"""
     forming: str = "keep"
     """one of FORMING"""
-    target_sensors: int = 1
-    """independent position measurements fused per decision"""
     target_accel: float | None = None
     """the Kalman filter's typical target acceleration [m/s^2] (None: KALMAN_ACCEL_FRACTION of the limit)"""
     target_sigmas: float | None = None
@@ -83,29 +79,19 @@ class GuardConfig:
     """one of BLIND_RULES"""
     guide_planner: bool | None = None
     """plan a wrapped D-guided planner at the guard's worst case (None: on under sensing noise)"""
-    seed: int = 0
-    """the sensing noise's NumPy seed"""
 
     def __post_init__(self):
         if not 0.0 < self.margin <= 1.0:
             raise ConfigError(f"guard margin must be in (0, 1], got {self.margin}")
-        if int(self.seed) < 0:  # a NumPy seed
-            raise ConfigError(f"guard seed must be >= 0, got {self.seed}")
-        if self.headings < 2 or min(self.clearance, self.memory, self.target_uncertainty, self.target_noise) < 0:
-            raise ConfigError("guard needs headings >= 2 and clearance, memory, target_uncertainty, "
-                              f"target_noise >= 0; got headings={self.headings}, clearance={self.clearance}, "
-                              f"memory={self.memory}, target_uncertainty={self.target_uncertainty}, "
-                              f"target_noise={self.target_noise}")
+        if self.headings < 2 or min(self.clearance, self.memory, self.target_uncertainty) < 0:
+            raise ConfigError("guard needs headings >= 2 and clearance, memory, target_uncertainty >= 0; got "
+                              f"headings={self.headings}, clearance={self.clearance}, memory={self.memory}, "
+                              f"target_uncertainty={self.target_uncertainty}")
         if not 0.0 < self.smoothing <= 1.0:
             raise ConfigError(f"guard smoothing must be in (0, 1], got {self.smoothing}")
         if self.target_filter not in TARGET_FILTERS:
             raise ConfigError(f"guard target_filter must be one of {', '.join(TARGET_FILTERS)}, "
                               f"got '{self.target_filter}'")
-        if self.target_filter == "kalman" and self.target_noise <= 0:
-            raise ConfigError("guard target_filter=kalman filters sensing noise: give target_noise > 0 "
-                              "(without noise the exponential filter is exact)")
-        if self.target_sensors < 1:
-            raise ConfigError(f"guard target_sensors must be >= 1 measurement per decision, got {self.target_sensors}")
         if self.target_sigmas is not None and self.target_sigmas < 0:
             raise ConfigError(f"guard target_sigmas must be >= 0 standard deviations, got {self.target_sigmas}")
         if self.target_accel is not None and self.target_accel < 0:
@@ -134,10 +120,16 @@ GUARDS = ("none", "covert")
 #: with any change to what the guard returns.
 GUARD_REVISION = "2026-12-20b"   # b: the Kalman filter by default under sensing noise
 
-#: the revision of what the guard does under sensing noise alone (``target_noise`` > 0): part of the
-#: key of noisy guarded stages only, so a change to the filter leaves the noise-free rows' stages valid
-NOISY_REVISION = "2026-12-22f"   # 20c: the filter's acceleration calibrated; 20d: its error in the worst
-#                                  case; 22f: that width by the policy, and planners guided at it
+#: the revision of what the guard does under sensing noise alone (``sensing.target_noise`` > 0): part of
+#: the key of noisy guarded stages only, so a change to the filter leaves the noise-free rows' stages valid
+NOISY_REVISION = "2026-12-23"   # 20c: the filter's acceleration calibrated; 20d: its error in the worst
+#                                 case; 22f: that width by the policy, and planners guided at it; 23: the
+#                                 noise is the world's sensing model, observed by every policy
+
+
+#: former guard options that are now the world's sensing model (every policy senses the target so)
+MOVED_TO_SENSING = {"target_noise": "sensing.target_noise", "target_sensors": "sensing.target_sensors",
+                    "seed": None}
 
 
 def guard_options(items: dict[str, str] | None) -> dict:
@@ -145,6 +137,11 @@ def guard_options(items: dict[str, str] | None) -> dict:
     unknown key or a bad value is a one-line error. Only the given keys: a plan records what was asked."""
     out = {}
     for key, text in (items or {}).items():
+        if key in MOVED_TO_SENSING:
+            where = MOVED_TO_SENSING[key]
+            raise ConfigError(f"guard option '{key}' is now the world's sensing model (what every policy observes): "
+                              + (f"use --set {where}={text}" if where else
+                                 "the sensing noise is drawn from each episode's own stream; drop it"))
         if key not in GUARD_OPTIONS:
             raise ConfigError(f"unknown guard option '{key}'; choose from {', '.join(GUARD_OPTIONS)}")
         try:

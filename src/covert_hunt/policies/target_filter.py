@@ -1,5 +1,5 @@
 """A constant-velocity Kalman filter of the target's sensed position, for a guard that knows its
-sensing noise (the robustness study's ``target_noise``).
+sensing noise (the world's ``sensing.target_noise``).
 
 Without sensing noise the hunters' exponential velocity filter
 (:func:`~covert_hunt.policies.base.target_velocity_step`) is all a guard needs: the position is

@@ -87,6 +87,10 @@ class HuntWorld:
         self._chi2 = np.ones((self.B, _CHUNK, self.M - 1))
         self._normals = np.zeros((self.B, _CHUNK, 2))
         self._cursor = np.zeros(self.B, dtype=np.int64)
+        # the hunters' sensing of the target (config.SensingConfig): its own generators, so that
+        # exact sensing draws nothing and noisy sensing leaves every other draw as it was
+        self._sensing_rngs: list[np.random.Generator | None] = [None] * self.B
+        self._sensing_draws = np.zeros((self.B, _CHUNK, 3))  # two normals (error), one uniform (dropout)
         self.cusum = np.zeros(self.B)
         self._seed: int | None = None
         self._stream, self._first = "env", 0
@@ -118,6 +122,8 @@ class HuntWorld:
                 seeding.episode_entropy(self._stream, self._seed, self._first + b, self._resets[b])
             self._resets[b] += 1
             self.rngs[b] = rng = np.random.default_rng(entropy)
+            if not self.cfg.sensing.exact:
+                self._sensing_rngs[b] = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(1,)))
             self._reset_episode(b, rng)
 
     def _reset_episode(self, b: int, rng: np.random.Generator) -> None:
@@ -218,6 +224,9 @@ class HuntWorld:
         self._chi2[b] = rng.chisquare(L, size=self._chi2.shape[1:]) / L
         if self.cfg.world.current:
             self._normals[b] = rng.standard_normal(self._normals.shape[1:])
+        if (sensing := self._sensing_rngs[b]) is not None:
+            self._sensing_draws[b, :, :2] = sensing.standard_normal((_CHUNK, 2))
+            self._sensing_draws[b, :, 2] = sensing.random(_CHUNK)
         self._cursor[b] = 0
 
     def _radiometer(self, jam_dist, beta, active):
@@ -280,8 +289,22 @@ class HuntWorld:
         return np.hypot(rel[..., 0], rel[..., 1])
 
     def target_sensed(self) -> np.ndarray:
-        """Some hunter is within R_1 of the target: the hunters share its position (section II-D)."""
-        return np.any(self._distances() < self.cfg.world.sensing_radius, axis=-1)
+        """Some hunter is within R_1 of the target and this decision's measurement arrived: the
+        hunters share its position (section II-D; ``sensing.dropout`` loses a measurement)."""
+        return self.sensed_target()[1]
+
+    def sensed_target(self) -> tuple[np.ndarray, np.ndarray]:
+        """What the hunters sense of the target this decision: its measured position (B, 2) [m]
+        (exact, or with ``sensing.target_noise`` / sqrt(``target_sensors``) of Gaussian error,
+        held inside the arena) and whether it is sensed (B,) (docs/model.md, "Sensing")."""
+        within = np.any(self._distances() < self.cfg.world.sensing_radius, axis=-1)
+        true = self.vehicles[:, self.M, X:Y + 1]
+        s = self.cfg.sensing
+        if s.exact:
+            return true, within
+        draws = self._sensing_draws[np.arange(self.B), self._cursor]
+        seen = np.clip(true + s.sigma * draws[:, :2], 0.0, self.cfg.world.arena_size)
+        return seen, within & (draws[:, 2] >= s.dropout)
 
     def _water(self) -> np.ndarray:
         """Water velocity (B, 2) [m/s]."""
@@ -311,8 +334,9 @@ class HuntWorld:
         """(B, M, obs_dim) float32, laid out by :attr:`hunter_layout` (eq. 14)."""
         w = self.cfg.world
         out = np.empty((self.B, self.M, self.hunter_layout.dim), dtype=np.float32)
+        seen, sensed = self.sensed_target()
         observe.hunter_observations(self.vehicles, self.obstacles, self.t / w.max_steps, self._water(),
-                                    self.vmax, float(w.arena_size), float(w.sensing_radius), out)
+                                    self.vmax, float(w.arena_size), np.ascontiguousarray(seen), sensed, out)
         return out
 
     def target_observation(self) -> np.ndarray:
