@@ -1,4 +1,4 @@
-"""Where the hunters of an evaluation drive: the measurement behind docs/baselines.md's diagnosis
+"""Where the hunters of an evaluation drive: the measurement behind docs/log/baselines.md's diagnosis
 of the Q-learners (they pin themselves to the arena's walls).
 
     python studies/hunter_motion.py runs/paper/stages/train-*/eval

@@ -186,7 +186,7 @@ def test_guard_options_and_errors_are_one_line():
     assert CovertGuard(Spy(NOISY, [[0, 0]] * 3)).target_filter == "kalman"
     # k fused measurements a decision: the hunters observe their mean, sigma / sqrt(k), and so does the filter
     fused = CovertGuard(Spy(CFG.override(["sensing.target_noise=10", "sensing.target_sensors=4"]), [[0, 0]] * 3))
-    assert fused._new_kalman(1).steady_prediction_std() < CovertGuard(Spy(NOISY, [[0, 0]] * 3))._new_kalman(
+    assert fused.make_filter(1).steady_prediction_std() < CovertGuard(Spy(NOISY, [[0, 0]] * 3)).make_filter(
         1).steady_prediction_std()
     assert fused.target_accel == pytest.approx(CFG.world.target_max_accel / 16)  # calibrated default
     # under noise the worst case covers the filter's error by default: one standard deviation for a
@@ -377,12 +377,12 @@ def test_covert_once_plausible_counts_a_formation_that_may_have_met_the_bound():
     just_over = np.array([[20.0, r, r]])                     # jammer and transmitters [m] from the target
     estimate = CovertGuard(Spy(NOISY, [[0, 0]] * 3))
     plausible = CovertGuard(Spy(NOISY, [[0, 0]] * 3), covert_once="plausible")
-    assert estimate._covert_now(just_over)[0] > bound >= plausible._covert_now(just_over)[0]
+    assert estimate.covert_now(just_over)[0] > bound >= plausible.covert_now(just_over)[0]
     filtered = TargetKalman(1, CFG.world.decision_period, 10.0, plausible.target_accel,
                             CFG.world.target_max_speed).steady_prediction_std(ahead=0)
-    assert plausible._now_uncertainty == pytest.approx(plausible.target_sigmas * filtered) and 4.0 < filtered < 6.1
+    assert plausible.now_uncertainty == pytest.approx(plausible.target_sigmas * filtered) and 4.0 < filtered < 6.1
     noise_free = CovertGuard(Spy(CFG, [[0, 0]] * 3), covert_once="plausible")
-    assert noise_free._covert_now(just_over)[0] == pytest.approx(scenario.step_divergence(just_over, CFG)[0])
+    assert noise_free.covert_now(just_over)[0] == pytest.approx(scenario.step_divergence(just_over, CFG)[0])
     with pytest.raises(ConfigError, match="covert_once must be one of estimate, plausible"):
         CovertGuard(Spy(CFG, [[0, 0]] * 3), covert_once="maybe")
     assert guard_options({"covert_once": "plausible"}) == {"covert_once": "plausible"}
@@ -411,7 +411,7 @@ def test_joint_plans_that_drive_teammates_through_each_other_are_not_offered():
     start = np.array([[[600.0, 600.0], [600.0, 590.0], [300.0, 300.0]]])
     pos = np.repeat(start[:, :, None], 2, axis=2)                         # candidate 0: stay
     pos[0, 0, 1], pos[0, 1, 1] = [600.0, 612.0], [600.0, 598.0]           # candidate 1: both north
-    ok = guard._apart(pos, start).reshape(2, 2, 2)                        # [hunter 0, hunter 1, hunter 2]
+    ok = guard.apart(pos, start).reshape(2, 2, 2)                        # [hunter 0, hunter 1, hunter 2]
     assert ok[0, 0].all() and ok[1, 0].all() and ok[1, 1].all()
     assert not ok[0, 1].any()                                             # into the teammate that stays
 

@@ -5,7 +5,7 @@ random episodes). Same actor network as MACQL and OMAR (:func:`~covert_hunt.lear
 MSE on the action features; or, with ``head=gmm``, the maximum-likelihood fit of a Gaussian
 mixture over them (:class:`MixtureActor`), which imitates the mixture's dominant behaviour in
 each state instead of the average of its behaviours (on the mixed tier it captures far less
-than the MSE head: docs/baselines.md).
+than the MSE head: docs/log/baselines.md).
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ class BCConfig(BaseConfig):
     Gaussians by maximum likelihood, Bishop's mixture density network as in robomimic's BC-GMM;
     it acts with the mean of the most probable component, so where the data's behaviours
     disagree it follows the commonest one instead of their average; needs heading_features;
-    on the mixed tier 37 % success against mse's 83 %, docs/baselines.md)"""
+    on the mixed tier 37 % success against mse's 83 %, docs/log/baselines.md)"""
     components: int = 5
     """Gaussians of the gmm head (robomimic's BC-GMM: 5)"""
 
@@ -116,7 +116,7 @@ class MixtureActor(AgentMLP):
         mix = self.mixture(x, nets)
         means = mix.component_distribution.base_dist.loc                       # (..., K, 3)
         # the heaviest component's mean (the likeliest of the K means instead: fewer captures,
-        # docs/baselines.md)
+        # docs/log/baselines.md)
         best = mix.mixture_distribution.logits.argmax(-1)[..., None, None]
         return action_from_features(torch.take_along_dim(means, best, dim=-2)[..., 0, :])
 

@@ -57,7 +57,7 @@ estimate is the one piece of memory: :class:`TargetTracker` keeps it for a polic
 :func:`target_estimates` recomputes it along a dataset's episodes. (It matters: the expert's
 jammer leads the target by up to 300 s of this estimate, so without it its actions are not a
 function of the features; BC on the one-decision displacement alone captured 62-94 % over
-evaluation seeds, docs/baselines.md.)
+evaluation seeds, docs/log/baselines.md.)
 
 **The planners' frame** (:func:`plan_state`, :func:`to_plan_frame`): each hunter's plan state
 is [velocity (2), heading (2), own position (2), target position (2), sensed (1)]; in the plan

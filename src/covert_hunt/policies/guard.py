@@ -18,7 +18,7 @@ learned). Every decision it
    budget at the end of this decision and of the next. "Jam closer" and "transmit from further
    out" come out of the search by themselves, because D falls with both. Candidates that end
    within ``clearance`` of a rock, a wall or a teammate (nearer than now) are not offered, nor
-   joint combinations that drive two hunters through each other (:meth:`CovertGuard._apart`): the
+   joint combinations that drive two hunters through each other (:meth:`CovertGuard.apart`): the
    world would stop them, and the one-hunter-at-a-time prediction cannot see it;
 4. when no candidate meets the budget, the cheapest under the bound itself for both decisions;
    when none is (the formation cannot be mended in one decision): while the formation has never
@@ -155,14 +155,14 @@ class CovertGuard(Policy):
                               "sensing.target_noise > 0 and guard target_filter auto or kalman")
         self.target_filter, self.target_sigmas = target_filter, target_sigmas
         self._kalman = None
-        self._now_uncertainty = 0.0   # how far "covert once" lets the target be off its estimate now [m]
+        self.now_uncertainty = 0.0   # how far "covert once" lets the target be off its estimate now [m]
         if target_sigmas > 0:
             # the worst case also covers target_sigmas standard deviations of the filter's settled
             # one-decision prediction error, in quadrature with the noise-free target_uncertainty
-            kalman = self._new_kalman(1)
+            kalman = self.make_filter(1)
             self.target_uncertainty = math.hypot(target_uncertainty, target_sigmas * kalman.steady_prediction_std())
             if covert_once == "plausible":
-                self._now_uncertainty = target_sigmas * kalman.steady_prediction_std(ahead=0)
+                self.now_uncertainty = target_sigmas * kalman.steady_prediction_std(ahead=0)
         # guide_planner's default: on under sensing noise, where a planner guided at the
         # guard's 6.8-m worst case violates a third as often as one guided at none, at its success
         wanted = noisy if guide_planner is None else guide_planner
@@ -204,7 +204,7 @@ class CovertGuard(Policy):
             self._age = np.full(batch_size, 10**9)
             self._reached = np.zeros(batch_size, bool)
             if self.target_filter == "kalman":
-                self._kalman = self._new_kalman(batch_size)
+                self._kalman = self.make_filter(batch_size)
         else:
             mask = np.asarray(mask, bool)
             self._vel[mask], self._prev[mask], self._last[mask], self._age[mask] = 0.0, np.nan, np.nan, 10**9
@@ -212,7 +212,7 @@ class CovertGuard(Policy):
             if self._kalman is not None:
                 self._kalman.reset(mask)
 
-    def _new_kalman(self, batch_size: int) -> TargetKalman:
+    def make_filter(self, batch_size: int) -> TargetKalman:
         """The guard's Kalman filter of the target for ``batch_size`` episodes (its noise and model)."""
         w = self.cfg.world
         return TargetKalman(batch_size, w.decision_period, self.cfg.sensing.sigma, self.target_accel,
@@ -250,7 +250,7 @@ class CovertGuard(Policy):
         best = np.argmax(D, axis=1)
         return np.where(np.isfinite(D[np.arange(len(D)), best])[:, None], grid[best], np.nan)
 
-    def _covert_now(self, distances: np.ndarray) -> np.ndarray:
+    def covert_now(self, distances: np.ndarray) -> np.ndarray:
         """The step's D (...,) now, as "covert once" reads it (``covert_once``): at the target's
         estimate (``estimate``), or at its best for a target the filter's error off it
         (``plausible``: ``target_sigmas`` standard deviations of the filtered position, the jammer
@@ -258,7 +258,7 @@ class CovertGuard(Policy):
         Under noise the estimate misses first covert steps the world counts, and the guard leaves a
         formation it takes for still forming to the policy: MACQL's seed 0, sigma = 10 m, made 199 of
         its 272 violations after the first covert step in the 2.1 % of those steps."""
-        return _divergence_off(distances, -self._now_uncertainty, self.cfg)
+        return _divergence_off(distances, -self.now_uncertainty, self.cfg)
 
     @property
     def covert_once(self) -> np.ndarray | None:
@@ -303,7 +303,7 @@ class CovertGuard(Policy):
         self.predicted_divergence = self.proposed_divergence.copy()  # of the actions returned
         self.met = np.ones(len(proposed), bool)
         dist_now = np.linalg.norm(view.hunters - now[:, None], axis=-1)  # "covert once" is the guard's own estimate
-        self._reached |= tracked & (self._covert_now(dist_now) <= self.budget / self.margin)
+        self._reached |= tracked & (self.covert_now(dist_now) <= self.budget / self.margin)
         self.tier = np.where(tracked, KEPT, BLIND)
         if len(guard) == 0:
             return raw
@@ -385,7 +385,7 @@ class CovertGuard(Policy):
             out[:, p] = (gap >= sep) | (gap >= now - 0.5)
         return out
 
-    def _apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
+    def apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
         """(b, C**M) whether every pair of hunters in each joint combination of ``pos`` stays apart
         (:meth:`_pair_apart`, combined over pairs)."""
         return guard_search.combine(self._pair_apart(pos, start), pos.shape[1], "and")
