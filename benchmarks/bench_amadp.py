@@ -91,11 +91,11 @@ def main() -> None:
         s = make_scheduler(sampler, amadp.scheduler_config(cfg))
 
         def plan(sampler=sampler, steps=steps, s=s):
-            sample_plans(net, s, first, cond, torch.zeros(plans), steps, cfg.guidance,
+            sample_plans(net, s, first, cond, torch.zeros(plans), steps, cfg.sampling.guidance,
                          0.5, torch.Generator().manual_seed(0), state=state)
 
         per_call = _median_time(plan, repeats=3 if steps <= 20 else 1)
-        calls = 500 / cfg.replan_every  # worst case: every episode runs the full horizon
+        calls = 500 / cfg.sampling.replan_every  # worst case: every episode runs the full horizon
         row = {"sampler": sampler, "steps": steps, "plan_call_s": per_call,
                "eval_upper_bound_s": per_call * calls}
         print(f"{sampler}-{steps:<4d} one planning call for {args.episodes} episodes x {M} hunters: "
@@ -110,7 +110,7 @@ def main() -> None:
         if run.algorithm not in ("amadp", "madiff"):
             raise SystemExit(f"--run: '{args.run}' is a {run.algorithm} run, not a diffusion planner's")
         # the paper preset's @ row (docs/amadp.md): D-guided plans followed by the vehicle model
-        rows.append({"sampler": run.cfg.sampler, "steps": run.cfg.sampling_steps,
+        rows.append({"sampler": run.cfg.sampling.sampler, "steps": run.cfg.sampling.sampling_steps,
                      "plan_options": {"inverse_model": "vehicle", "covert_guidance": 1000.0}})
         for row in rows:
             options = row.get("plan_options")

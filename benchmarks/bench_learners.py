@@ -205,7 +205,8 @@ def main() -> None:
     print(f"  step: reference {ref * 1e3:.1f} ms, now {now * 1e3:.1f} ms ({ref / now:.2f}x); "
           f"{cfg.train_steps} steps in {now * cfg.train_steps / 60:.1f} min")
 
-    print(f"\n2. AMADP decision (DDIM {cfg.sampling_steps} steps, replanning every {cfg.replan_every}, "
+    sc = cfg.sampling
+    print(f"\n2. AMADP decision (DDIM {sc.sampling_steps} steps, replanning every {sc.replan_every}, "
           f"decentralised: one joint plan per hunter)")
     learner.net.eval()
     for episodes in args.episodes:

@@ -71,7 +71,8 @@ def main() -> None:
             v = torch.zeros(len(x0), dtype=torch.long)
             first = learner.plan_norm(hide_teammates(raw[:, :, 0], v))
             ego = learner.norm(hide_teammates(b["ego"][:, :, 0], v))
-        x = sample_plans(net, scheduler, first, b["conditions"], b["time"], cfg.sampling_steps, cfg.guidance, 0.5, g,
+        sc = cfg.sampling
+        x = sample_plans(net, scheduler, first, b["conditions"], b["time"], sc.sampling_steps, sc.guidance, 0.5, g,
                          state=ego)
         return raw, x0, x
 

@@ -247,7 +247,7 @@ def test_covert_features_reach_the_denoiser_and_the_inverse_dynamics(tiny_datase
 def test_command_line_options_are_typed_by_the_config():
     cfg = amadp.SPEC.make_config("paper", attention="off", train_steps="5000", learning_rate="1e-4",
                             decentralised="false")
-    assert (cfg.attention, cfg.train_steps, cfg.learning_rate, cfg.decentralised) == ("off", 5000, 1e-4, False)
+    assert (cfg.attention, cfg.train_steps, cfg.learning_rate, cfg.sampling.decentralised) == ("off", 5000, 1e-4, False)
     with pytest.raises(ConfigError, match="train_steps"):
         amadp.SPEC.make_config("paper", train_steps="many")
 

@@ -22,7 +22,7 @@ from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
 from covert_hunt.files import folder_lock
 from covert_hunt.jsonio import write_json
-from covert_hunt.learn.configs import added_options
+from covert_hunt.learn.configs import added_options, flat_config, option_defaults
 from covert_hunt.learn.evader_ddpg import EvaderTrainConfig, train_evader
 from covert_hunt.learn.registry import learner, plans
 from covert_hunt.policies.ddpg_evader import shipped_weights
@@ -220,13 +220,13 @@ def _resolved_config(plan: Plan, trained: Row, overrides: dict, seed: int) -> di
     before it existed, unasked, is left out: it changes nothing trained, so finished stages stay."""
     cfg = learner(trained.learner).make_config(plan.algo_preset, **overrides, seed=seed)
     legacy = {k: v for k, v in added_options(type(cfg)).items() if k not in overrides}
-    return {k: v for k, v in asdict(cfg).items() if k not in legacy or legacy[k] != v}
+    return {k: v for k, v in flat_config(cfg).items() if k not in legacy or legacy[k] != v}
 
 
 def _overrides(plan: Plan, trained: Row) -> dict:
     """Overrides that apply to this learner (diffusion-only options are not given to MLP learners),
     then the variant's own (``amadp:attention=off``), which win."""
-    known = set(learner(trained.learner).config.__dataclass_fields__)
+    known = set(option_defaults(learner(trained.learner).config))
     return {**{k: v for k, v in plan.algo_overrides.items() if k in known}, **trained.training_options}
 
 
@@ -234,7 +234,7 @@ def _check_algorithms(plan: Plan) -> None:
     """Fail in one line before any work if an override is unknown to every learner."""
     known = set()
     for row in plan.algorithms:
-        known |= set(learner(row.learner).config.__dataclass_fields__)
+        known |= set(option_defaults(learner(row.learner).config))
     bad = sorted(set(plan.algo_overrides) - known)
     if bad:
         raise ConfigError(f"option(s) {bad} belong to none of {[str(r) for r in plan.algorithms]}; check the "

@@ -11,7 +11,7 @@ MADiff differs in one place: ``attention_at="bottleneck+skips"`` with ``attentio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 from typing import ClassVar
 
 import numpy as np
@@ -37,7 +37,7 @@ from covert_hunt.learn.features import (
 )
 from covert_hunt.learn.mlp import ObsNorm, top_episode_rows
 from covert_hunt.learn.networks import InverseDynamics, TemporalUNet
-from covert_hunt.learn.planner import INVERSE_MODELS, DiffusionPlanner
+from covert_hunt.learn.planner import DiffusionPlanner, SamplingConfig
 from covert_hunt.learn.protocol import LearnerSpec, with_sampling_options
 
 
@@ -89,8 +89,6 @@ class AMADPConfig:
     the U-Net's convolutions (beyond the paper; docs/log/amadp.md)"""
     condition_dropout: float = 0.25
     """Bernoulli p of dropping y(tau) (eq. 24; Decision Diffuser default)"""
-    guidance: float = 1.2
-    """classifier-free guidance weight w at sampling (Decision Diffuser default)"""
     ema_decay: float = 0.995
     """EMA of the denoiser's weights"""
     target_return_quantile: float = 0.9
@@ -98,8 +96,6 @@ class AMADPConfig:
     covert_condition: bool = True
     """condition plans on the fraction of covert steps in the window beside the return
     (Decision Diffuser's constraint conditioning; beyond the paper), sampled with target_covert"""
-    target_covert: float = 1.0
-    """test-time covert condition: the fraction of covert steps asked of a plan (1: throughout)"""
     top_fraction: float = 0.8
     """train on the windows of the episodes whose return is in this top fraction only (%BC's
     filter, Chen et al. 2021, for the planner; beyond the paper); 1: the whole dataset, as the
@@ -133,32 +129,9 @@ class AMADPConfig:
     inverse_noise: float = 0.0
     """std of Gaussian noise (normalised units) on the s_{t+j} the inverse dynamics trains on, so it
     weighs a sampled plan against its own egocentric features"""
-    covert_guidance: float = 1000.0
-    """D-guided sampling (beyond the paper): step [m^2 per unit ln D] down the gradient of a
-    penalty on the planned formations' D at every denoising step (learn/guidance.py); 0: off,
-    the paper's sampling. With ``inverse_model=vehicle`` (the default) it makes
-    the planner covert without a guard: 1.5 % of the steps after the first covert one violate
-    the bound against 39.9 % for the paper's execution (docs/log/amadp.md)"""
-    covert_guidance_radius: float = 0.0
-    """D-guided sampling for a target this many metres off the planned one, at its worst (the jammer
-    further, the transmitters nearer: the covert guard's worst case, learn/guidance.py); 0: the
-    planned target itself. A sampling option (``--plan-opt``): give the guard's radius so the
-    planner proposes what the guard keeps (docs/log/guard.md)"""
-    inverse_model: str = "vehicle"
-    """how a hunter acts toward its planned next state: learned (f_phi, eq. 23: the paper's) or
-    vehicle (beyond the paper, the default: while the target is sensed, steer
-    for the planned position relative to the target's predicted one within the vehicle's speed,
-    with the scripted controllers' obstacle repulsion; f_phi, still trained, acts while it is
-    not; learn/planner.py)"""
-    sampler: str = "ddim"
-    """evaluation sampler: ddpm (all K steps) or ddim"""
-    sampling_steps: int = 20
-    """DDIM steps at evaluation (10 halves a decision's cost; on validation episodes it changed
-    success by -1.5 [-8, +5] points against 20, not shown either way; docs/amadp.md)"""
-    replan_every: int = 8
-    """decisions between replans (8 x 20 s = 160 s of a 800 s plan)"""
-    decentralised: bool = True
-    """CTDE: each hunter plans from its own observation"""
+    sampling: SamplingConfig = field(default_factory=SamplingConfig)
+    """how the trained planner samples and acts (learn/planner.py): options an ``@`` row or
+    ``--plan-opt`` change at evaluation without retraining, named flat (``--opt sampling_steps=10``)"""
     eval_every: int = 2500
     """steps between success-rate evaluations (0: never): four points of the convergence curve"""
     eval_episodes: int = 10
@@ -170,26 +143,24 @@ class AMADPConfig:
 
     def __post_init__(self):
         check_choices(self, {"attention": ("off", "self", "adaptive"), "plan_frame": PLAN_FRAMES,
-                             "attention_at": ("bottleneck", "bottleneck+skips"), "sampler": ("ddpm", "ddim"),
+                             "attention_at": ("bottleneck", "bottleneck+skips"),
                              "prediction": ("epsilon", "sample", "v_prediction"),
                              "loss_weighting": ("uniform", "inverse_variance"),
-                             "features": ("egocentric", "covert"), "inverse_model": INVERSE_MODELS})
+                             "features": ("egocentric", "covert")})
         check_ranges(self, {"diffusion_steps": (2, None), "learning_rate": (0.0, None), "train_steps": (1, None),
                             "batch_size": (1, None), "gamma": (0.0, 1.0), "return_scale": (1e-9, None),
                             "horizon": (8, None), "dim": (8, None), "condition_dropout": (0.0, 1.0),
-                            "guidance": (0.0, None), "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
-                            "target_covert": (0.0, 1.0), "top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0),
-                            "action_weight": (0.0, None),
-                            "inverse_hidden": (1, None), "inverse_pairs": (0, None), "covert_guidance": (0.0, None),
-                            "covert_guidance_radius": (0.0, None), "inverse_lookahead": (1, None),
-                            "inverse_noise": (0.0, None), "sampling_steps": (1, None),
-                            "replan_every": (1, None), "eval_every": (0, None), "eval_episodes": (1, None),
+                            "ema_decay": (0.0, 1.0), "target_return_quantile": (0.0, 1.0),
+                            "top_fraction": (1e-3, 1.0), "min_covert_share": (0.0, 1.0),
+                            "action_weight": (0.0, None), "inverse_hidden": (1, None), "inverse_pairs": (0, None),
+                            "inverse_lookahead": (1, None), "inverse_noise": (0.0, None),
+                            "eval_every": (0, None), "eval_episodes": (1, None),
                             "checkpoint_every": (1, None)})
         if self.horizon % 8:
             raise ConfigError(f"AMADP option 'horizon' must be divisible by 8 (three down-sampling stages), "
                               f"got {self.horizon}")
-        if self.sampler == "ddim" and self.sampling_steps > self.diffusion_steps:
-            raise ConfigError(f"AMADP option 'sampling_steps' ({self.sampling_steps}) must not exceed "
+        if self.sampling.sampler == "ddim" and self.sampling.sampling_steps > self.diffusion_steps:
+            raise ConfigError(f"AMADP option 'sampling_steps' ({self.sampling.sampling_steps}) must not exceed "
                               f"diffusion_steps ({self.diffusion_steps})")
         if self.inverse_lookahead >= self.horizon:
             raise ConfigError(f"AMADP option 'inverse_lookahead' ({self.inverse_lookahead}) must be below the "
@@ -345,19 +316,19 @@ def inverse_loss(inv, s, s1, ctx, actions, pair):
 
 
 #: options that change how a trained planner acts, not what it learned (``covert-hunt evaluate --plan-opt``)
-SAMPLING_OPTIONS = ("sampler", "sampling_steps", "guidance", "target_covert", "replan_every", "decentralised",
-                    "covert_guidance", "covert_guidance_radius", "inverse_model")
+SAMPLING_OPTIONS = tuple(f.name for f in fields(SamplingConfig))
 
 
 def make_policy(env_cfg, net, inv, norm, plan_norm, cfg: AMADPConfig, target_return: float, name: str = "amadp",
                 **overrides) -> DiffusionPlanner:
     """The planner acting through ``net`` and ``inv``; ``overrides`` set sampling options."""
-    opts = dict(sampler=cfg.sampler, steps=cfg.sampling_steps, guidance=cfg.guidance,
-                replan_every=cfg.replan_every, decentralised=cfg.decentralised, seed=cfg.seed,
-                lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame, covert_guidance=cfg.covert_guidance,
+    sc = cfg.sampling
+    opts = dict(sampler=sc.sampler, steps=sc.sampling_steps, guidance=sc.guidance,
+                replan_every=sc.replan_every, decentralised=sc.decentralised, seed=cfg.seed,
+                lookahead=cfg.inverse_lookahead, frame=cfg.plan_frame, covert_guidance=sc.covert_guidance,
                 covert_features=cfg.features == "covert", clock=cfg.time_feature,
-                inverse_model=cfg.inverse_model, covert_guidance_radius=cfg.covert_guidance_radius)
-    covert = overrides.pop("target_covert", cfg.target_covert)
+                inverse_model=sc.inverse_model, covert_guidance_radius=sc.covert_guidance_radius)
+    covert = overrides.pop("target_covert", sc.target_covert)
     opts.update(overrides)
     target = [target_return] + ([covert] if cfg.covert_condition else [])
     return DiffusionPlanner(env_cfg, net, inv, norm, plan_norm, scheduler_config(cfg), target, name=name, **opts)

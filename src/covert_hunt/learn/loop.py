@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +21,7 @@ from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.files import folder_lock
 from covert_hunt.jsonio import read_json
 from covert_hunt.learn.common import RunLogger, load_checkpoint, save_checkpoint, write_json
-from covert_hunt.learn.configs import added_options
+from covert_hunt.learn.configs import added_options, flat_config
 
 
 def resolve_device(device: str) -> torch.device:
@@ -108,7 +107,7 @@ def train_learner(name: str, make_learner, cfg, ds, out: str | Path, target: str
     out = Path(out)
     dev = resolve_device(device)
     env_cfg = ds.config
-    meta = {"algorithm": name, "hyperparameters": asdict(cfg), "env": env_cfg.to_dict(), "dataset": str(ds.path),
+    meta = {"algorithm": name, "hyperparameters": flat_config(cfg), "env": env_cfg.to_dict(), "dataset": str(ds.path),
             "dataset_checksum": ds.attrs.get("checksum", "in-memory"),
             "dataset_seeding": dataset_seeding(ds.attrs)}  # what no evaluation of the run may replay
     with run_lock(out):

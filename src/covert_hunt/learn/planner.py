@@ -11,10 +11,13 @@ per denoising step, and remade every ``replan_every`` decisions.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from diffusers import DDIMScheduler, DDPMScheduler
 
+from covert_hunt.learn.configs import check_choices, check_ranges
 from covert_hunt.learn.features import (
     EgoFeatures,
     TargetTracker,
@@ -29,6 +32,50 @@ from covert_hunt.policies.base import Policy, avoidance, velocity_to_action
 from covert_hunt.policies.decode import decode_hunters
 
 INVERSE_MODELS = ("learned", "vehicle")
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """How a trained diffusion planner samples its plans and acts on them: the options an ``@``
+    row (``amadp@inverse_model=learned,covert_guidance=0``) or ``--plan-opt`` change at
+    evaluation, apart from what the planner learned (its training config holds this one)."""
+
+    sampler: str = "ddim"
+    """evaluation sampler: ddpm (all K steps) or ddim"""
+    sampling_steps: int = 20
+    """DDIM steps at evaluation (10 halves a decision's cost; on validation episodes it changed
+    success by -1.5 [-8, +5] points against 20, not shown either way; docs/amadp.md)"""
+    guidance: float = 1.2
+    """classifier-free guidance weight w at sampling (Decision Diffuser default)"""
+    target_covert: float = 1.0
+    """test-time covert condition: the fraction of covert steps asked of a plan (1: throughout)"""
+    replan_every: int = 8
+    """decisions between replans (8 x 20 s = 160 s of a 800 s plan)"""
+    decentralised: bool = True
+    """CTDE: each hunter plans from its own observation"""
+    covert_guidance: float = 1000.0
+    """D-guided sampling (beyond the paper): step [m^2 per unit ln D] down the gradient of a
+    penalty on the planned formations' D at every denoising step (learn/guidance.py); 0: off,
+    the paper's sampling. With ``inverse_model=vehicle`` (the default) it makes
+    the planner covert without a guard: 1.5 % of the steps after the first covert one violate
+    the bound against 39.9 % for the paper's execution (docs/log/amadp.md)"""
+    covert_guidance_radius: float = 0.0
+    """D-guided sampling for a target this many metres off the planned one, at its worst (the jammer
+    further, the transmitters nearer: the covert guard's worst case, learn/guidance.py); 0: the
+    planned target itself. A sampling option (``--plan-opt``): give the guard's radius so the
+    planner proposes what the guard keeps (docs/log/guard.md)"""
+    inverse_model: str = "vehicle"
+    """how a hunter acts toward its planned next state: learned (f_phi, eq. 23: the paper's) or
+    vehicle (beyond the paper, the default: while the target is sensed, steer
+    for the planned position relative to the target's predicted one within the vehicle's speed,
+    with the scripted controllers' obstacle repulsion; f_phi, still trained, acts while it is
+    not; learn/planner.py)"""
+
+    def __post_init__(self):
+        check_choices(self, {"sampler": ("ddpm", "ddim"), "inverse_model": INVERSE_MODELS})
+        check_ranges(self, {"sampling_steps": (1, None), "guidance": (0.0, None), "target_covert": (0.0, 1.0),
+                            "replan_every": (1, None), "covert_guidance": (0.0, None),
+                            "covert_guidance_radius": (0.0, None)})
 
 
 def make_scheduler(kind: str, config: dict):

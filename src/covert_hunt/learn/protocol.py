@@ -98,4 +98,8 @@ def with_sampling_options(cfg, options: Mapping[str, Any] | None, allowed: tuple
     if bad:
         raise ConfigError(f"{bad} not sampling option(s) of a trained {name} run (they change what it "
                           f"learned: retrain); choose from {', '.join(allowed)}")
-    return replace(cfg, **{k: coerce_option(name, k, v, getattr(cfg, k)) for k, v in options.items()})
+    if not options:
+        return cfg
+    sampling = cfg.sampling  # the learner's SamplingConfig (learn/planner.py)
+    typed = {k: coerce_option(name, k, v, getattr(sampling, k)) for k, v in options.items()}
+    return replace(cfg, sampling=replace(sampling, **typed))

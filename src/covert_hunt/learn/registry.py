@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from covert_hunt.config import ConfigError
+from covert_hunt.learn.configs import option_defaults
 from covert_hunt.rows import Row
 
 if TYPE_CHECKING:
@@ -58,7 +59,7 @@ def check_row(row: Row, preset: str = "paper") -> Row:
     """``row`` if its learner exists and takes its options (``:`` training, ``@`` sampling); else
     a one-line ConfigError naming the option and the fix."""
     spec = learner(row.learner)
-    known = set(spec.config.__dataclass_fields__)
+    known = set(option_defaults(spec.config))
     bad = sorted(set(row.training_options) - known)
     if bad:
         raise ConfigError(f"variant '{row}': {row.learner} has no option(s) {bad}; check the spelling")
