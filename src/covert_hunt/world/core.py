@@ -91,6 +91,7 @@ class HuntWorld:
         # exact sensing draws nothing and noisy sensing leaves every other draw as it was
         self._sensing_rngs: list[np.random.Generator | None] = [None] * self.B
         self._sensing_draws = np.zeros((self.B, _CHUNK, 3))  # two normals (error), one uniform (dropout)
+        self._no_error, self._all_kept = np.zeros((self.B, 2)), np.ones(self.B, dtype=bool)
         self.cusum = np.zeros(self.B)
         self._seed: int | None = None
         self._stream, self._first = "env", 0
@@ -291,20 +292,27 @@ class HuntWorld:
     def target_sensed(self) -> np.ndarray:
         """Some hunter is within R_1 of the target and this decision's measurement arrived: the
         hunters share its position (section II-D; ``sensing.dropout`` loses a measurement)."""
-        return self.sensed_target()[1]
+        within = np.any(self._distances() < self.cfg.world.sensing_radius, axis=-1)
+        return within if self.cfg.sensing.exact else within & self._sensing_now()[1]
 
     def sensed_target(self) -> tuple[np.ndarray, np.ndarray]:
         """What the hunters sense of the target this decision: its measured position (B, 2) [m]
         (exact, or with ``sensing.target_noise`` / sqrt(``target_sensors``) of Gaussian error,
         held inside the arena) and whether it is sensed (B,) (docs/model.md, "Sensing")."""
+        true = self.vehicles[:, self.M, X:Y + 1].copy()
+        if self.cfg.sensing.exact:
+            return true, self.target_sensed()
+        error, kept = self._sensing_now()
         within = np.any(self._distances() < self.cfg.world.sensing_radius, axis=-1)
-        true = self.vehicles[:, self.M, X:Y + 1]
+        return np.clip(true + error, 0.0, self.cfg.world.arena_size), within & kept
+
+    def _sensing_now(self) -> tuple[np.ndarray, np.ndarray]:
+        """This decision's sensing error (B, 2) [m] and whether its measurement arrived (B,)."""
         s = self.cfg.sensing
         if s.exact:
-            return true, within
+            return self._no_error, self._all_kept
         draws = self._sensing_draws[np.arange(self.B), self._cursor]
-        seen = np.clip(true + s.sigma * draws[:, :2], 0.0, self.cfg.world.arena_size)
-        return seen, within & (draws[:, 2] >= s.dropout)
+        return s.sigma * draws[:, :2], draws[:, 2] >= s.dropout
 
     def _water(self) -> np.ndarray:
         """Water velocity (B, 2) [m/s]."""
@@ -334,9 +342,10 @@ class HuntWorld:
         """(B, M, obs_dim) float32, laid out by :attr:`hunter_layout` (eq. 14)."""
         w = self.cfg.world
         out = np.empty((self.B, self.M, self.hunter_layout.dim), dtype=np.float32)
-        seen, sensed = self.sensed_target()
+        error, kept = self._sensing_now()
         observe.hunter_observations(self.vehicles, self.obstacles, self.t / w.max_steps, self._water(),
-                                    self.vmax, float(w.arena_size), np.ascontiguousarray(seen), sensed, out)
+                                    self.vmax, float(w.arena_size), float(w.sensing_radius), error, kept,
+                                    not self.cfg.sensing.exact, out)
         return out
 
     def target_observation(self) -> np.ndarray:

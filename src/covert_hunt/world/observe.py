@@ -38,19 +38,27 @@ def _obstacles(out, start, obstacles, size):
 
 
 @numba.njit(cache=True)
-def hunter_observations(vehicles, obstacles, time, water, vmax, size, target_seen, target_sensed, out):
+def hunter_observations(vehicles, obstacles, time, water, vmax, size, sensing_radius, error, kept, noisy, out):
     """Fill ``out`` (B, M, obs_dim) float32 with the hunters' observations (eq. 14).
 
     ``vehicles`` (B, M+1, 8), ``obstacles`` (B, K, 3), ``time`` (B,) t / h, ``water`` (B, 2)
-    current velocity, ``vmax`` (M+1,). The target's entry is ``target_seen`` (B, 2) [m], the
-    position the hunters sensed, and 1 where ``target_sensed`` (B,), zeros otherwise
-    (:meth:`~covert_hunt.world.core.HuntWorld.sensed_target`).
+    current velocity, ``vmax`` (M+1,). The target's entry is its position, plus the sensing
+    model's ``error`` (B, 2) [m] and held inside the arena where ``noisy``, and 1 while some hunter
+    is within ``sensing_radius`` of it (strictly) and this decision's measurement is ``kept`` (B,);
+    zeros otherwise (:meth:`~covert_hunt.world.core.HuntWorld.sensed_target`).
     """
     m = vehicles.shape[1] - 1
     k = obstacles.shape[1]
     row = np.empty(out.shape[2])
     for b in range(vehicles.shape[0]):
-        sensed = target_sensed[b]
+        sensed = False
+        for i in range(m):
+            dx, dy = vehicles[b, i, X] - vehicles[b, m, X], vehicles[b, i, Y] - vehicles[b, m, Y]
+            sensed |= math.hypot(dx, dy) < sensing_radius
+        sensed &= kept[b]
+        tx, ty = vehicles[b, m, X] + error[b, 0], vehicles[b, m, Y] + error[b, 1]
+        if noisy:
+            tx, ty = min(max(tx, 0.0), size), min(max(ty, 0.0), size)
         for i in range(m):
             _own(row, vehicles[b], i, water[b, 0], water[b, 1], vmax[i], time[b], size)
             _obstacles(row, 7, obstacles[b], size)
@@ -60,8 +68,8 @@ def hunter_observations(vehicles, obstacles, time, water, vmax, size, target_see
                     row[at] = 2.0 * vehicles[b, j, X] / size - 1.0
                     row[at + 1] = 2.0 * vehicles[b, j, Y] / size - 1.0
                     at += 2
-            row[at] = (2.0 * target_seen[b, 0] / size - 1.0) if sensed else 0.0
-            row[at + 1] = (2.0 * target_seen[b, 1] / size - 1.0) if sensed else 0.0
+            row[at] = (2.0 * tx / size - 1.0) if sensed else 0.0
+            row[at + 1] = (2.0 * ty / size - 1.0) if sensed else 0.0
             row[at + 2] = 1.0 if sensed else 0.0
             for j in range(m):
                 row[at + 3 + j] = 1.0 if j == i else 0.0
