@@ -18,48 +18,20 @@ import argparse
 import json
 import time
 
-import numpy as np
-
 from covert_hunt.config import EnvConfig
 from covert_hunt.evaluation.rollout import rollout
 from covert_hunt.policies import make_hunter_policy, make_target_policy
-from covert_hunt.policies.base import Policy, avoidance, velocity_to_action
-from covert_hunt.policies.decode import decode_target
+from covert_hunt.policies.scripted_evader import GapSeekingEvader
 
 HUNTERS = ("greedy", "noisy-greedy", "noisy-covert")
 SPEEDS = (0.2, 0.3, 0.35)
 
 
-class GapSeeker(Policy):
-    """Flee along the bisector of the widest angular gap between the hunters it knows, pushed
-    off walls and obstacles, and pulled towards the arena centre with weight ``centre``."""
-
-    def __init__(self, cfg, centre: float = 0.0):
-        super().__init__(cfg)
-        self.centre = centre
-        self.name = f"gap-seeker (centre {centre:g})"
-
-    def act(self, obs):
-        w = self.cfg.world
-        view = decode_target(obs, self.target_layout, w.arena_size)
-        rel = view.hunters - view.position[:, None]
-        bearings = np.arctan2(rel[..., 1], rel[..., 0])
-        heading = view.heading.copy()
-        for b in range(len(bearings)):
-            known = np.sort(bearings[b][view.known[b]])
-            if known.size == 1:
-                heading[b] = -rel[b][view.known[b]][0]
-            elif known.size > 1:
-                gaps = np.diff(np.r_[known, known[0] + 2 * np.pi])
-                i = int(np.argmax(gaps))
-                aim = known[i] + gaps[i] / 2
-                heading[b] = np.cos(aim), np.sin(aim)
-        heading /= np.maximum(np.linalg.norm(heading, axis=-1, keepdims=True), 1e-9)
-        centre = (w.arena_size / 2 - view.position) / w.arena_size
-        push = avoidance(view.position[:, None], view.obstacles, w.arena_size, 120.0)[:, 0]
-        desired = heading + 2.0 * push + self.centre * centre
-        unit = desired / np.maximum(np.linalg.norm(desired, axis=-1, keepdims=True), 1e-9)
-        return velocity_to_action(unit * w.target_max_speed, w.target_max_speed)
+def GapSeeker(cfg, centre: float = 0.0) -> GapSeekingEvader:  # noqa: N802 (the table's name for it)
+    """The package's gap-seeking evader with centre pull ``centre`` (0: none), named for the table."""
+    policy = GapSeekingEvader(cfg, centre=centre)
+    policy.name = f"gap-seeker (centre {centre:g})"
+    return policy
 
 
 def main() -> None:

@@ -167,6 +167,30 @@ class SensingConfig:
 
 
 @dataclass
+class EvasionConfig:
+    """When the target may sprint (docs/model.md, "The alert-gated target"): throughout at
+    ``world.target_max_speed`` (the paper's), or only once its detector has heard the hunters."""
+
+    gate: str = param("none", "none: the target moves at up to world.target_max_speed throughout (the "
+                      "paper's); alarm: unaware, it patrols at up to patrol_speed until its detector first "
+                      "detects a transmission, then it sprints at up to sprint_speed for sprint_budget seconds "
+                      "and moves at up to world.target_max_speed after", choices=("none", "alarm"))
+    patrol_speed: float = param(0.1, "the target's speed limit while unaware [m/s] (gate=alarm)", 0.0, 10.0)
+    sprint_speed: float = param(0.35, "the target's speed limit while it sprints [m/s] (gate=alarm)", 0.01, 10.0)
+    sprint_budget: float = param(1200.0, "how long after the alarm the target can sprint [s] (gate=alarm): "
+                                 "the energy its battery spares for a burst", 0.0, 1e6)
+
+    @property
+    def gated(self) -> bool:
+        return self.gate == "alarm"
+
+
+#: sections a config stores only where they are not at their defaults, so that files and stage
+#: keys written before a section existed read as that section's default
+OPTIONAL_SECTIONS = ("sensing", "evasion")
+
+
+@dataclass
 class EnvConfig:
     """The whole world: one object, serialised with every dataset and run."""
 
@@ -176,13 +200,16 @@ class EnvConfig:
     covert: CovertConfig = field(default_factory=CovertConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
     sensing: SensingConfig = field(default_factory=SensingConfig)
+    evasion: EvasionConfig = field(default_factory=EvasionConfig)
 
     def to_dict(self) -> dict:
-        """Every section; ``sensing`` only where it is not exact, so the datasets, runs and stage
-        keys of exact sensing read as they were written before the section existed."""
+        """Every section; an :data:`OPTIONAL_SECTIONS` one only where it is not at its defaults
+        (exact sensing, the paper's target), so the datasets, runs and stage keys of those read as
+        they were written before the section existed."""
         d = dataclasses.asdict(self)
-        if self.sensing.exact:
-            del d["sensing"]
+        for name in OPTIONAL_SECTIONS:
+            if getattr(self, name) == type(getattr(self, name))():
+                del d[name]
         return d
 
     def to_json(self) -> str:
@@ -320,6 +347,10 @@ def validate(cfg: EnvConfig) -> EnvConfig:
     if w.num_hunters == 2 and w.encirclement_max_gap_deg <= 180.0:
         raise ConfigError("with world.num_hunters=2 the largest gap is always >= 180 deg; "
                           "set world.encirclement_max_gap_deg above 180 (e.g. 200)")
+    e = cfg.evasion
+    if e.gated and not e.patrol_speed <= w.target_max_speed <= e.sprint_speed:
+        raise ConfigError(f"evasion.gate=alarm needs evasion.patrol_speed <= world.target_max_speed <= "
+                          f"evasion.sprint_speed; got {e.patrol_speed}, {w.target_max_speed}, {e.sprint_speed}")
     if cfg.dynamics.dt > w.decision_period:
         raise ConfigError("dynamics.dt must not exceed world.decision_period")
     substeps = w.decision_period / cfg.dynamics.dt

@@ -5,7 +5,7 @@ from __future__ import annotations
 from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.policies import behaviour
 from covert_hunt.policies.ddpg_evader import DDPGEvader
-from covert_hunt.policies.scripted_evader import ScriptedEvader, StationaryTarget
+from covert_hunt.policies.scripted_evader import GapSeekingEvader, ScriptedEvader, StationaryTarget
 from covert_hunt.policies.scripted_hunters import CovertEncirclement, GreedyPursuit, RandomHunters
 
 #: name -> factory(cfg, **kwargs); each entry's docstring is its one-line description.
@@ -18,7 +18,8 @@ HUNTER_POLICIES = {
     "late-covert": behaviour.LateFormation,
     "wrong-roles": behaviour.wrong_roles,
 }
-TARGET_POLICIES = {"ddpg": DDPGEvader, "scripted": ScriptedEvader, "stationary": StationaryTarget}
+TARGET_POLICIES = {"ddpg": DDPGEvader, "scripted": ScriptedEvader, "gap-seeker": GapSeekingEvader,
+                   "stationary": StationaryTarget}
 
 
 def make_hunter_policy(name: str, cfg: EnvConfig, **kwargs):

@@ -6,6 +6,7 @@ import numpy as np
 
 from covert_hunt.policies.base import Policy, avoidance, velocity_to_action
 from covert_hunt.policies.decode import decode_target
+from covert_hunt.world.scenario import target_top_speed
 
 
 class ScriptedEvader(Policy):
@@ -37,7 +38,44 @@ class ScriptedEvader(Policy):
         desired = direction + self.wall_weight * push
         speed = np.where(threatened, w.target_max_speed, self.cruise * w.target_max_speed)
         unit = desired / np.maximum(np.linalg.norm(desired, axis=-1, keepdims=True), 1e-9)
-        return velocity_to_action(unit * speed[:, None], w.target_max_speed)
+        return velocity_to_action(unit * speed[:, None], target_top_speed(self.cfg))
+
+
+class GapSeekingEvader(Policy):
+    """Flee along the bisector of the widest angular gap between the hunters it knows, pushed off
+    walls and obstacles within ``reach`` metres and pulled towards the arena centre with weight
+    ``centre`` (away from the corners, where the walls close the ring), always at full speed:
+    the best escape docs/evader.md found (it escapes greedy hunters when it is faster than them).
+    Knowing no hunter, it keeps its heading."""
+
+    name = "gap-seeker"
+
+    def __init__(self, cfg, centre: float = 3.0, reach: float = 120.0, wall_weight: float = 2.0):
+        super().__init__(cfg)
+        self.centre, self.reach, self.wall_weight = centre, reach, wall_weight
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        w = self.cfg.world
+        view = decode_target(obs, self.target_layout, w.arena_size)
+        rel = view.hunters - view.position[:, None]
+        bearings = np.arctan2(rel[..., 1], rel[..., 0])
+        heading = view.heading.copy()
+        for b in np.flatnonzero(view.known.any(axis=1)):
+            known = np.sort(bearings[b][view.known[b]])
+            if known.size == 1:
+                heading[b] = -rel[b][view.known[b]][0]
+            else:
+                gaps = np.diff(np.r_[known, known[0] + 2 * np.pi])
+                i = int(np.argmax(gaps))
+                aim = known[i] + gaps[i] / 2
+                heading[b] = np.cos(aim), np.sin(aim)
+        heading /= np.maximum(np.linalg.norm(heading, axis=-1, keepdims=True), 1e-9)
+        centre = (w.arena_size / 2 - view.position) / w.arena_size
+        push = avoidance(view.position[:, None], view.obstacles, w.arena_size, self.reach)[:, 0]
+        desired = heading + self.wall_weight * push + self.centre * centre
+        unit = desired / np.maximum(np.linalg.norm(desired, axis=-1, keepdims=True), 1e-9)
+        top = target_top_speed(self.cfg)
+        return velocity_to_action(unit * top, top)
 
 
 class StationaryTarget(Policy):

@@ -22,6 +22,7 @@ from covert_hunt.physics import covert
 from covert_hunt.physics.dynamics import PSI, PSI_REF, STATE_DIM, Contacts, VehicleDynamics, X, Y, ground_velocity
 from covert_hunt.world import arena, observe, scenario, seeding
 from covert_hunt.world.current import current_velocity, initial_current, step_current
+from covert_hunt.world.evasion import SpeedGate
 
 #: Version of the environment's dynamics, observations and rewards. Bump on any change.
 ENV_VERSION = 0
@@ -64,7 +65,8 @@ class HuntWorld:
         self.B, self.M, self.K = batch_size, w.num_hunters, w.num_obstacles
         self.N = self.M + 1
         self.dynamics = VehicleDynamics(self.cfg.dynamics)
-        self.vmax = np.array([w.hunter_max_speed] * self.M + [w.target_max_speed])
+        # an alert-gated target's top speed is its sprint (world/evasion.py caps it each decision)
+        self.vmax = np.array([w.hunter_max_speed] * self.M + [scenario.target_top_speed(self.cfg)])
         self.amax = np.array([w.hunter_max_accel] * self.M + [w.target_max_accel])
         self._vmax_flat = np.tile(self.vmax, self.B)
         self._amax_flat = np.tile(self.amax, self.B)
@@ -92,6 +94,7 @@ class HuntWorld:
         self._sensing_rngs: list[np.random.Generator | None] = [None] * self.B
         self._sensing_draws = np.zeros((self.B, _CHUNK, 3))  # two normals (error), one uniform (dropout)
         self._no_error, self._all_kept = np.zeros((self.B, 2)), np.ones(self.B, dtype=bool)
+        self.speed_gate = SpeedGate(self.cfg, self.B) if self.cfg.evasion.gated else None
         self.cusum = np.zeros(self.B)
         self._seed: int | None = None
         self._stream, self._first = "env", 0
@@ -155,6 +158,8 @@ class HuntWorld:
         self.known_pos[b] = 0.0
         self.alert_age[b] = _NEVER
         self.cusum[b] = 0.0
+        if self.speed_gate is not None:
+            self.speed_gate.reset(b)
         self._update_passive_sonar(np.eye(self.B, dtype=bool)[b])
 
     # ------------------------------------------------------------------- step
@@ -172,6 +177,8 @@ class HuntWorld:
             raise ValueError("actions contain NaN or inf; policies must output finite values")
         active = ~self.done
         commands = scenario.actions_to_commands(actions, self.vmax).reshape(-1, 2)
+        if self.speed_gate is not None:  # the alarm, not the policy, decides how fast the target can go
+            self._vmax_flat.reshape(self.B, self.N)[:, self.M] = self.speed_gate.limits()
         water = np.repeat(self._water(), self.N, axis=0)
         inside = None
         if w.contact_checks == "substep":  # contacts where they happen, at every RK4 substep
@@ -201,6 +208,8 @@ class HuntWorld:
         detected_slots = self._radiometer(dist[:, 0], beta, active)
         detected = detected_slots.any(axis=-1)
         self._update_knowledge(detected_slots, active)
+        if self.speed_gate is not None:
+            self.speed_gate.update(detected, active)
 
         gap = scenario.max_angular_gap(hunters, target, w.arena_size, w.wall_block_distance)
         captured = scenario.is_captured(dist, gap, self.cfg) & active

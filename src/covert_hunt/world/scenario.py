@@ -73,6 +73,12 @@ def denormalise_position(pos, arena_size):
     return (np.asarray(pos) + 1.0) * 0.5 * arena_size
 
 
+def target_top_speed(cfg: EnvConfig) -> float:
+    """The target's top speed [m/s], what its full-speed action commands: ``world.target_max_speed``,
+    or an alert-gated target's sprint (``evasion.sprint_speed``; the world caps it by its alarm)."""
+    return cfg.evasion.sprint_speed if cfg.evasion.gated else cfg.world.target_max_speed
+
+
 def actions_to_commands(actions: np.ndarray, vmax) -> np.ndarray:
     """Normalised actions in [-1, 1]^2 to (heading theta [rad], speed v [m/s]) of eq. 15.
 
