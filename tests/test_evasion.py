@@ -67,3 +67,16 @@ def test_the_gate_is_off_by_default_and_stored_only_when_on():
     assert EnvConfig.from_stored(gated.to_dict()) == gated
     with pytest.raises(ConfigError, match="patrol_speed <= world.target_max_speed <= evasion.sprint_speed"):
         EnvConfig().override(["evasion.gate=alarm", "evasion.sprint_speed=0.15"])
+
+
+def test_the_gap_seeker_runs_for_the_widest_gap_at_full_speed():
+    """Two hunters it hears, due east and due north of it at the arena's centre (no centre pull, no
+    wall within reach): it heads south-west, the bisector of the 270-degree gap, at full speed."""
+    from covert_hunt.policies import make_target_policy
+
+    cfg = GATED
+    world = _placed(cfg, [(700.0, 600.0), (600.0, 700.0), (100.0, 100.0)], target=(600.0, 600.0))
+    world.step(np.tile([0.0, -1.0], (1, 3, 1)), np.zeros((1, 2)))  # the sonar hears the two near ones
+    action = make_target_policy("gap-seeker", cfg).act(world.target_observation())[0]
+    heading = np.degrees(np.pi * action[0])
+    assert abs(((heading - (-135.0)) + 180.0) % 360.0 - 180.0) < 5.0 and action[1] == pytest.approx(1.0)
