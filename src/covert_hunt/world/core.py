@@ -8,7 +8,10 @@ TDMA slots) and ``M`` for the target.
 Randomness is explicit: each episode owns a ``numpy.random.Generator`` seeded from its stream's
 entropy ``(purpose, seed, episode index, reset count)`` (:mod:`covert_hunt.world.seeding`), so a
 batch of B episodes reproduces B single-episode runs exactly, a dataset can be replayed from its
-seed, and no evaluation replays a dataset's episodes.
+seed, and no evaluation replays a dataset's episodes. Noisy sensing of the target
+(``config.SensingConfig``) draws from a second generator spawned from the same entropy, so it
+changes no other draw; the alert-gated target's speed limit (``world/evasion.py``) is the
+world's, not its policy's.
 """
 
 from __future__ import annotations
