@@ -100,7 +100,7 @@ def cmd_simulate(args) -> int:
     w = cfg.world
     plots.episode_figures(ro.positions, ro.obstacles, ro.kl, ro.active, ro.captured, ro.lengths, ro.kl_bound,
                           w.decision_period, w.arena_size, w.attack_radius, out,
-                          gif=None if args.no_gif else "hunt.gif", label=label)
+                          gif=None if args.no_gif else "hunt.gif", label=label, detected=ro.detected)
     write_run_files(out, cfg, vars(args), metrics)
     print(f"wrote {out}/trajectory.png, kl_per_step.png{'' if args.no_gif else ', hunt.gif'}, "
           "metrics.json, rollout.npz, config.yaml, provenance.json")

@@ -104,8 +104,11 @@ def render_frame(positions, obstacles, arena_size, attack_radius, size_px=480) -
     return frame
 
 
-def animate(positions, obstacles, kl, kl_bound, arena_size, attack_radius, path, fps=15, stride=2):
-    """Animated GIF of one episode (Pillow writer; no external encoder needed)."""
+def animate(positions, obstacles, kl, kl_bound, arena_size, attack_radius, path, fps=15, stride=2,
+            detected=None):
+    """Animated GIF of one episode (Pillow writer; no external encoder needed). With ``detected``
+    (T,), whether the target detected a transmission at each step, the target turns red and the
+    caption says "alarmed" from its first detection on (what gates an alert-gated target's sprint)."""
     M = positions.shape[1] - 1
     fig, ax = plt.subplots(figsize=(4.8, 4.8), dpi=80)
     _arena(ax, obstacles, arena_size)
@@ -128,7 +131,12 @@ def animate(positions, obstacles, kl, kl_bound, arena_size, attack_radius, path,
         tdot.set_data([positions[t, M, 0]], [positions[t, M, 1]])
         ring.center = positions[t, M]
         d = kl[t - 1] if t > 0 else np.nan
-        label.set_text(f"step {t}  D = {d:.2g} ({'covert' if d <= kl_bound else 'VIOLATION'})")
+        text = f"step {t}  D = {d:.2g} ({'covert' if d <= kl_bound else 'VIOLATION'})"
+        if detected is not None:
+            heard = t > 0 and bool(np.any(detected[:t]))
+            tdot.set_color("r" if heard else "k")
+            text += "  target: " + ("ALARMED" if heard else "unaware")
+        label.set_text(text)
         return [*trails, *dots, ttrail, tdot, ring, label]
 
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
@@ -144,10 +152,12 @@ def shown_episode(captured) -> int:
 
 def episode_figures(positions, obstacles, kl, active, captured, lengths, kl_bound, decision_period,
                     arena_size, attack_radius, out: Path, trajectory: str = "trajectory.png",
-                    kl_name: str | None = "kl_per_step.png", gif: str | None = None, label: str = "") -> int:
+                    kl_name: str | None = "kl_per_step.png", gif: str | None = None, label: str = "",
+                    detected=None) -> int:
     """The figures of a batch of episodes (a rollout's arrays, or a saved ``rollout.npz``'s):
-    the shown episode's tracks (``trajectory``) and, optionally, its animation (``gif``), and
-    every episode's per-step D (``kl_name``). Returns the episode shown."""
+    the shown episode's tracks (``trajectory``) and, optionally, its animation (``gif``, with the
+    target's alarm when ``detected`` (T, B) is given), and every episode's per-step D
+    (``kl_name``). Returns the episode shown."""
     out = Path(out)
     ep = shown_episode(captured)
     T = int(lengths[ep])
@@ -159,5 +169,5 @@ def episode_figures(positions, obstacles, kl, active, captured, lengths, kl_boun
         kl_figure(kl, active, kl_bound, decision_period, out / kl_name,
                   title=f"Per-step D over {kl.shape[1]} episodes{f' ({label})' if label else ''}")
     if gif is not None:
-        animate(*args, out / gif)
+        animate(*args, out / gif, detected=None if detected is None else np.asarray(detected)[:T, ep])
     return ep
