@@ -97,6 +97,7 @@ class HuntWorld:
         self._sensing_rngs: list[np.random.Generator | None] = [None] * self.B
         self._sensing_draws = np.zeros((self.B, _CHUNK, 3))  # two normals (error), one uniform (dropout)
         self._no_error, self._all_kept = np.zeros((self.B, 2)), np.ones(self.B, dtype=bool)
+        self._exact_sensing = self.cfg.sensing.exact  # read on every observation: decided once
         self.speed_gate = SpeedGate(self.cfg, self.B) if self.cfg.evasion.gated else None
         self.cusum = np.zeros(self.B)
         self._seed: int | None = None
@@ -129,7 +130,7 @@ class HuntWorld:
                 seeding.episode_entropy(self._stream, self._seed, self._first + b, self._resets[b])
             self._resets[b] += 1
             self.rngs[b] = rng = np.random.default_rng(entropy)
-            if not self.cfg.sensing.exact:
+            if not self._exact_sensing:
                 self._sensing_rngs[b] = np.random.default_rng(np.random.SeedSequence(entropy, spawn_key=(1,)))
             self._reset_episode(b, rng)
 
@@ -305,14 +306,14 @@ class HuntWorld:
         """Some hunter is within R_1 of the target and this decision's measurement arrived: the
         hunters share its position (section II-D; ``sensing.dropout`` loses a measurement)."""
         within = np.any(self._distances() < self.cfg.world.sensing_radius, axis=-1)
-        return within if self.cfg.sensing.exact else within & self._sensing_now()[1]
+        return within if self._exact_sensing else within & self._sensing_now()[1]
 
     def sensed_target(self) -> tuple[np.ndarray, np.ndarray]:
         """What the hunters sense of the target this decision: its measured position (B, 2) [m]
         (exact, or with ``sensing.target_noise`` / sqrt(``target_sensors``) of Gaussian error,
         held inside the arena) and whether it is sensed (B,) (docs/model.md, "Sensing")."""
         true = self.vehicles[:, self.M, X:Y + 1].copy()
-        if self.cfg.sensing.exact:
+        if self._exact_sensing:
             return true, self.target_sensed()
         error, kept = self._sensing_now()
         within = np.any(self._distances() < self.cfg.world.sensing_radius, axis=-1)
@@ -320,9 +321,9 @@ class HuntWorld:
 
     def _sensing_now(self) -> tuple[np.ndarray, np.ndarray]:
         """This decision's sensing error (B, 2) [m] and whether its measurement arrived (B,)."""
-        s = self.cfg.sensing
-        if s.exact:
+        if self._exact_sensing:
             return self._no_error, self._all_kept
+        s = self.cfg.sensing
         draws = self._sensing_draws[np.arange(self.B), self._cursor]
         return s.sigma * draws[:, :2], draws[:, 2] >= s.dropout
 
@@ -357,7 +358,7 @@ class HuntWorld:
         error, kept = self._sensing_now()
         observe.hunter_observations(self.vehicles, self.obstacles, self.t / w.max_steps, self._water(),
                                     self.vmax, float(w.arena_size), float(w.sensing_radius), error, kept,
-                                    not self.cfg.sensing.exact, out)
+                                    not self._exact_sensing, out)
         return out
 
     def target_observation(self) -> np.ndarray:
