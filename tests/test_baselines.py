@@ -1,4 +1,4 @@
-"""BC, MACQL and OMAR: per-hunter networks, learning a fixed batch, checkpoints, exact resume, acting."""
+"""BC, MACQL, OMAR, IQL and TD3+BC: per-hunter networks, learning a fixed batch, checkpoints, exact resume, acting."""
 
 import numpy as np
 import pytest
@@ -8,7 +8,7 @@ from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.data.collect import collect
 from covert_hunt.data.samplers import Transitions
 from covert_hunt.data.schema import Dataset
-from covert_hunt.learn import bc, macql, omar
+from covert_hunt.learn import bc, iql, macql, omar, td3bc
 from covert_hunt.learn.features import EgoFeatures
 from covert_hunt.learn.mlp import (
     AgentMLP,
@@ -20,8 +20,9 @@ from covert_hunt.learn.runs import load_policy
 from covert_hunt.policies import make_target_policy
 from covert_hunt.world import HuntWorld
 
-ALGOS = [bc, macql, omar]
-LEARNERS = {bc: bc.BCLearner, macql: macql.MACQLLearner, omar: omar.OMARLearner}
+ALGOS = [bc, macql, omar, iql, td3bc]
+LEARNERS = {bc: bc.BCLearner, macql: macql.MACQLLearner, omar: omar.OMARLearner, iql: iql.IQLLearner,
+            td3bc: td3bc.TD3BCLearner}
 
 
 @pytest.fixture(scope="module")
@@ -176,7 +177,7 @@ def test_config_errors_and_typing(algo):
         algo.SPEC.make_config("paper", learning_rate=[1])
     cfg = algo.SPEC.make_config("paper", train_steps="5000", learning_rate="1e-4")
     assert (cfg.train_steps, cfg.learning_rate) == (5000, 1e-4)
-    assert algo.SPEC.make_config("paper").train_steps == (20_000 if algo is bc else 2000)
+    assert algo.SPEC.make_config("paper").train_steps == (2000 if algo in (macql, omar) else 20_000)
     assert algo.SPEC.make_config("quick").train_steps == 200
 
 
@@ -232,3 +233,44 @@ def test_bc_mixture_head_acts_at_the_commonest_behaviour_not_the_average():
         bc.SPEC.make_config("paper", head="gmm", heading_features=False)
     with pytest.raises(ConfigError, match="head"):
         bc.SPEC.make_config("paper", head="mdn")
+
+
+@pytest.mark.parametrize("algo", [iql, td3bc, bc], ids=lambda m: m.SPEC.name)
+def test_reward_reading_learners_pick_the_better_of_two_behaviours(algo):
+    """One state, two behaviours as often: due east ends the episode with reward 1, due north with
+    0. IQL acts east; TD3+BC turns from north past east (its Q, fitted on two actions, keeps rising
+    beyond the better one, and only the imitation term holds it near the data); BC, which reads no
+    reward, acts between the two."""
+    torch.manual_seed(0)
+    n = 512
+    obs = torch.zeros(n, 1, 4)
+    north = torch.arange(n)[:, None] % 2 == 1
+    act = torch.stack([torch.where(north, 0.5, 0.0), torch.ones(n, 1)], -1)   # theta = pi a_0
+    batch = bc.Batch(obs, act, (~north).float(), obs, torch.ones(n))
+    cfg = algo.SPEC.make_config("paper", hidden_dim=32, learning_rate=3e-3, **(
+        {} if algo is bc else {"reward_scale": 1.0, "tau": 0.05}), **({"expectile": 0.9} if algo is iql else {}))
+    learner = LEARNERS[algo](cfg, 1, 4, 2, np.zeros(4), np.ones(4))
+    for step in range(600):
+        learner.update(batch, step)
+    with torch.no_grad():
+        heading = learner.actor(obs[:1]).numpy()[0, 0, 0]
+    if algo is bc:
+        assert 0.15 < heading < 0.35
+    elif algo is iql:
+        assert abs(heading) < 0.08, heading
+    else:
+        assert -0.4 < heading < 0.05, heading
+
+
+def test_iql_and_td3bc_options():
+    assert iql.expectile_loss(torch.tensor([-1.0, 1.0]), 0.9).tolist() == pytest.approx([0.1, 0.9])
+    with pytest.raises(ConfigError, match="expectile"):
+        iql.SPEC.make_config("paper", expectile=1.0)
+    with pytest.raises(ConfigError, match="expectile"):
+        iql.SPEC.make_config("paper", expectile=0.3)
+    with pytest.raises(ConfigError, match="bc_alpha"):
+        td3bc.SPEC.make_config("paper", bc_alpha=-1)
+    for algo in (iql, td3bc):  # the published settings, with the other Q-learners' discount and scale
+        cfg = algo.SPEC.make_config("paper")
+        assert (cfg.hidden_dim, cfg.learning_rate, cfg.batch_size, cfg.tau, cfg.gamma, cfg.reward_scale) == \
+            (256, 3e-4, 256, 0.005, 0.95, 0.01)

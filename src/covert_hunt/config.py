@@ -142,6 +142,21 @@ class RewardConfig:
                                     0.0, 1e5)
     distance_unit: float = param(1000.0, "metres per distance unit inside eq. 16 (1 km)",
                                  1e-3, 1e6, lo_open=True)
+    capture: float = param(0.0, "reward paid to every hunter on the capture step, beyond the paper (eq. 19 pays "
+                           "nothing for capture, so a return maximiser is paid to hover near the target: "
+                           "docs/model.md, 'Paying for capture'); 0: the paper's reward", 0.0, 1e9)
+
+    @property
+    def best_step(self) -> float:
+        """The most one step of eq. 19 pays: the formation bonus at d_g = 0 (eq. 16, spread 0),
+        no collision, covert (eq. 18)."""
+        return self.zeta * self.desired_distance / self.distance_unit + self.nu
+
+    def absorbing_capture(self, gamma: float) -> float:
+        """The capture reward that values capture as an absorbing state holding the best step
+        reward forever: best_step / (1 - gamma), the most any non-terminal state can be worth at
+        discount gamma (so that capturing is never worth less than not capturing)."""
+        return self.best_step / (1.0 - gamma)
 
 
 @dataclass
@@ -188,6 +203,8 @@ class EvasionConfig:
 #: sections a config stores only where they are not at their defaults, so that files and stage
 #: keys written before a section existed read as that section's default
 OPTIONAL_SECTIONS = ("sensing", "evasion")
+#: keys a config stores only where they are not at their defaults, for the same reason
+OPTIONAL_KEYS = (("reward", "capture"),)
 
 
 @dataclass
@@ -203,13 +220,16 @@ class EnvConfig:
     evasion: EvasionConfig = field(default_factory=EvasionConfig)
 
     def to_dict(self) -> dict:
-        """Every section; an :data:`OPTIONAL_SECTIONS` one only where it is not at its defaults
-        (exact sensing, the paper's target), so the datasets, runs and stage keys of those read as
-        they were written before the section existed."""
+        """Every section; an :data:`OPTIONAL_SECTIONS` one (and an :data:`OPTIONAL_KEYS` key) only
+        where it is not at its defaults (exact sensing, the paper's target, the paper's reward), so
+        the datasets, runs and stage keys of those read as they were written before it existed."""
         d = dataclasses.asdict(self)
         for name in OPTIONAL_SECTIONS:
             if getattr(self, name) == type(getattr(self, name))():
                 del d[name]
+        for section, key in OPTIONAL_KEYS:
+            if section in d and d[section][key] == getattr(type(getattr(self, section))(), key):
+                del d[section][key]
         return d
 
     def to_json(self) -> str:

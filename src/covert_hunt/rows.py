@@ -6,7 +6,8 @@ Users type a row as text, and tables, stage keys and folder names show that same
 
 ``LEARNER`` is an offline learner (``amadp``) or a scripted controller (``covert``); ``+guard``
 evaluates it inside the covert guard; the ``:`` options are training hyper-parameters (a variant
-such as the ablation ``amadp:attention=off`` is a training run of its own); the ``@`` options are
+such as the ablation ``amadp:attention=off`` is a training run of its own), or the reward it learns
+from (``macql:reward.capture=14600``, a ``reward`` key of the world's config); the ``@`` options are
 a diffusion planner's sampling options (the same trained run executed otherwise, e.g. the paper's
 execution ``amadp@inverse_model=learned,covert_guidance=0``). :meth:`Row.parse` reads the text
 once, at the command line; everything after it carries the :class:`Row`.
@@ -23,6 +24,9 @@ from covert_hunt.config import ConfigError
 
 GUARD_SUFFIX = "+guard"
 SAMPLING_MARK = "@"
+REWARD_PREFIX = "reward."
+"""a training option that names a key of the reward section (``amadp:reward.capture=14600``):
+the dataset is relabelled under that reward (:mod:`covert_hunt.data.relabel`), not recollected"""
 Options = tuple[tuple[str, str], ...]
 
 
@@ -82,7 +86,13 @@ class Row:
 
     @property
     def training_options(self) -> dict[str, str]:
-        return dict(self.training)
+        """The learner's own hyper-parameters among the training options (no ``reward.`` key)."""
+        return {k: v for k, v in self.training if not k.startswith(REWARD_PREFIX)}
+
+    @property
+    def reward_overrides(self) -> tuple[str, ...]:
+        """The ``reward.KEY=VALUE`` training options, as ``--set`` items of the training data's reward."""
+        return tuple(f"{k}={v}" for k, v in self.training if k.startswith(REWARD_PREFIX))
 
     @property
     def sampling_options(self) -> dict[str, str]:

@@ -97,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--preset", default="paper", help="hyper-parameter preset: paper (Table I) or quick")
     p.add_argument("--opt", action="append", metavar="KEY=VALUE",
                    help="override one hyper-parameter, e.g. --opt train_steps=5000 (repeatable)")
+    p.add_argument("--set", action="append", metavar="reward.KEY=VALUE",
+                   help="learn from another reward than the dataset's, its rewards recomputed from the stored "
+                        "episodes, e.g. --set reward.capture=14600 (reward keys only; repeatable)")
     p.add_argument("--out", required=True, help="run folder (checkpoints, metrics.csv, tensorboard)")
     p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES),
                    help="target policy of the periodic evaluations")

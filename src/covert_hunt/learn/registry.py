@@ -12,7 +12,7 @@ import importlib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from covert_hunt.config import ConfigError
+from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.learn.configs import option_defaults
 from covert_hunt.rows import Row
 
@@ -33,6 +33,8 @@ REGISTRY = {entry.name: entry for entry in (
     Entry("madiff", "covert_hunt.learn.madiff:SPEC", plans=True),
     Entry("omar", "covert_hunt.learn.omar:SPEC"),
     Entry("macql", "covert_hunt.learn.macql:SPEC"),
+    Entry("iql", "covert_hunt.learn.iql:SPEC"),
+    Entry("td3bc", "covert_hunt.learn.td3bc:SPEC"),
     Entry("bc", "covert_hunt.learn.bc:SPEC"),
 )}
 ALGORITHMS = tuple(REGISTRY)
@@ -59,6 +61,11 @@ def check_row(row: Row, preset: str = "paper") -> Row:
     """``row`` if its learner exists and takes its options (``:`` training, ``@`` sampling); else
     a one-line ConfigError naming the option and the fix."""
     spec = learner(row.learner)
+    if row.reward_overrides:
+        try:
+            EnvConfig().override(row.reward_overrides)
+        except ConfigError as err:
+            raise ConfigError(f"variant '{row}': {err}") from None
     known = set(option_defaults(spec.config))
     bad = sorted(set(row.training_options) - known)
     if bad:

@@ -217,7 +217,8 @@ class HuntWorld:
 
         gap = scenario.max_angular_gap(hunters, target, w.arena_size, w.wall_block_distance)
         captured = scenario.is_captured(dist, gap, self.cfg) & active
-        reward, terms = scenario.hunter_reward(hunters, target, collisions[:, :self.M], covert_ok, self.cfg)
+        reward, terms = scenario.hunter_reward(hunters, target, collisions[:, :self.M], covert_ok, self.cfg,
+                                                captured)
         reward = np.where(active, reward, 0.0)
 
         self.t += active

@@ -241,15 +241,16 @@ def is_captured(distances: np.ndarray, gap: np.ndarray, cfg: EnvConfig) -> np.nd
     return np.all(distances < w.attack_radius, axis=-1) & (gap < np.radians(w.encirclement_max_gap_deg))
 
 
-def hunter_reward(hunters, target, collided, covert_ok, cfg: EnvConfig):
-    """Shared hunter reward R = R^E + R^C + R^P (eq. 16-19), one value per episode.
+def hunter_reward(hunters, target, collided, covert_ok, cfg: EnvConfig, captured=None):
+    """Shared hunter reward R = R^E + R^C + R^P (eq. 16-19) (+ R^K), one value per episode.
 
     R^E (eq. 16) = -lambda sigma_s + zeta (d_g* - d_g) [when d_g <= d_g*], with d_g the distance
     from the hunters' centroid to the target and sigma_s the standard deviation of the
     hunter-target distances, both in ``reward.distance_unit`` metres (1 km by default, which
     keeps zeta (d_g* - d_g) <= 720 per step, commensurate with the return scale 3000 of
     Table I). R^C (eq. 17) = -nu if any hunter collided this step. R^P (eq. 18) = +nu if the
-    step was covert, -nu otherwise.
+    step was covert, -nu otherwise. R^K = ``reward.capture`` on the step that ``captured`` (beyond
+    the paper, whose reward is R^K = 0: the capture ends the episode and pays nothing).
     """
     rc = cfg.reward
     unit = rc.distance_unit
@@ -265,7 +266,10 @@ def hunter_reward(hunters, target, collided, covert_ok, cfg: EnvConfig):
     r_e = -rc.lam * sigma_s + np.where(d_g <= d_star, rc.zeta * (d_star - d_g), 0.0)
     r_c = np.where(np.any(collided, axis=-1), -rc.nu, 0.0)
     r_p = np.where(covert_ok, rc.nu, -rc.nu)
-    return r_e + r_c + r_p, {"formation": r_e, "collision": r_c, "covert": r_p}
+    terms = {"formation": r_e, "collision": r_c, "covert": r_p}
+    if rc.capture and captured is not None:
+        terms["capture"] = np.where(captured, rc.capture, 0.0)
+    return sum(terms.values()), terms
 
 
 # The target's reward (the evader's side of the game): per-decision weights.

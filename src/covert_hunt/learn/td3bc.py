@@ -1,0 +1,77 @@
+"""TD3+BC (Fujimoto & Gu 2021), multi-agent as MACQL is: independent TD3 per hunter
+(:mod:`covert_hunt.learn.td3`, decentralised twin critics, the same features) whose actor also
+imitates the data.
+
+The critic is TD3's unchanged; the actor minimises (:meth:`TD3BCLearner.actor_loss`)
+
+    -lambda Q1(o, pi(o)) + ||pi(o) - a||^2,    lambda = bc_alpha / mean |Q1(o, pi(o))| (detached),
+
+so the balance set by ``bc_alpha`` (2.5 in the paper) does not depend on the reward's scale. With
+heading features the imitation term is the error on (cos theta, sin theta, a_1), as BC's, so due
+west (a_0 = -1 and +1) is one action.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from covert_hunt.learn.configs import check_ranges
+from covert_hunt.learn.mlp import DEMO, QUICK, MLPLearner, action_features, per_agent_mean
+from covert_hunt.learn.protocol import LearnerSpec
+from covert_hunt.learn.td3 import TD3Config, TD3Learner
+
+
+@dataclass
+class TD3BCConfig(TD3Config):
+    """TD3+BC hyper-parameters: the paper's (2 x 256, Adam 3e-4, batch 256, tau 0.005, policy
+    noise 0.2 clipped at 0.5, delay 2, alpha 2.5) with the discount and reward scale of the other
+    Q-learners (gamma 0.95, rewards x 0.01) and BC's budget of gradient steps (20 000)."""
+
+    learning_rate: float = 3e-4
+    """Adam learning rate of actor and critics (TD3+BC: 3e-4)"""
+    hidden_dim: int = 256
+    """units per hidden layer (TD3+BC: 256)"""
+    batch_size: int = 256
+    """transitions per batch (TD3+BC: 256)"""
+    tau: float = 0.005
+    """Polyak rate of the target networks (TD3+BC: 0.005)"""
+    grad_clip: float = 0.0
+    """per-hunter gradient-norm clip (TD3+BC: none)"""
+    bc_alpha: float = 2.5
+    """alpha: the weight of the normalised Q term against the imitation term (TD3+BC: 2.5;
+    0 is plain BC with a critic beside it)"""
+    train_steps: int = 20_000
+    """gradient steps (BC's budget)"""
+    eval_every: int = 2000
+    """steps between success-rate evaluations (0: never)"""
+    checkpoint_every: int = 2000
+    """steps between checkpoints"""
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_ranges(self, {"bc_alpha": (0.0, None)})
+
+
+PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 1000, "batch_size": 256}}
+
+
+class TD3BCLearner(TD3Learner):
+    """Independent TD3 whose actor loss adds behaviour cloning."""
+
+    def actor_loss(self, o, act, pi, q_pi) -> tuple[torch.Tensor, dict]:
+        """TD3+BC: -lambda Q1(o, pi(o)) + ||pi(o) - a||^2 on the action features."""
+        cfg = self.cfg
+        lam = cfg.bc_alpha / q_pi.abs().mean().detach().clamp(min=1e-6)
+        if cfg.heading_features:
+            pred = self.actor.circular(o)
+            mimic = per_agent_mean(((pred - action_features(act, True)) ** 2).mean(-1))
+        else:
+            mimic = per_agent_mean(((pi - act) ** 2).mean(-1))
+        loss = mimic - lam * per_agent_mean(q_pi)
+        return loss, {"train/actor_loss": loss.item() / self.M, "train/mimic_loss": mimic.item() / self.M,
+                      "train/lambda": lam.item()}
+
+
+SPEC = LearnerSpec("td3bc", TD3BCConfig, PRESETS, lambda cfg, env_cfg: MLPLearner("td3bc", TD3BCLearner, cfg, env_cfg))
