@@ -1,0 +1,131 @@
+"""What the Q-learners' critics learned, measured on their own training data.
+
+For every trained run of a learner with a critic (MACQL, OMAR, IQL, TD3+BC) it prints:
+
+* **rank correlation** (Spearman) of Q1(o, a_data) with the discounted return-to-go of the same
+  transition under the run's own reward, discount and scale: a critic that ranks the data's
+  transitions as their returns do is at least consistent with what it was trained on;
+* **capture against hovering**: the mean Q at the capturing transitions and at the non-terminal
+  transitions where the formation bonus is on (centroid within d_g* of the target, eq. 16), with
+  the return-to-go of each. Under the paper's reward the second exceeds the first (capture ends
+  the episode and pays nothing): the objective itself says not to capture;
+* **the value of walls**: in transitions with the target farther than 500 m from every hunter,
+  the mean change of Q when only the hunter's distance to its nearest wall is set to 7.5 m (a
+  state the data holds almost only in cornered-target captures). A critic that reads "near a
+  wall" as "about to capture" raises Q there; CQL does not penalise it (it penalises unseen
+  actions, not unseen states).
+
+    python benchmarks/bench_critics.py runs/paper            # every Q-learner run of a reproduction
+    python benchmarks/bench_critics.py RUN [RUN ...]          # run folders of `covert-hunt train`
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from covert_hunt.config import ConfigError
+from covert_hunt.data.relabel import with_reward
+from covert_hunt.data.samplers import returns_to_go
+from covert_hunt.data.schema import read_dataset
+from covert_hunt.learn.features import UNIT
+from covert_hunt.learn.runs import load_run
+
+CRITICS = ("macql", "omar", "iql", "td3bc")
+WALL_PROBE_M = 7.5
+FAR_M = 500.0
+WALLS = slice(4, 8)  # the egocentric features' wall distances (learn/features.py)
+
+
+def spearman(a: np.ndarray, b: np.ndarray) -> float:
+    ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
+    return float(np.corrcoef(ra, rb)[0, 1])
+
+
+def find_runs(paths: list[str]) -> list[Path]:
+    found = []
+    for p in map(Path, paths):
+        if (p / "checkpoint.pt").is_file():
+            found.append(p)
+        elif (p / "stages").is_dir():
+            found += sorted(r for r in (p / "stages").glob("train-*/run")
+                            if (r / "checkpoint.pt").is_file() and r.parent.name.split("-")[1] in CRITICS)
+        else:
+            raise ConfigError(f"'{p}' is neither a run folder (with checkpoint.pt) nor a reproduction (with stages/)")
+    return found
+
+
+@torch.no_grad()
+def diagnose(run: Path, chunk: int = 8192) -> dict:
+    loaded = load_run(run)
+    if loaded.algorithm not in CRITICS:
+        raise ConfigError(f"'{run}' is a {loaded.algorithm} run: it has no critic (choose {', '.join(CRITICS)})")
+    import json
+
+    meta = json.loads((run / "config.json").read_text())
+    ds = with_reward(read_dataset(meta["dataset"]), loaded.env_cfg)
+    learner, cfg = loaded.learner, loaded.cfg
+    learner.attach(ds)
+    core, data = learner.core, learner.data
+    if len(data.act) != ds.num_transitions:
+        raise ConfigError(f"'{run}' trained on a filtered part of its dataset; the diagnostics need all of it")
+
+    def q(obs: torch.Tensor, act: torch.Tensor) -> np.ndarray:
+        return np.concatenate([core.critic.q1(core.norm(obs[i:i + chunk]), act[i:i + chunk]).mean(-1).numpy()
+                               for i in range(0, len(obs), chunk)])
+
+    q_data = q(data.obs, data.act)
+    ep = ds.episodes
+    rewards = ds["rewards"][:, 0] + getattr(cfg, "covert_weight", 0.0) * np.where(ds["covert_ok"], 1.0, -1.0)
+    rtg = cfg.reward_scale * returns_to_go(rewards, ep["starts"], ep["lengths"], cfg.gamma)
+
+    after = np.asarray(ds["next_positions"])
+    hunters, target = after[:, :-1], after[:, -1]
+    d_g = np.linalg.norm(hunters.mean(1) - target, axis=-1)
+    captured = np.asarray(ds["captured"], bool)
+    hovering = ~captured & (d_g <= ds.config.reward.desired_distance)
+
+    far = np.linalg.norm(hunters - target[:, None], axis=-1).min(1) > FAR_M
+    rows = torch.as_tensor(np.flatnonzero(far))
+    probe = data.obs[rows].clone()
+    walls = probe[..., WALLS]
+    nearest = walls.argmin(-1, keepdim=True)
+    probe[..., WALLS] = walls.scatter(-1, nearest, WALL_PROBE_M / UNIT)
+    wall_gain = q(probe, data.act[rows]) - q_data[far]
+    return {"run": str(run), "algorithm": loaded.algorithm, "capture": ds.config.reward.capture,
+            "spearman": spearman(q_data, rtg),
+            "q_capture": float(q_data[captured].mean()), "rtg_capture": float(rtg[captured].mean()),
+            "q_hover": float(q_data[hovering].mean()), "rtg_hover": float(rtg[hovering].mean()),
+            "wall_gain": float(wall_gain.mean()), "far_states": int(far.sum())}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", help="run folders or reproduction folders (runs/paper)")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    try:
+        runs = find_runs(args.runs)
+        if not runs:
+            raise ConfigError(f"no run of {', '.join(CRITICS)} under {args.runs}; train one first")
+        rows = [diagnose(r) for r in runs]
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"{'run':<58} {'capture':>8} {'rho(Q,G)':>9} {'Q capture':>10} {'G capture':>10} {'Q hover':>8} "
+          f"{'G hover':>8} {'wall +Q':>8}")
+    for r in rows:
+        print(f"{r['run'][-58:]:<58} {r['capture']:>8.0f} {r['spearman']:>9.3f} {r['q_capture']:>10.2f} "
+              f"{r['rtg_capture']:>10.2f} {r['q_hover']:>8.2f} {r['rtg_hover']:>8.2f} {r['wall_gain']:>8.2f}")
+    print(f"G: the discounted return-to-go of the same transitions (the run's gamma and reward scale); wall +Q: "
+          f"Q with the nearest wall at {WALL_PROBE_M} m minus Q as stored, in states with the target > {FAR_M:.0f} m "
+          "from every hunter")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
