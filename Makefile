@@ -7,7 +7,7 @@ OUT ?= runs/demo
 WORKERS ?= 2
 SEEDS ?= 5
 
-.PHONY: demo test bench reproduce sanity lint clean
+.PHONY: demo test bench reproduce sanity d3rlpy lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -40,6 +40,13 @@ bench: $(STAMP)
 # Offline-RL learners on Gymnasium Pendulum-v1 (independent of the hunt), ~6 min.
 sanity: $(STAMP)
 	$(BIN)/python studies/sanity_offline_rl.py
+
+# The package's offline-RL learners against d3rlpy's on the same transitions and episodes (benchmark-only
+# extra; d3rlpy pins gymnasium 1.0.0, so it is installed without its pins beside its other requirements).
+D3RLPY_DATA ?= runs/paper/stages/dataset-6ccff70ee4/dataset.h5
+d3rlpy: $(STAMP)
+	$(BIN)/pip install --quiet -e ".[dev,d3rlpy]" && $(BIN)/pip install --quiet --no-deps "d3rlpy==2.8.1"
+	$(BIN)/python benchmarks/d3rlpy_check.py --dataset $(D3RLPY_DATA) --out runs/d3rlpy
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix src tests benchmarks studies

@@ -1,0 +1,167 @@
+"""The package's offline-RL learners checked against an independent library: d3rlpy's IQL,
+TD3+BC, CQL and BC trained on the same per-hunter transitions and scored by the same evaluator.
+
+What d3rlpy sees is what the package's MLP learners see: every hunter's egocentric features
+(:mod:`covert_hunt.learn.features`, with the agent id, so one network serves all hunters as the
+package's shared actor does), its normalised action, the shared hunter reward (the dataset's, or
+relabelled with ``--set reward.capture=...``), termination at capture only (a truncation at the
+horizon is a timeout, which bootstraps). Each hunter's part of an episode is one d3rlpy episode.
+The trained d3rlpy algorithm acts through the same feature encoder and target tracker as the
+package's policies and is evaluated on the same split's episodes.
+
+Differences that remain, by construction: d3rlpy's actors output the raw action (a_0 = -1 and +1,
+both due west, are two ends of a line, where the package's actors and critics read the heading
+as (cos, sin)); d3rlpy's CQL is SAC-based (Kumar et al. 2020's continuous CQL), the package's
+MACQL is TD3-based (OMAR's); d3rlpy bootstraps a timed-out episode's last transition from a zero
+observation.
+
+    pip install -e '.[d3rlpy]'       # a benchmark-only extra (make d3rlpy does it in .venv-d3rlpy)
+    python benchmarks/d3rlpy_check.py --dataset DATASET.h5 --out runs/d3rlpy [--set reward.capture=14600]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from covert_hunt.config import ConfigError
+from covert_hunt.data.relabel import reward_overrides, with_reward
+from covert_hunt.data.schema import read_dataset
+from covert_hunt.learn.mlp import feature_encoder
+from covert_hunt.learn.registry import learner
+from covert_hunt.policies.base import Policy
+
+ALGOS = ("iql", "td3bc", "cql", "bc")
+GAMMA, REWARD_SCALE = 0.95, 0.01  # the package's Q-learners'
+
+
+def per_hunter_dataset(ds, features: str = "egocentric"):
+    """d3rlpy's MDPDataset of every hunter's transitions, each hunter's part of an episode one episode."""
+    import d3rlpy
+
+    cfg = learner("iql").make_config("paper", features=features)
+    core = learner("iql").build(cfg, ds.config)
+    core.attach(ds)  # the package's features of every transition (with the target-velocity estimate)
+    obs, act, rew = (x.numpy() for x in (core.data.obs, core.data.act, core.data.rew))
+    ep, term, trunc = ds.episodes, np.asarray(ds["terminations"]), np.asarray(ds["truncations"])
+    order = [(s, n, i) for s, n in zip(ep["starts"], ep["lengths"], strict=True) for i in range(obs.shape[1])]
+    idx = np.concatenate([np.arange(s, s + n) for s, n, _ in order])
+    agent = np.concatenate([np.full(n, i) for _, n, i in order])
+    return d3rlpy.dataset.MDPDataset(
+        observations=obs[idx, agent], actions=act[idx, agent], rewards=rew[idx, agent].astype(np.float32),
+        terminals=term[idx].astype(np.float32), timeouts=trunc[idx].astype(np.float32),
+        action_space=d3rlpy.ActionSpace.CONTINUOUS)
+
+
+def make_algo(name: str, seed: int):
+    """d3rlpy's algorithm with the package's settings of the same learner (2 x 256, the papers'
+    learning rates and batch sizes, gamma 0.95, rewards x 0.01, observations standardised)."""
+    import d3rlpy
+    from d3rlpy.models import VectorEncoderFactory
+
+    d3rlpy.seed(seed)
+    enc = VectorEncoderFactory(hidden_units=[256, 256])
+    common = {"gamma": GAMMA, "observation_scaler": d3rlpy.preprocessing.StandardObservationScaler(),
+              "reward_scaler": d3rlpy.preprocessing.MultiplyRewardScaler(REWARD_SCALE)}
+    if name == "iql":
+        return d3rlpy.algos.IQLConfig(batch_size=256, actor_learning_rate=3e-4, critic_learning_rate=3e-4,
+                                      actor_encoder_factory=enc, critic_encoder_factory=enc,
+                                      value_encoder_factory=enc, tau=0.005, expectile=0.7, weight_temp=3.0,
+                                      max_weight=100.0, **common).create(device="cpu:0")
+    if name == "td3bc":
+        return d3rlpy.algos.TD3PlusBCConfig(batch_size=256, actor_learning_rate=3e-4, critic_learning_rate=3e-4,
+                                            actor_encoder_factory=enc, critic_encoder_factory=enc, tau=0.005,
+                                            alpha=2.5, **common).create(device="cpu:0")
+    if name == "cql":  # d3rlpy's defaults for continuous CQL, at the shared width
+        return d3rlpy.algos.CQLConfig(batch_size=256, actor_encoder_factory=enc, critic_encoder_factory=enc,
+                                      **common).create(device="cpu:0")
+    if name == "bc":  # the package's BC: lr 1e-3, batch 512
+        return d3rlpy.algos.BCConfig(batch_size=512, learning_rate=1e-3, encoder_factory=enc,
+                                     policy_type="deterministic",
+                                     observation_scaler=common["observation_scaler"]).create(device="cpu:0")
+    raise ConfigError(f"unknown d3rlpy algorithm '{name}'; choose from {', '.join(ALGOS)}")
+
+
+class D3RLPYPolicy(Policy):
+    """A trained d3rlpy algorithm acting for every hunter through the package's feature encoder."""
+
+    def __init__(self, env_cfg, algo, name: str):
+        from covert_hunt.learn.features import TargetTracker
+
+        super().__init__(env_cfg)
+        self.algo, self.name = algo, f"d3rlpy-{name}"
+        self.encoder = feature_encoder(learner("iql").make_config("paper"), env_cfg)
+        self.tracker = TargetTracker(env_cfg)
+
+    def reset(self, batch_size, mask=None):
+        self.tracker.reset(batch_size, mask)
+
+    def act(self, obs):
+        obs = np.asarray(obs, np.float32)
+        x = self.encoder(obs, self.tracker.update(obs))
+        a = self.algo.predict(x.reshape(-1, x.shape[-1]).astype(np.float32))
+        return np.clip(a.reshape(*x.shape[:-1], -1), -1.0, 1.0)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--dataset", required=True, help="dataset FILE.h5 (a reproduction's stages/dataset-*/dataset.h5)")
+    p.add_argument("--out", required=True, help="folder for each algorithm's metrics")
+    p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    p.add_argument("--steps", type=int, default=20_000, help="gradient steps (the package's learners': 20 000)")
+    p.add_argument("--seeds", type=int, nargs="+", default=[0])
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--split", default="validation", choices=["validation", "test"])
+    p.add_argument("--set", action="append", metavar="reward.KEY=VALUE", help="relabel the dataset's reward")
+    p.add_argument("--threads", type=int, default=1)
+    args = p.parse_args(argv)
+    import torch
+
+    from covert_hunt.evaluation.evaluate import evaluate_policy
+    from covert_hunt.world.seeding import check_disjoint, dataset_seeding
+
+    torch.set_num_threads(args.threads)
+    import logging
+
+    import structlog  # d3rlpy's logger: its per-epoch records would bury the table
+
+    structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
+    try:
+        ds = read_dataset(args.dataset)
+        rewards = reward_overrides(args.set)
+        if rewards:
+            ds = with_reward(ds, ds.config.override(rewards))
+        check_disjoint(dataset_seeding(ds.attrs), args.split, 0, args.episodes, what="d3rlpy")
+    except ConfigError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    data = per_hunter_dataset(ds)
+    out = Path(args.out)
+    for name in args.algos:
+        for seed in args.seeds:
+            folder = out / f"{name}-s{seed}"
+            if (folder / "metrics.json").is_file():
+                print(f"{folder}: done")
+                continue
+            algo = make_algo(name, seed)
+            start = time.perf_counter()
+            algo.fit(data, n_steps=args.steps, n_steps_per_epoch=args.steps, show_progress=False,
+                     logger_adapter=__import__("d3rlpy").logging.NoopAdapterFactory())
+            train_s = time.perf_counter() - start
+            metrics, _ = evaluate_policy(D3RLPYPolicy(ds.config, algo, name), args.episodes, 0, "ddpg",
+                                         folder, figures=False, split=args.split,
+                                         extra={"d3rlpy": name, "training_seed": seed, "steps": args.steps,
+                                                "train_time_s": train_s,
+                                                "reward": json.loads(ds.attrs["config"])["reward"]})
+            print(f"d3rlpy {name} seed {seed}: success {metrics['success_rate']:.1%}, violations after first covert "
+                  f"{metrics.get('violation_rate_after_first_covert', float('nan')):.1%}, trained {train_s:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
