@@ -41,6 +41,11 @@ FAR_M = 500.0
 WALLS = slice(4, 8)  # the egocentric features' wall distances (learn/features.py)
 
 
+def mean(x: np.ndarray) -> float:
+    """The mean, NaN for no values (a dataset without captures, say)."""
+    return float(x.mean()) if x.size else float("nan")
+
+
 def spearman(a: np.ndarray, b: np.ndarray) -> float:
     ra, rb = np.argsort(np.argsort(a)), np.argsort(np.argsort(b))
     return float(np.corrcoef(ra, rb)[0, 1])
@@ -98,9 +103,9 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
     wall_gain = q(probe, data.act[rows]) - q_data[far]
     return {"run": str(run), "algorithm": loaded.algorithm, "capture": ds.config.reward.capture,
             "spearman": spearman(q_data, rtg),
-            "q_capture": float(q_data[captured].mean()), "rtg_capture": float(rtg[captured].mean()),
-            "q_hover": float(q_data[hovering].mean()), "rtg_hover": float(rtg[hovering].mean()),
-            "wall_gain": float(wall_gain.mean()), "far_states": int(far.sum())}
+            "q_capture": mean(q_data[captured]), "rtg_capture": mean(rtg[captured]),
+            "q_hover": mean(q_data[hovering]), "rtg_hover": mean(rtg[hovering]),
+            "wall_gain": mean(wall_gain), "far_states": int(far.sum())}
 
 
 def main(argv=None) -> int:

@@ -22,6 +22,8 @@ CLAIMS = [
      "madiff@inverse_model=learned,covert_guidance=0"),
     ("2: AMADP vs MACQL", "amadp", "macql"),
     ("2: AMADP vs OMAR", "amadp", "omar"),
+    ("2: AMADP vs IQL", "amadp", "iql"),
+    ("2: AMADP vs TD3+BC", "amadp", "td3bc"),
     ("2: AMADP vs BC", "amadp", "bc"),
     ("3: adaptive vs self-attention", "amadp", "amadp:attention=self"),
     ("3: adaptive vs no attention", "amadp", "amadp:attention=off"),

@@ -11,8 +11,9 @@ from covert_hunt.rows import Row
 from covert_hunt.viz.plots import plt
 
 ALGO_COLOURS = {"amadp": "tab:red", "madiff": "tab:blue", "omar": "tab:green", "macql": "tab:orange",
-                "bc": "tab:gray", "covert": "k", "greedy": "tab:purple"}
-ALGO_MARKERS = {"amadp": "o", "madiff": "s", "omar": "^", "macql": "v", "bc": "D"}  # overlapping curves stay visible
+                "iql": "tab:cyan", "td3bc": "tab:brown", "bc": "tab:gray", "covert": "k", "greedy": "tab:purple"}
+# overlapping curves stay visible
+ALGO_MARKERS = {"amadp": "o", "madiff": "s", "omar": "^", "macql": "v", "iql": "P", "td3bc": "X", "bc": "D"}
 VARIANT_STYLES = ("--", ":", "-.", (0, (5, 1, 1, 1, 1, 1)))  # the k-th variant of one learner
 
 
