@@ -105,7 +105,7 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
             "spearman": spearman(q_data, rtg),
             "q_capture": mean(q_data[captured]), "rtg_capture": mean(rtg[captured]),
             "q_hover": mean(q_data[hovering]), "rtg_hover": mean(rtg[hovering]),
-            "wall_gain": mean(wall_gain), "far_states": int(far.sum())}
+            "q_far": mean(q_data[far]), "wall_gain": mean(wall_gain), "far_states": int(far.sum())}
 
 
 def main(argv=None) -> int:
@@ -122,13 +122,14 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{'run':<58} {'capture':>8} {'rho(Q,G)':>9} {'Q capture':>10} {'G capture':>10} {'Q hover':>8} "
-          f"{'G hover':>8} {'wall +Q':>8}")
+          f"{'G hover':>8} {'Q far':>7} {'wall +Q':>8}")
     for r in rows:
         print(f"{r['run'][-58:]:<58} {r['capture']:>8.0f} {r['spearman']:>9.3f} {r['q_capture']:>10.2f} "
-              f"{r['rtg_capture']:>10.2f} {r['q_hover']:>8.2f} {r['rtg_hover']:>8.2f} {r['wall_gain']:>8.2f}")
-    print(f"G: the discounted return-to-go of the same transitions (the run's gamma and reward scale); wall +Q: "
-          f"Q with the nearest wall at {WALL_PROBE_M} m minus Q as stored, in states with the target > {FAR_M:.0f} m "
-          "from every hunter")
+              f"{r['rtg_capture']:>10.2f} {r['q_hover']:>8.2f} {r['rtg_hover']:>8.2f} {r['q_far']:>7.2f} "
+              f"{r['wall_gain']:>8.2f}")
+    print(f"G: the discounted return-to-go of the same transitions (the run's gamma and reward scale); Q far: the "
+          f"mean Q in states with the target > {FAR_M:.0f} m from every hunter; wall +Q: Q there with the nearest wall "
+          f"at {WALL_PROBE_M} m minus Q as stored")
     return 0
 
 

@@ -90,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_config_args(p)
     p.set_defaults(func=cmd_train_evader)
 
-    p = sub.add_parser("train", help="train an offline learner (amadp, madiff, omar, macql, bc)",
+    p = sub.add_parser("train", help=f"train an offline learner ({', '.join(ALGORITHMS)})",
                        description=cmd_train.__doc__)
     p.add_argument("algorithm", choices=list(ALGORITHMS), help="offline learner")
     p.add_argument("--dataset", required=True, help="dataset FILE.h5 from `covert-hunt collect`")
