@@ -1,0 +1,41 @@
+"""benchmarks/d3rlpy_check.py feeds d3rlpy the package's per-hunter transitions (skipped where the
+benchmark-only extra is not installed: `make d3rlpy` installs it)."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from covert_hunt.config import EnvConfig
+from covert_hunt.data.collect import collect
+from covert_hunt.data.schema import Dataset
+
+pytest.importorskip("d3rlpy")
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "d3rlpy_check.py"
+
+
+def test_per_hunter_episodes_and_a_policy_that_acts():
+    spec = importlib.util.spec_from_file_location("d3rlpy_check", BENCH)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    cfg = EnvConfig().override(["world.max_steps=30"])
+    ds = Dataset(*collect(cfg, "mixed", 4, seed=0, target="scripted"))
+    data = bench.per_hunter_dataset(ds)
+    M = cfg.world.num_hunters
+    assert data.size() == 4 * M                                       # each hunter's part of each episode
+    assert sum(ep.size() for ep in data.episodes) == ds.num_transitions * M
+    first = data.episodes[0]
+    np.testing.assert_array_equal(first.actions, ds["actions"][:first.size(), 0])
+    np.testing.assert_allclose(first.rewards[:, 0], ds["rewards"][:first.size(), 0])
+    algo = bench.make_algo("bc", 0)
+    algo.fit(data, n_steps=2, n_steps_per_epoch=2, show_progress=False,
+             logger_adapter=__import__("d3rlpy").logging.NoopAdapterFactory())
+    policy = bench.D3RLPYPolicy(cfg, algo, "bc")
+    policy.reset(2)
+    from covert_hunt.world import HuntWorld
+
+    world = HuntWorld(cfg, 2)
+    world.reset(seed=5)
+    act = policy.act(world.hunter_observations())
+    assert act.shape == (2, M, 2) and np.all(np.abs(act) <= 1)
