@@ -30,7 +30,6 @@ from covert_hunt.learn.mlp import (
     DEMO,
     QUICK,
     AgentMLP,
-    BaseConfig,
     Batch,
     MLPLearner,
     ObsNorm,
@@ -42,10 +41,11 @@ from covert_hunt.learn.mlp import (
     soft_update,
 )
 from covert_hunt.learn.protocol import LearnerSpec
+from covert_hunt.learn.td3 import CriticConfig
 
 
 @dataclass
-class IQLConfig(BaseConfig):
+class IQLConfig(CriticConfig):
     """IQL hyper-parameters: the paper's MuJoCo setting (2 x 256, Adam 3e-4, batch 256, tau 0.005,
     expectile 0.7, beta 3) with the discount and reward scale of the other Q-learners (gamma 0.95,
     rewards x 0.01) and BC's budget of gradient steps (20 000)."""
@@ -58,20 +58,14 @@ class IQLConfig(BaseConfig):
     """transitions per batch (IQL: 256)"""
     grad_clip: float = 0.0
     """per-hunter gradient-norm clip (IQL: none)"""
-    gamma: float = 0.95
-    """discount (the other Q-learners'; IQL's MuJoCo runs: 0.99)"""
     tau: float = 0.005
     """Polyak rate of the target critics (IQL: 0.005)"""
-    reward_scale: float = 0.01
-    """rewards are multiplied by this (the other Q-learners')"""
     expectile: float = 0.7
     """the value's expectile of the in-data Q (IQL MuJoCo: 0.7; AntMaze 0.9); 0.5 is SARSA's mean"""
     beta: float = 3.0
     """inverse temperature of the advantage weights (IQL MuJoCo: 3; AntMaze 10); 0 is plain BC"""
     max_weight: float = 100.0
     """the advantage weights are clipped at this (the authors' code: 100)"""
-    covert_weight: float = 0.0
-    """beyond the paper: add covert_weight x (+1 covert step, -1 not) to the dataset's reward (as MACQL's)"""
     train_steps: int = 20_000
     """gradient steps (BC's budget)"""
     eval_every: int = 2000
@@ -81,9 +75,7 @@ class IQLConfig(BaseConfig):
 
     def __post_init__(self):
         super().__post_init__()
-        check_ranges(self, {"gamma": (0.0, 1.0), "tau": (0.0, 1.0), "reward_scale": (0.0, None),
-                            "expectile": (0.5, 1.0), "beta": (0.0, None), "max_weight": (1e-6, None),
-                            "covert_weight": (0.0, None)})
+        check_ranges(self, {"expectile": (0.5, 1.0), "beta": (0.0, None), "max_weight": (1e-6, None)})
         if self.expectile >= 1.0:  # the range's open end
             raise ConfigError(f"IQL option expectile={self.expectile} must be below 1 (at 1 the value would be the "
                               "maximum over the data's actions, which the loss cannot fit); use e.g. 0.9")

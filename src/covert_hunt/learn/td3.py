@@ -35,8 +35,9 @@ from covert_hunt.learn.mlp import (
 
 
 @dataclass
-class TD3Config(BaseConfig):
-    """The TD3 fields every independent-TD3 learner has (OMAR's MPE values by default)."""
+class CriticConfig(BaseConfig):
+    """The fields of every learner with per-hunter critics (MACQL, OMAR, TD3+BC, IQL): discount,
+    target networks and reward (OMAR's MPE values by default)."""
 
     gamma: float = 0.95
     """discount (OMAR MPE)"""
@@ -45,12 +46,6 @@ class TD3Config(BaseConfig):
     reward_scale: float = 0.01
     """rewards are multiplied by this: ours are in [-24, 724] per step (1e-2 brings them to MPE
     tag's scale, about +10 per catch, so Q stays O(100) at gamma 0.95)"""
-    target_noise: float = 0.2
-    """std of the target-policy smoothing noise (TD3; OMAR's code uses none: 0)"""
-    noise_clip: float = 0.5
-    """the smoothing noise is clipped to +-this (TD3)"""
-    policy_delay: int = 2
-    """critic updates per actor and target update (TD3; OMAR's code: 1)"""
     covert_weight: float = 0.0
     """beyond the paper: add covert_weight x (+1 covert step, -1 not) to the dataset's reward,
     whose own covert term (eq. 18, +-nu = +-10) is ~1 % of the formation bonus (eq. 16, up to
@@ -59,8 +54,23 @@ class TD3Config(BaseConfig):
     def __post_init__(self):
         super().__post_init__()
         check_ranges(self, {"gamma": (0.0, 1.0), "tau": (0.0, 1.0), "reward_scale": (0.0, None),
-                            "target_noise": (0.0, None), "noise_clip": (0.0, None), "policy_delay": (1, None),
                             "covert_weight": (0.0, None)})
+
+
+@dataclass
+class TD3Config(CriticConfig):
+    """The TD3 fields every independent-TD3 learner has (TD3's values)."""
+
+    target_noise: float = 0.2
+    """std of the target-policy smoothing noise (TD3; OMAR's code uses none: 0)"""
+    noise_clip: float = 0.5
+    """the smoothing noise is clipped to +-this (TD3)"""
+    policy_delay: int = 2
+    """critic updates per actor and target update (TD3; OMAR's code: 1)"""
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_ranges(self, {"target_noise": (0.0, None), "noise_clip": (0.0, None), "policy_delay": (1, None)})
 
 
 class TD3Learner:
