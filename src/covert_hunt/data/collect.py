@@ -106,7 +106,8 @@ def collect(cfg: EnvConfig, tier: str, episodes: int, seed: int, target: str = "
            "success": np.asarray(success, dtype=bool), "returns": returns}
     attrs = {"tier": tier, "policies": [name for name, _ in plan],
              "policy_episodes": {name: n for name, n in plan}, "target_policy": target,
-             "seed": seed, "seed_scheme": SEED_SCHEME, "config": cfg.to_json(), "created_by": f"covert-hunt {__version__}",
+             "seed": seed, "seed_scheme": SEED_SCHEME, "config": cfg.to_json(),
+             "created_by": f"covert-hunt {__version__}",
              "roles": ["jammer"] + ["transmitter"] * (cfg.world.num_hunters - 1) + ["target"]}
     return arrays, eps, attrs
 

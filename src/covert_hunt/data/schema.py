@@ -9,16 +9,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from covert_hunt.files import atomic_path, deferred_interrupt
 from covert_hunt import __version__
 from covert_hunt.config import EnvConfig
+from covert_hunt.files import atomic_path, deferred_interrupt
 from covert_hunt.world.core import ENV_ID, ENV_VERSION
 
 SCHEMA_VERSION = 2
