@@ -33,7 +33,7 @@ from covert_hunt.data.relabel import with_reward
 from covert_hunt.data.samplers import returns_to_go
 from covert_hunt.data.schema import read_dataset
 from covert_hunt.learn.features import UNIT
-from covert_hunt.learn.runs import load_run
+from covert_hunt.learn.runs import load_run, run_files
 
 CRITICS = ("macql", "omar", "iql", "td3bc")
 WALL_PROBE_M = 7.5
@@ -69,10 +69,7 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
     loaded = load_run(run)
     if loaded.algorithm not in CRITICS:
         raise ConfigError(f"'{run}' is a {loaded.algorithm} run: it has no critic (choose {', '.join(CRITICS)})")
-    import json
-
-    meta = json.loads((run / "config.json").read_text())
-    ds = with_reward(read_dataset(meta["dataset"]), loaded.env_cfg)
+    ds = with_reward(read_dataset(run_files(run)[2]["dataset"]), loaded.env_cfg)
     learner, cfg = loaded.learner, loaded.cfg
     learner.attach(ds)
     core, data = learner.core, learner.data

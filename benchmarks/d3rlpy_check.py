@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from covert_hunt.config import ConfigError
-from covert_hunt.data.relabel import reward_overrides, with_reward
+from covert_hunt.data.relabel import relabel
 from covert_hunt.data.schema import read_dataset
 from covert_hunt.learn.mlp import feature_encoder
 from covert_hunt.learn.registry import learner
@@ -120,6 +120,7 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", metavar="reward.KEY=VALUE", help="relabel the dataset's reward")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
+    import d3rlpy
     import torch
 
     from covert_hunt.evaluation.evaluate import evaluate_policy
@@ -132,10 +133,7 @@ def main(argv=None) -> int:
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
     try:
-        ds = read_dataset(args.dataset)
-        rewards = reward_overrides(args.set)
-        if rewards:
-            ds = with_reward(ds, ds.config.override(rewards))
+        ds = relabel(read_dataset(args.dataset), args.set)
         check_disjoint(dataset_seeding(ds.attrs), args.split, 0, args.episodes, what="d3rlpy")
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
@@ -151,7 +149,7 @@ def main(argv=None) -> int:
             algo = make_algo(name, seed)
             start = time.perf_counter()
             algo.fit(data, n_steps=args.steps, n_steps_per_epoch=args.steps, show_progress=False,
-                     logger_adapter=__import__("d3rlpy").logging.NoopAdapterFactory())
+                     logger_adapter=d3rlpy.logging.NoopAdapterFactory())
             train_s = time.perf_counter() - start
             metrics, _ = evaluate_policy(D3RLPYPolicy(ds.config, algo, name), args.episodes, 0, "ddpg",
                                          folder, figures=False, split=args.split,

@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
 
     from covert_hunt.config import ConfigError
-    from covert_hunt.data.relabel import with_reward
+    from covert_hunt.data.relabel import relabel
     from covert_hunt.data.schema import read_dataset
     from covert_hunt.evaluation.statistics import interval
     from covert_hunt.learn.registry import check_row, learner
@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     table = []
     for row in rows:
         spec = learner(row.learner)
-        data = with_reward(ds, ds.config.override(row.reward_overrides)) if row.reward_overrides else ds
+        data = relabel(ds, row.reward_overrides)
         captured = []
         for seed in args.seeds:
             run = out / f"{row.slug}-s{seed}"

@@ -141,7 +141,7 @@ def _algo_overrides(items) -> dict:
 
 def cmd_train(args) -> int:
     """Train an offline learner on a dataset (resumable: rerun the same command to continue)."""
-    from covert_hunt.data.relabel import reward_overrides, with_reward
+    from covert_hunt.data.relabel import relabel, reward_overrides
     from covert_hunt.data.schema import read_dataset
     from covert_hunt.learn.registry import learner
     from covert_hunt.threads import set_threads
@@ -150,9 +150,7 @@ def cmd_train(args) -> int:
     cfg = algo.make_config(args.preset, **_algo_overrides(args.opt))
     rewards = reward_overrides(args.set)
     set_threads(args.threads)
-    ds = read_dataset(args.dataset)
-    if rewards:
-        ds = with_reward(ds, ds.config.override(rewards))
+    ds = relabel(read_dataset(args.dataset), rewards)
     ckpt = algo.train(ds, cfg, args.out, target=args.target, progress=not args.quiet, device=args.device)
     print(f"wrote {ckpt}; evaluate with `covert-hunt evaluate {args.out}`")
     return 0

@@ -52,6 +52,13 @@ def with_reward(ds: Dataset, cfg: EnvConfig) -> Dataset:
     return Dataset(arrays, episodes, attrs, ds.path)
 
 
+def relabel(ds: Dataset, overrides) -> Dataset:
+    """``ds`` under its own config with the ``reward.KEY=VALUE`` items ``overrides`` applied
+    (checked by :func:`reward_overrides`); ``ds`` itself when there are none."""
+    items = reward_overrides(overrides)
+    return with_reward(ds, ds.config.override(items)) if items else ds
+
+
 def reward_overrides(items) -> list[str]:
     """``--set`` items for a dataset's reward, checked: only ``reward.*`` keys (anything else
     would describe a world the dataset's episodes were not played in)."""

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 from covert_hunt.data.collect import collect_to_file
-from covert_hunt.data.relabel import with_reward
+from covert_hunt.data.relabel import relabel
 from covert_hunt.data.schema import read_dataset
 from covert_hunt.evaluation.evaluate import evaluate_policy
 from covert_hunt.experiments.plan import DatasetJob, GuardJob, ReferenceJob, TrainJob
@@ -55,8 +55,7 @@ def train_and_evaluate(job: TrainJob) -> dict:
     algo = learner(job.row.learner)  # the variant's options are in job.overrides
     cfg = algo.make_config(job.preset, **{**job.overrides, "seed": job.seed})
     ds = read_dataset(job.dataset)
-    if job.row.reward_overrides:  # amadp:reward.capture=...: the same episodes, relabelled
-        ds = with_reward(ds, ds.config.override(job.row.reward_overrides))
+    ds = relabel(ds, job.row.reward_overrides)  # amadp:reward.capture=...: the same episodes, relabelled
     run = folder / "run"
     algo.train(ds, cfg, run, target=job.target, progress=job.progress, stop_after=job.stop_after)
     timing = {"train_time_s": json.loads((run / "train_time.json").read_text())["wall_time_s_total"]}
