@@ -89,7 +89,7 @@ class OMARLearner(MACQLLearner):
         better = best_q > q_pi
         return torch.where(better[..., None], best_a, pi), better
 
-    def actor_loss(self, o, act, pi, q_pi) -> tuple[torch.Tensor, dict]:
+    def actor_loss(self, o, act, pi, q_pi, raw) -> tuple[torch.Tensor, dict]:
         """OMAR: coe ||pi - a*||^2 - (1 - coe) Q1(o, pi) (replaces MACQL's -Q1)."""
         cfg = self.cfg
         target, better = self.rectified_actions(o, pi.detach(), q_pi.detach())

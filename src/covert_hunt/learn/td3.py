@@ -25,8 +25,10 @@ from covert_hunt.learn.configs import check_ranges
 from covert_hunt.learn.mlp import (
     BaseConfig,
     Batch,
+    HeadingActor,
     ObsNorm,
     TwinCritic,
+    action_from_features,
     make_actor,
     optimise,
     per_agent_mean,
@@ -128,15 +130,21 @@ class TD3Learner:
 
     # --- actor
 
-    def actor_loss(self, o, act, pi, q_pi) -> tuple[torch.Tensor, dict]:
-        """TD3's: -Q1(o, pi(o)) (+ the shared action penalty in :meth:`actor_update`)."""
+    def actor_loss(self, o, act, pi, q_pi, raw) -> tuple[torch.Tensor, dict]:
+        """TD3's: -Q1(o, pi(o)) (+ the shared action penalty in :meth:`actor_update`). ``raw``: the
+        actor's action features (:meth:`HeadingActor.circular`) that ``pi`` was read from, or None
+        without heading features: what an imitation term regresses."""
         loss = per_agent_mean(-q_pi)
         return loss, {"train/actor_loss": loss.item() / self.M}
 
     def actor_update(self, o, act) -> dict:
         self.critic.requires_grad_(False)   # the actor's loss differentiates Q in a only
-        pi = self.actor(o)
-        loss, scalars = self.actor_loss(o, act, pi, self.critic.q1(o, pi))
+        if isinstance(self.actor, HeadingActor):
+            raw = self.actor.circular(o)
+            pi = action_from_features(raw)
+        else:
+            raw, pi = None, self.actor(o)
+        loss, scalars = self.actor_loss(o, act, pi, self.critic.q1(o, pi), raw)
         loss = loss + 1e-3 * per_agent_mean((pi ** 2).mean(-1))
         optimise(self.actor_opt, loss, self.actor, self.M, self.cfg.grad_clip)
         self.critic.requires_grad_(True)

@@ -60,13 +60,12 @@ PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 1000, "b
 class TD3BCLearner(TD3Learner):
     """Independent TD3 whose actor loss adds behaviour cloning."""
 
-    def actor_loss(self, o, act, pi, q_pi) -> tuple[torch.Tensor, dict]:
+    def actor_loss(self, o, act, pi, q_pi, raw) -> tuple[torch.Tensor, dict]:
         """TD3+BC: -lambda Q1(o, pi(o)) + ||pi(o) - a||^2 on the action features."""
         cfg = self.cfg
         lam = cfg.bc_alpha / q_pi.abs().mean().detach().clamp(min=1e-6)
-        if cfg.heading_features:
-            pred = self.actor.circular(o)
-            mimic = per_agent_mean(((pred - action_features(act, True)) ** 2).mean(-1))
+        if raw is not None:
+            mimic = per_agent_mean(((raw - action_features(act, True)) ** 2).mean(-1))
         else:
             mimic = per_agent_mean(((pi - act) ** 2).mean(-1))
         loss = mimic - lam * per_agent_mean(q_pi)
