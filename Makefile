@@ -43,7 +43,7 @@ sanity: $(STAMP)
 
 # The package's offline-RL learners against d3rlpy's on the same transitions and episodes (benchmark-only
 # extra; d3rlpy pins gymnasium 1.0.0, so it is installed without its pins beside its other requirements).
-D3RLPY_DATA ?= runs/paper/stages/dataset-6ccff70ee4/dataset.h5
+D3RLPY_DATA ?= runs/paper
 d3rlpy: $(STAMP)
 	$(BIN)/pip install --quiet -e ".[dev,d3rlpy]" && $(BIN)/pip install --quiet --no-deps "d3rlpy==2.8.1"
 	$(BIN)/python benchmarks/d3rlpy_check.py --dataset $(D3RLPY_DATA) --out runs/d3rlpy

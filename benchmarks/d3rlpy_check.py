@@ -16,7 +16,7 @@ MACQL is TD3-based (OMAR's); d3rlpy bootstraps a timed-out episode's last transi
 observation.
 
     pip install -e '.[d3rlpy]'       # a benchmark-only extra (make d3rlpy does it in .venv-d3rlpy)
-    python benchmarks/d3rlpy_check.py --dataset DATASET.h5 --out runs/d3rlpy [--set reward.capture=14600]
+    python benchmarks/d3rlpy_check.py --dataset runs/paper --out runs/d3rlpy [--set reward.capture=14600]
 """
 
 from __future__ import annotations
@@ -32,30 +32,33 @@ import numpy as np
 from covert_hunt.config import ConfigError
 from covert_hunt.data.relabel import relabel
 from covert_hunt.data.schema import read_dataset
-from covert_hunt.learn.mlp import feature_encoder
-from covert_hunt.learn.registry import learner
-from covert_hunt.policies.base import Policy
+from covert_hunt.experiments.stages import dataset_file
+from covert_hunt.learn.features import EgoFeatures
+from covert_hunt.learn.mlp import FeaturePolicy, transition_features
 
 ALGOS = ("iql", "td3bc", "cql", "bc")
 GAMMA, REWARD_SCALE = 0.95, 0.01  # the package's Q-learners'
+
+
+def hunter_features(env_cfg, features: str = "egocentric") -> EgoFeatures:
+    """The package's MLP learners' feature encoder (their default options: the clock included)."""
+    return EgoFeatures(env_cfg, covert=features == "covert", time=True)
 
 
 def per_hunter_dataset(ds, features: str = "egocentric"):
     """d3rlpy's MDPDataset of every hunter's transitions, each hunter's part of an episode one episode."""
     import d3rlpy
 
-    cfg = learner("iql").make_config("paper", features=features)
-    core = learner("iql").build(cfg, ds.config)
-    core.attach(ds)  # the package's features of every transition (with the target-velocity estimate)
-    obs, act, rew = (x.numpy() for x in (core.data.obs, core.data.act, core.data.rew))
+    obs, _ = transition_features(ds, hunter_features(ds.config, features))
+    act, rew = np.asarray(ds["actions"]), np.asarray(ds["rewards"])
     ep, term, trunc = ds.episodes, np.asarray(ds["terminations"]), np.asarray(ds["truncations"])
     order = [(s, n, i) for s, n in zip(ep["starts"], ep["lengths"], strict=True) for i in range(obs.shape[1])]
     idx = np.concatenate([np.arange(s, s + n) for s, n, _ in order])
     agent = np.concatenate([np.full(n, i) for _, n, i in order])
     return d3rlpy.dataset.MDPDataset(
-        observations=obs[idx, agent], actions=act[idx, agent], rewards=rew[idx, agent].astype(np.float32),
-        terminals=term[idx].astype(np.float32), timeouts=trunc[idx].astype(np.float32),
-        action_space=d3rlpy.ActionSpace.CONTINUOUS)
+        observations=obs[idx, agent].astype(np.float32), actions=act[idx, agent].astype(np.float32),
+        rewards=rew[idx, agent].astype(np.float32), terminals=term[idx].astype(np.float32),
+        timeouts=trunc[idx].astype(np.float32), action_space=d3rlpy.ActionSpace.CONTINUOUS)
 
 
 def make_algo(name: str, seed: int):
@@ -87,30 +90,21 @@ def make_algo(name: str, seed: int):
     raise ConfigError(f"unknown d3rlpy algorithm '{name}'; choose from {', '.join(ALGOS)}")
 
 
-class D3RLPYPolicy(Policy):
+class D3RLPYPolicy(FeaturePolicy):
     """A trained d3rlpy algorithm acting for every hunter through the package's feature encoder."""
 
     def __init__(self, env_cfg, algo, name: str):
-        from covert_hunt.learn.features import TargetTracker
+        super().__init__(env_cfg, f"d3rlpy-{name}", hunter_features(env_cfg))
+        self.algo = algo
 
-        super().__init__(env_cfg)
-        self.algo, self.name = algo, f"d3rlpy-{name}"
-        self.encoder = feature_encoder(learner("iql").make_config("paper"), env_cfg)
-        self.tracker = TargetTracker(env_cfg)
-
-    def reset(self, batch_size, mask=None):
-        self.tracker.reset(batch_size, mask)
-
-    def act(self, obs):
-        obs = np.asarray(obs, np.float32)
-        x = self.encoder(obs, self.tracker.update(obs))
-        a = self.algo.predict(x.reshape(-1, x.shape[-1]).astype(np.float32))
-        return np.clip(a.reshape(*x.shape[:-1], -1), -1.0, 1.0)
+    def decide(self, x):
+        return self.algo.predict(x.reshape(-1, x.shape[-1]).astype(np.float32)).reshape(*x.shape[:-1], -1)
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--dataset", required=True, help="dataset FILE.h5 (a reproduction's stages/dataset-*/dataset.h5)")
+    p.add_argument("--dataset", required=True,
+                   help="dataset FILE.h5, or a reproduction's --out folder (its dataset stage)")
     p.add_argument("--out", required=True, help="folder for each algorithm's metrics")
     p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     p.add_argument("--steps", type=int, default=20_000, help="gradient steps (the package's learners': 20 000)")
@@ -133,7 +127,7 @@ def main(argv=None) -> int:
 
     structlog.configure(wrapper_class=structlog.make_filtering_bound_logger(logging.WARNING))
     try:
-        ds = relabel(read_dataset(args.dataset), args.set)
+        ds = relabel(read_dataset(dataset_file(args.dataset)), args.set)
         check_disjoint(dataset_seeding(ds.attrs), args.split, 0, args.episodes, what="d3rlpy")
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -6,7 +6,7 @@ A row is the reproduction's grammar (``iql``, ``iql:beta=10``, ``td3bc:reward.ca
 its training options override the learner's ``paper`` preset. The test split is never touched
 here: the chosen settings become the preset, and `make reproduce` scores them on test once.
 
-    python studies/baseline_grid.py --dataset runs/paper/stages/dataset-6ccff70ee4/dataset.h5 \\
+    python studies/baseline_grid.py --dataset runs/paper \\
         --out runs/grid --rows iql iql:reward.capture=14600 td3bc --seeds 0 1 --episodes 200
 """
 
@@ -22,7 +22,7 @@ import numpy as np
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--dataset", required=True)
+    p.add_argument("--dataset", required=True, help="dataset FILE.h5, or a reproduction's --out folder")
     p.add_argument("--out", required=True)
     p.add_argument("--rows", nargs="+", required=True)
     p.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -34,6 +34,7 @@ def main(argv=None) -> int:
     from covert_hunt.data.relabel import relabel
     from covert_hunt.data.schema import read_dataset
     from covert_hunt.evaluation.statistics import interval
+    from covert_hunt.experiments.stages import dataset_file
     from covert_hunt.learn.registry import check_row, learner
     from covert_hunt.learn.runs import evaluate_runs
     from covert_hunt.rows import Row
@@ -42,7 +43,7 @@ def main(argv=None) -> int:
     set_threads(args.threads)
     try:
         rows = [check_row(Row.parse(text)) for text in args.rows]
-        ds = read_dataset(args.dataset)
+        ds = read_dataset(dataset_file(args.dataset))
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -16,7 +16,7 @@ from covert_hunt.config import ConfigError
 from covert_hunt.experiments.presets import make_plan
 from covert_hunt.experiments.reproduce import reproduce
 from covert_hunt.experiments.runner import run_jobs
-from covert_hunt.experiments.stages import config_hash
+from covert_hunt.experiments.stages import config_hash, dataset_file, mark_done
 from covert_hunt.rows import Row
 
 TINY = {"train_steps": 6, "eval_every": 3, "eval_episodes": 2, "checkpoint_every": 2, "sampling_steps": 2}
@@ -84,6 +84,22 @@ def test_plan_is_typed_and_its_environment_parsed_once():
 def test_config_hash_ignores_key_order_and_sees_values():
     assert config_hash({"a": 1, "b": [1, 2]}) == config_hash({"b": [1, 2], "a": 1})
     assert config_hash({"a": 1}) != config_hash({"a": 2})
+
+
+def test_a_reproduction_folder_names_its_one_finished_dataset(tmp_path):
+    with pytest.raises(ConfigError, match="does not exist"):
+        dataset_file(tmp_path / "nowhere")
+    with pytest.raises(ConfigError, match="no finished dataset stage"):
+        dataset_file(tmp_path)
+    (tmp_path / "stages" / "dataset-aaaa").mkdir(parents=True)      # unfinished: not a dataset yet
+    with pytest.raises(ConfigError, match="no finished dataset stage"):
+        dataset_file(tmp_path)
+    mark_done(tmp_path / "stages" / "dataset-bbbb", {})
+    assert dataset_file(tmp_path) == tmp_path / "stages" / "dataset-bbbb" / "dataset.h5"
+    assert dataset_file(tmp_path / "stages" / "dataset-bbbb" / "done.json").name == "done.json"  # a file as given
+    mark_done(tmp_path / "stages" / "dataset-cccc", {})
+    with pytest.raises(ConfigError, match="2 dataset stages"):
+        dataset_file(tmp_path)
 
 
 def test_reproduce_cli_quick_preset_end_to_end(tmp_path, capsys):

@@ -8,6 +8,7 @@ import hashlib
 import json
 from pathlib import Path
 
+from covert_hunt.config import ConfigError
 from covert_hunt.jsonio import write_json
 
 
@@ -37,3 +38,19 @@ def mark_done(folder: Path, result: dict) -> dict:
     folder.mkdir(parents=True, exist_ok=True)
     write_json(folder / "done.json", result)
     return result
+
+
+def dataset_file(path: str | Path) -> Path:
+    """A dataset ``FILE.h5`` as given, or the one finished dataset stage of a reproduction's
+    folder (``runs/paper`` -> ``runs/paper/stages/dataset-HASH/dataset.h5``), so that tools need
+    not name a stage's hash."""
+    path = Path(path)
+    if path.is_file():
+        return path
+    if not path.is_dir():
+        raise ConfigError(f"dataset {path} does not exist: give a dataset .h5 file or a reproduction's --out folder")
+    found = sorted(f / "dataset.h5" for f in (path / "stages").glob("dataset-*") if read_done(f) is not None)
+    if len(found) != 1:
+        what = f"{len(found)} dataset stages ({', '.join(map(str, found))})" if found else "no finished dataset stage"
+        raise ConfigError(f"{path} holds {what}: give the dataset .h5 file itself")
+    return found[0]

@@ -294,13 +294,15 @@ def feature_encoder(cfg, env_cfg) -> EgoFeatures | None:
     return EgoFeatures(env_cfg, covert=cfg.features == "covert", time=cfg.time_feature)
 
 
-class MLPHunterPolicy(Policy):
-    """A deterministic per-hunter actor: obs (B, M, obs_dim) -> actions (B, M, 2) in [-1, 1],
-    through the learner's feature encoder (which remembers each episode's last observation)."""
+class FeaturePolicy(Policy):
+    """Per-hunter decisions on the learner's features: obs (B, M, obs_dim) -> actions (B, M, 2) in
+    [-1, 1]. The encoder reads each episode's target-velocity estimate from the tracker;
+    :meth:`decide` maps the features (B, M, d) to actions (a subclass: a torch actor, or another
+    library's policy)."""
 
-    def __init__(self, cfg, actor: AgentMLP, norm: ObsNorm, name: str, encoder: EgoFeatures | None = None):
+    def __init__(self, cfg, name: str, encoder: EgoFeatures | None = None):
         super().__init__(cfg)
-        self.actor, self.norm, self.name, self.encoder = actor.eval(), norm.eval(), name, encoder
+        self.name, self.encoder = name, encoder
         self.tracker = TargetTracker(cfg)
 
     def reset(self, batch_size, mask=None):
@@ -309,9 +311,22 @@ class MLPHunterPolicy(Policy):
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
         x = obs if self.encoder is None else self.encoder(obs, self.tracker.update(obs))
+        return np.clip(self.decide(x), -1.0, 1.0)
+
+    def decide(self, x: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+
+class MLPHunterPolicy(FeaturePolicy):
+    """A deterministic per-hunter torch actor on the normalised features."""
+
+    def __init__(self, cfg, actor: AgentMLP, norm: ObsNorm, name: str, encoder: EgoFeatures | None = None):
+        super().__init__(cfg, name, encoder)
+        self.actor, self.norm = actor.eval(), norm.eval()
+
+    def decide(self, x: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            a = self.actor(self.norm(torch.as_tensor(x)))
-        return np.clip(a.numpy(), -1.0, 1.0)
+            return self.actor(self.norm(torch.as_tensor(x))).numpy()
 
 
 # ----------------------------------------------------------------------------- learner
@@ -348,6 +363,17 @@ def top_episode_rows(ds, fraction: float, min_covert_share: float = 0.0) -> np.n
     return np.concatenate([np.arange(s, s + n) for s, n in zip(ep["starts"][keep], ep["lengths"][keep], strict=True)])
 
 
+def transition_features(ds, encoder: EgoFeatures | None) -> tuple[np.ndarray, np.ndarray]:
+    """What a learner reads of every transition's observation and next observation (N, M, d): the
+    encoder's features, with the target-velocity estimate tracked along each episode as the
+    policy tracks it when acting, or the observations as they are (encoder None)."""
+    obs, nxt = ds["observations"], ds["next_observations"]
+    if encoder is None:
+        return obs, nxt
+    est, est_next = target_estimates(obs, ds.episodes["starts"], ds.episodes["lengths"], ds.config, nxt)
+    return encoder(obs, est), encoder(nxt, est_next)
+
+
 class MLPLearner:
     """An MLP learner's update rule (``core``: BC, MACQL or OMAR) on the hunt: its feature
     encoder, its data as tensors and its policy; the protocol of :mod:`covert_hunt.learn.loop`."""
@@ -366,12 +392,10 @@ class MLPLearner:
     def attach(self, ds) -> None:
         """Features of every transition (with the target-velocity estimate along its episode)
         and their normaliser; the whole dataset as tensors, indexed once per batch."""
-        obs, nxt = ds["observations"], ds["next_observations"]
+        obs, nxt = transition_features(ds, self.encoder)
         if self.encoder is None:
             mean, std = observation_stats(ds)
         else:
-            est, est_next = target_estimates(obs, ds.episodes["starts"], ds.episodes["lengths"], ds.config, nxt)
-            obs, nxt = self.encoder(obs, est), self.encoder(nxt, est_next)
             flat = obs.reshape(-1, obs.shape[-1]).astype(np.float64)
             mean, std = flat.mean(0), flat.std(0)
         self.core.norm.load_state_dict(ObsNorm(mean, std).state_dict())
