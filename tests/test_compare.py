@@ -17,24 +17,30 @@ def outcomes(captured, violations, steps, first=None, start=0.0):
                     np.zeros((n, 2, 3)))
 
 
-def test_the_paired_difference_and_its_standard_error():
-    """Success: the mean of the per-episode differences and its standard error (ddof 1); the
-    episodes each side alone captured; violations: the pooled rates after the first covert step;
-    the first covert step: the median change over episodes covert in both."""
-    base = outcomes([1, 1, 0, 1], [2, 0, 4, 0], [100, 100, 100, 100], first=[10, 12, 14, -1])
-    other = outcomes([1, 0, 1, 1], [0, 0, 1, 1], [100, 100, 50, 50], first=[8, 12, 20, 9])
+def test_the_paired_difference_its_interval_and_the_seeds_as_clusters():
+    """Success: the mean per-episode difference, its bootstrap standard error near the paired
+    one (ddof 1) and an interval around it; the episodes each side alone captured; violations: the
+    pooled rates after the first covert step; the first covert step: the median change over the
+    episodes covert in both. A pair repeated is no new training seed: the error does not shrink."""
+    base = outcomes([1, 1, 0, 1, 1, 1, 0, 1], [2, 0, 4, 0] * 2, [100] * 8, first=[10, 12, 14, -1] * 2)
+    other = outcomes([1, 0, 1, 1, 1, 1, 1, 1], [0, 0, 1, 1] * 2, [100, 100, 50, 50] * 2, first=[8, 12, 20, 9] * 2)
     r = paired_difference([base], [other])
-    d = np.array([0, -1, 1, 0])
-    assert r["success"] == pytest.approx((0.75, 0.75, 0.0, d.std(ddof=1) / 2))
-    assert (r["won"], r["lost"]) == (1, 1)
-    assert r["violations"][:3] == pytest.approx((6 / 400, 2 / 300, 2 / 300 - 6 / 400))
-    assert r["violations"][3] > 0
-    assert r["first_covert"] == pytest.approx(np.median([-2, 0, 6]))
-    # pairs pool: two copies of the same pair halve the variance of the mean, not its value
+    d = np.array([0, -1, 1, 0, 0, 0, 1, 0])
+    assert r["success"][:3] == pytest.approx((0.75, 0.875, 0.125))
+    assert r["success"][3] == pytest.approx(d.std(ddof=1) / np.sqrt(8), rel=0.2)
+    assert r["success_ci"][0] < 0.125 < r["success_ci"][1] and r["success_verdict"] == "not shown at this power"
+    assert r["success_mdd"] == pytest.approx(2.8016 * r["success"][3], rel=1e-3)
+    assert (r["won"], r["lost"]) == (2, 1)
+    assert r["violations"][:3] == pytest.approx((12 / 800, 4 / 600, 4 / 600 - 12 / 800))
+    assert r["violations"][3] > 0 and r["violations_ci"][0] < r["violations"][2] < r["violations_ci"][1]
+    assert r["first_covert"] == pytest.approx(np.median([-2, 0, 6] * 2))
     two = paired_difference([base, base], [other, other])
-    assert two["episodes"] == 8 and two["success"][2] == 0.0 and two["success"][3] < r["success"][3]
+    assert two["episodes"] == 16 and two["success"][2] == pytest.approx(0.125)
+    assert two["success"][3] == pytest.approx(r["success"][3], rel=0.1)
     same = paired_difference([base], [base])
     assert same["success"][2:] == (0.0, 0.0) and same["violations"][2:] == (0.0, 0.0)
+    with pytest.raises(ConfigError, match="the pairs hold 4 and 8 episodes"):
+        paired_difference([base, outcomes([1] * 4, [0] * 4, [9] * 4)], [other, outcomes([1] * 4, [0] * 4, [9] * 4)])
 
 
 def test_compare_refuses_evaluations_of_different_episodes():

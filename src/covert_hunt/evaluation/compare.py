@@ -3,14 +3,12 @@
 Two evaluations with the same evaluation seed and number of episodes play the same episodes —
 the start, the obstacles and the target's first draws come from the seed — so their outcomes are
 paired episode by episode, and the difference of two success rates is measured with most of the
-episode-to-episode variation removed. With 50 episodes one success rate near 90 % has a standard
-error of about 4 points; the paired difference of a planner guarded and unguarded over three
-seeds of 50, about 2 (docs/log/guard.md, "paired differences"). A criterion like issue 12's "success
-within 3 points of the same policy unguarded" is read here as a difference with its standard error.
+episode-to-episode variation removed. A criterion such as "success within 3 points of the same
+policy unguarded" is read here as a difference with its interval and minimum detectable difference.
 
 :func:`load_outcomes` reads an evaluation folder (``metrics.json`` and ``rollout.npz``, as
 ``covert-hunt evaluate`` and ``simulate`` write them); :func:`paired_difference` compares lists of
-them pair by pair (one pair a training seed) and pools the pairs.
+them pair by pair (one pair a training seed) with the crossed bootstrap of the published tables.
 """
 
 from __future__ import annotations
@@ -23,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from covert_hunt.config import ConfigError
+from covert_hunt.evaluation import statistics as st
 from covert_hunt.evaluation.rollout import first_covert_index
 
 
@@ -71,13 +70,17 @@ def load_outcomes(folder: str | Path) -> Outcomes:
 
 
 def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
-    """``other`` minus ``base``, pair by pair (same episodes, e.g. one training seed each), pooled.
+    """``other`` minus ``base``, pair by pair (pair s: one training seed's run evaluated two ways,
+    or two runs of seed s), over the same episodes.
 
-    ``success`` is the mean per-episode difference with its standard error (paired); ``won`` and
-    ``lost`` the episodes only ``other`` or only ``base`` captured. ``violations`` are the two
-    pooled rates after the first covert step and their difference, its standard error by the
-    episodes (each episode's steps a cluster). ``first_covert`` is the median over episodes covert
-    in both of the difference in the first covert step [decisions]."""
+    The pairs form S × E matrices and the differences are :mod:`covert_hunt.evaluation.statistics`'
+    crossed bootstrap with the seeds paired: episodes cluster by training seed, so a second seed
+    adds its own variation instead of halving the error. ``success``: the two rates, their
+    difference and its standard error, with ``success_ci``, ``success_mdd`` and ``success_verdict``;
+    ``won`` and ``lost`` the episodes only ``other`` or only ``base`` captured; ``violations``: the
+    two pooled rates after the first covert step, their difference and its standard error (with
+    ``violations_ci``); ``first_covert``: the median change of the first covert step [decisions]
+    over the episodes covert on both sides."""
     if len(base) != len(other) or not base:
         raise ConfigError(f"compare takes pairs: as many base folders as others, got {len(base)} and {len(other)}")
     for b, o in zip(base, other, strict=True):
@@ -91,45 +94,46 @@ def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
                 hint = (f"splits {b.split} and {o.split}, seeds {b.seed} and {o.seed}, {len(b.captured)} and "
                         f"{len(o.captured)} episodes: evaluate both with the same --split, --seed and --episodes")
             raise ConfigError(f"'{b.folder}' and '{o.folder}' did not play the same episodes ({hint})")
-    cat = {key: [np.concatenate([getattr(x, key) for x in side]) for side in (base, other)]
-           for key in ("captured", "violations", "steps", "first_covert")}
-    n = len(cat["captured"][0])
-    diff = cat["captured"][1].astype(float) - cat["captured"][0]
-    rates, residual = [], np.zeros(n)
-    for side, sign in ((0, -1.0), (1, 1.0)):
-        v, s = cat["violations"][side], cat["steps"][side]
-        rate = v.sum() / s.sum() if s.sum() else float("nan")
-        rates.append(rate)
-        if s.sum():
-            residual += sign * (v - rate * s) / s.sum()    # linearised ratio estimator, per episode
-    both = (cat["first_covert"][0] >= 0) & (cat["first_covert"][1] >= 0)
+    counts = sorted({len(x.captured) for x in base})
+    if len(counts) > 1:
+        raise ConfigError(f"the pairs hold {' and '.join(map(str, counts))} episodes: evaluate every pair on as many "
+                          "episodes (--episodes)")
+    m = {key: [np.stack([getattr(x, key) for x in side]).astype(float) for side in (base, other)]
+         for key in ("captured", "violations", "steps", "first_covert")}
+    success = st.difference(m["captured"][0], m["captured"][1], paired_seeds=True)
+    rates = [st.ratio_interval(m["violations"][i], m["steps"][i]).value for i in (0, 1)]
+    viol = st.ratio_difference((m["violations"][0], m["steps"][0]), (m["violations"][1], m["steps"][1]),
+                               paired_seeds=True)
+    diff = m["captured"][1] - m["captured"][0]
+    first = m["first_covert"]
+    both = (first[0] >= 0) & (first[1] >= 0)
     return {
-        "episodes": n, "pairs": len(base),
-        "success": (float(cat["captured"][0].mean()), float(cat["captured"][1].mean()),
-                    float(diff.mean()), _se(diff)),
+        "episodes": diff.size, "pairs": len(base),
+        "success": (float(m["captured"][0].mean()), float(m["captured"][1].mean()), success["value"], success["se"]),
+        "success_ci": (success["low"], success["high"]), "success_mdd": success["mdd"],
+        "success_verdict": success["verdict"],
         "won": int((diff > 0).sum()), "lost": int((diff < 0).sum()),
-        "violations": (rates[0], rates[1], rates[1] - rates[0],
-                       float(np.sqrt(n / max(n - 1, 1) * (residual**2).sum()))),
-        "first_covert": float(np.median(cat["first_covert"][1][both] - cat["first_covert"][0][both]))
-        if both.any() else float("nan"),
+        "violations": (rates[0], rates[1], viol["value"], viol["se"]), "violations_ci": (viol["low"], viol["high"]),
+        "first_covert": float(np.median(first[1][both] - first[0][both])) if both.any() else float("nan"),
     }
-
-
-def _se(x: np.ndarray) -> float:
-    return float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")
 
 
 def format_comparison(result: dict) -> str:
     """The comparison as the CLI prints it."""
     base, other, d, se = result["success"]
+    lo, hi = result["success_ci"]
     vb, vo, dv, sev = result["violations"]
+    vlo, vhi = result["violations_ci"]
     lines = [f"paired comparison: {result['episodes']} episodes in {result['pairs']} pair(s), other minus base",
              "-" * 78,
              f"{'success rate':36s} {100 * base:6.1f} % -> {100 * other:6.1f} %   {100 * d:+6.1f} ± {100 * se:.1f} "
-             f"points  (+{result['won']} / -{result['lost']} episodes)",
+             f"points [{100 * lo:+.1f}, {100 * hi:+.1f}]  (+{result['won']} / -{result['lost']} episodes)",
+             f"{'':36s} {result['success_verdict']}; minimum detectable difference {100 * result['success_mdd']:.1f}"
+             " points",
              f"{'violations after first covert step':36s} {100 * vb:6.2f} % -> {100 * vo:6.2f} %   {100 * dv:+6.2f} ± "
-             f"{100 * sev:.2f} points",
+             f"{100 * sev:.2f} points [{100 * vlo:+.2f}, {100 * vhi:+.2f}]",
              f"{'first covert step, median change':36s} {result['first_covert']:+.1f} decisions",
              "-" * 78,
-             "± : standard error of the paired difference (episodes as the unit)"]
+             "± : bootstrap standard error of the paired difference, [ ] its 95 % interval (episodes and the pairs'",
+             "    seeds resampled: each pair is one training seed)"]
     return "\n".join(lines) + "\n"

@@ -102,17 +102,38 @@ def interval(scores, aggregate: str = "mean", reps: int = REPS, seed: int = 0) -
     return _estimate(AGGREGATES[aggregate](m.ravel()), _replicates(m, aggregate, s_idx, e_idx))
 
 
+def _pooled(num: np.ndarray, den: np.ndarray, s_idx: np.ndarray | None = None, e_idx: np.ndarray | None = None):
+    """sum(num) / sum(den): of the matrices (a float), or of each bootstrap replicate (an array)."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if s_idx is None:
+            return float(num.sum() / den.sum()) if den.sum() else float("nan")
+        take = (s_idx[:, :, None], e_idx[:, None, :])
+        return num[take].sum(axis=(1, 2)) / den[take].sum(axis=(1, 2))
+
+
 def ratio_interval(numerator, denominator, reps: int = REPS, seed: int = 0) -> Estimate:
     """A pooled rate sum(numerator) / sum(denominator) over S × E matrices (violations over the
     steps after the first covert step), with the crossed bootstrap's interval."""
     num, den = _matrix(numerator), _matrix(denominator)
     rng = np.random.default_rng(seed)
     s_idx, e_idx = _draws(rng, num.shape[0], reps), _draws(rng, num.shape[1], reps)
-    take = (s_idx[:, :, None], e_idx[:, None, :])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        boot = num[take].sum(axis=(1, 2)) / den[take].sum(axis=(1, 2))
-        point = num.sum() / den.sum() if den.sum() else float("nan")
-    return _estimate(float(point), boot)
+    return _estimate(_pooled(num, den), _pooled(num, den, s_idx, e_idx))
+
+
+def ratio_difference(base: tuple, other: tuple, paired_seeds: bool = False, reps: int = REPS, seed: int = 0) -> dict:
+    """``other``'s pooled rate minus ``base``'s, each a (numerator, denominator) pair of S × E
+    matrices over the same E episodes, resampled as :func:`difference` resamples."""
+    (an, ad), (bn, bd) = (tuple(_matrix(x) for x in side) for side in (base, other))
+    if an.shape[1] != bn.shape[1]:
+        raise ValueError(f"the rows played different episodes ({an.shape[1]} and {bn.shape[1]})")
+    if paired_seeds and an.shape[0] != bn.shape[0]:
+        raise ValueError("paired seeds need as many seeds on both sides")
+    rng = np.random.default_rng(seed)
+    e_idx = _draws(rng, an.shape[1], reps)
+    sa = _draws(rng, an.shape[0], reps)
+    sb = sa if paired_seeds else _draws(rng, bn.shape[0], reps)
+    est = _estimate(_pooled(bn, bd) - _pooled(an, ad), _pooled(bn, bd, sb, e_idx) - _pooled(an, ad, sa, e_idx))
+    return {**est.as_dict(), "mdd": MDD_Z * est.se, "verdict": verdict(est)}
 
 
 def difference(base, other, aggregate: str = "mean", paired_seeds: bool = False, reps: int = REPS,
