@@ -58,17 +58,20 @@ class GapSeekingEvader(Policy):
         w = self.cfg.world
         view = decode_target(obs, self.target_layout, w.arena_size)
         rel = view.hunters - view.position[:, None]
-        bearings = np.arctan2(rel[..., 1], rel[..., 0])
         heading = view.heading.copy()
-        for b in np.flatnonzero(view.known.any(axis=1)):
-            known = np.sort(bearings[b][view.known[b]])
-            if known.size == 1:
-                heading[b] = -rel[b][view.known[b]][0]
-            else:
-                gaps = np.diff(np.r_[known, known[0] + 2 * np.pi])
-                i = int(np.argmax(gaps))
-                aim = known[i] + gaps[i] / 2
-                heading[b] = np.cos(aim), np.sin(aim)
+        count = view.known.sum(axis=1)
+        # the known hunters' bearings sorted, the unknown ones (4 pi, past any bearing) after them;
+        # gap j runs from bearing j to the next known one, the last known one's gap wraps to the first
+        bearings = np.sort(np.where(view.known, np.arctan2(rel[..., 1], rel[..., 0]), 4 * np.pi), axis=1)
+        j = np.arange(bearings.shape[1])
+        nxt = np.where(j + 1 < count[:, None], np.roll(bearings, -1, axis=1), bearings[:, :1] + 2 * np.pi)
+        gaps = np.where(j < count[:, None], nxt - bearings, -np.inf)
+        i = np.argmax(gaps, axis=1)[:, None]
+        aim = (np.take_along_axis(bearings, i, 1) + np.take_along_axis(gaps, i, 1) / 2)[:, 0]
+        many = count >= 2
+        heading[many] = np.stack([np.cos(aim[many]), np.sin(aim[many])], -1)
+        one = count == 1
+        heading[one] = -rel[one][view.known[one]]
         heading /= np.maximum(np.linalg.norm(heading, axis=-1, keepdims=True), 1e-9)
         centre = (w.arena_size / 2 - view.position) / w.arena_size
         push = avoidance(view.position[:, None], view.obstacles, w.arena_size, self.reach)[:, 0]
