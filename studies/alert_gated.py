@@ -1,6 +1,7 @@
 """Where being heard costs the hunt: the alert-gated target (configs/alert_gated.yaml).
 
     .venv/bin/python studies/alert_gated.py [--episodes 200] [--split test] [--figures docs/figures]
+    .venv/bin/python studies/alert_gated.py --set covert.detector=radiometer --table-only   # a variant
 
 Plays the scripted hunters (greedy, never covert; the covert controller and its degraded
 variants; each with and without the covert guard) against the gap-seeking evader in the
@@ -18,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from covert_hunt.config import EnvConfig
+from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.evaluation.rollout import rollout, summarise
 from covert_hunt.evaluation.statistics import difference, interval
 from covert_hunt.policies import make_hunter_policy, make_target_policy
@@ -46,8 +47,14 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200)
     parser.add_argument("--split", default="test", choices=["validation", "test"])
     parser.add_argument("--figures", help="write alert_gated_eps.png and alert_gated_sprint.png here")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override the scenario (e.g. covert.detector=radiometer)")
+    parser.add_argument("--table-only", action="store_true", help="the table and the difference, no curves")
     args = parser.parse_args()
-    start, base = time.perf_counter(), EnvConfig.from_yaml(CONFIG)
+    try:
+        start, base = time.perf_counter(), EnvConfig.from_yaml(CONFIG).override(args.set)
+    except ConfigError as err:
+        raise SystemExit(f"error: {err}") from None
 
     print(f"| hunters | {args.split} episodes | success [95 % CI] | decisions to capture (median) | "
           "violations after first covert step | detections per step |\n|---|---|---|---|---|---|")
@@ -62,6 +69,9 @@ def main() -> None:
     print(f"\ncovert - greedy, episodes paired: {100 * d['value']:+.1f} [{100 * d['low']:+.1f}, "
           f"{100 * d['high']:+.1f}] points (minimum detectable difference {100 * d['mdd']:.1f}; {d['verdict']})")
 
+    if args.table_only:
+        print(f"({time.perf_counter() - start:.0f} s)")
+        return
     curves = {"eps": [], "sprint": []}
     for eps in EPSILONS:
         ro = play(base.override([f"covert.epsilon={eps}"]), "covert", args.episodes, args.split)
