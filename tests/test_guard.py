@@ -335,7 +335,7 @@ def test_recovery_over_more_decisions_turns_hunters_round():
         stop[0, :, 1], stop[0, 0, 0] = -1.0, 0.0
         g = CovertGuard(Spy(CFG, stop), recovery=recovery)
         g.reset(1)
-        g._reached[:] = True                                                 # it has been covert before
+        g.assume_covert_once()
         out = g.act(world.hunter_observations())
         assert not g.met[0] and TIERS[g.tier[0]] == "recovering"
         heading = np.pi * out[0, 1:, 0]
@@ -431,7 +431,7 @@ def test_a_pair_pinned_on_a_wall_is_freed():
     into_wall = np.array([[[0.28, 1.0], [0.26, 0.8], [0.0, 0.7]]])       # what OMAR proposed
     guard = CovertGuard(Spy(CFG, into_wall))
     guard.reset(1)
-    guard._reached[:] = True                                             # it had been covert before
+    guard.assume_covert_once()
     south = np.array([[-0.5, 1.0]])
     start = world.hunter_positions()[0, 0].copy()
     for _ in range(10):

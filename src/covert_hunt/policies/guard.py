@@ -267,6 +267,14 @@ class CovertGuard(Policy):
         formation not yet covert being "forming"; None before the first decision."""
         return None if self._reached is None else self._reached.copy()
 
+    def assume_covert_once(self, mask=None) -> None:
+        """Treat the episodes in ``mask`` (all by default) as having met the bound before: a hunt
+        picked up mid-way, whose formation left the bound (the ``recovering`` tier, not ``forming``).
+        Call after :meth:`reset`."""
+        if self._reached is None:
+            raise RuntimeError("assume_covert_once needs reset(batch_size) first")
+        self._reached[slice(None) if mask is None else np.asarray(mask, bool)] = True
+
     # -------------------------------------------------------------------- act
     def act(self, obs):
         raw = np.asarray(self.policy.act(obs), dtype=float)
