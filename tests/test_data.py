@@ -18,6 +18,7 @@ from covert_hunt.data.schema import (
     TRANSITION_FIELDS,
     Dataset,
     DatasetError,
+    read_attrs,
     read_dataset,
     write_dataset,
 )
@@ -273,9 +274,20 @@ def test_wrong_version_or_env(written, tmp_path, attr, value, needle):
     path = _copy(written, tmp_path / "v.h5")
     with h5py.File(path, "r+") as f:
         f.attrs[attr] = value
-    with pytest.raises(DatasetError, match=needle) as exc:
-        read_dataset(path)
-    assert len(str(exc.value).splitlines()) == 1
+    for read in (read_dataset, read_attrs):
+        with pytest.raises(DatasetError, match=needle) as exc:
+            read(path)
+        assert len(str(exc.value).splitlines()) == 1
+
+
+def test_attributes_alone_are_the_datasets(written, tmp_path):
+    full = read_dataset(written).attrs
+    assert read_attrs(written) == {k: v for k, v in full.items() if k != "normalisers"}
+    with pytest.raises(DatasetError, match="not found"):
+        read_attrs(tmp_path / "nowhere.h5")
+    (tmp_path / "junk.h5").write_text("this is not HDF5\n" * 50)
+    with pytest.raises(DatasetError, match="truncated or corrupt"):
+        read_attrs(tmp_path / "junk.h5")
 
 
 @pytest.mark.parametrize("name, index", [("rewards", (0, 0)), ("observations", (5, 1, 2)),

@@ -176,25 +176,48 @@ def write_dataset(path: str | Path, arrays: dict, episodes: dict, attrs: dict,
     return path
 
 
-def read_dataset(path: str | Path, verify: bool = True) -> Dataset:
-    """Load a dataset into memory, checking versions and (by default) the checksum."""
-    path = Path(path)
+def _opened(path: Path) -> Path:
     if path.is_dir():
         raise DatasetError(f"dataset '{path}' is a folder; pass the .h5 file written by `covert-hunt collect`")
     if not path.is_file():
         partial = any(path.parent.glob(f"{path.name}*.partial")) if path.parent.is_dir() else False
         hint = " (an unfinished collection left a .partial file; collect again)" if partial else ""
         raise DatasetError(f"dataset '{path}' not found{hint}")
+    return path
+
+
+def _versioned_attrs(f: h5py.File, path: Path) -> dict:
+    """The file's attributes, refused in one line when its schema or environment is not this version's."""
+    attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    schema = attrs.get("schema_version")
+    if schema != SCHEMA_VERSION:
+        raise DatasetError(f"dataset '{path}' has schema version {schema}, this covert-hunt reads "
+                           f"{SCHEMA_VERSION}; collect it again with this version")
+    if attrs.get("env_id") != ENV_ID:
+        raise DatasetError(f"dataset '{path}' was made on {attrs.get('env_id')}, this package "
+                           f"simulates {ENV_ID}; collect it again")
+    return attrs
+
+
+def read_attrs(path: str | Path) -> dict:
+    """A dataset's attributes alone (its config, seeding, behaviour policies), without its arrays."""
+    path = _opened(Path(path))
     try:
         with h5py.File(path, "r") as f:
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-            schema = attrs.get("schema_version")
-            if schema != SCHEMA_VERSION:
-                raise DatasetError(f"dataset '{path}' has schema version {schema}, this covert-hunt reads "
-                                   f"{SCHEMA_VERSION}; collect it again with this version")
-            if attrs.get("env_id") != ENV_ID:
-                raise DatasetError(f"dataset '{path}' was made on {attrs.get('env_id')}, this package "
-                                   f"simulates {ENV_ID}; collect it again")
+            return _versioned_attrs(f, path)
+    except DatasetError:
+        raise
+    except OSError as exc:
+        raise DatasetError(f"dataset '{path}' is truncated or corrupt ({str(exc).splitlines()[0]}); "
+                           "collect it again") from None
+
+
+def read_dataset(path: str | Path, verify: bool = True) -> Dataset:
+    """Load a dataset into memory, checking versions and (by default) the checksum."""
+    path = _opened(Path(path))
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = _versioned_attrs(f, path)
             arrays = {k: f[k][()] for k in TRANSITION_FIELDS}
             episodes = {k: f["episodes"][k][()] for k in EPISODE_FIELDS}
             normalisers = {name: {k: g[k][()] for k in g} for name, g in f["normalisers"].items()} \

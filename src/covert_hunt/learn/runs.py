@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.data.schema import DatasetError, read_dataset
+from covert_hunt.data.schema import DatasetError, read_attrs
 from covert_hunt.evaluation.evaluate import evaluate_policies
 from covert_hunt.jsonio import read_json
 from covert_hunt.learn.common import read_checkpoint
@@ -155,7 +155,7 @@ def run_dataset_seeding(run: str | Path) -> dict | None:
     if not path.is_file():
         return None
     try:
-        return dataset_seeding(read_dataset(path, verify=False).attrs)
+        return dataset_seeding(read_attrs(path))
     except (DatasetError, OSError):
         return None
 
