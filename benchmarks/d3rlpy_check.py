@@ -35,6 +35,7 @@ from covert_hunt.data.schema import read_dataset
 from covert_hunt.experiments.stages import dataset_file
 from covert_hunt.learn.features import EgoFeatures
 from covert_hunt.learn.mlp import FeaturePolicy, transition_features
+from covert_hunt.learn.registry import learner
 
 ALGOS = ("iql", "td3bc", "cql", "bc")
 GAMMA, REWARD_SCALE = 0.95, 0.01  # the package's Q-learners'
@@ -62,30 +63,34 @@ def per_hunter_dataset(ds, features: str = "egocentric"):
 
 
 def make_algo(name: str, seed: int):
-    """d3rlpy's algorithm with the package's settings of the same learner (2 x 256, the papers'
-    learning rates and batch sizes, gamma 0.95, rewards x 0.01, observations standardised)."""
+    """d3rlpy's algorithm with the package's ``paper`` settings of the same learner (width,
+    learning rate, batch size, tau, expectile, beta, alpha; gamma 0.95, rewards x 0.01, observations
+    standardised); CQL with d3rlpy's defaults at the shared width."""
     import d3rlpy
     from d3rlpy.models import VectorEncoderFactory
 
     d3rlpy.seed(seed)
+    ours = learner(name).make_config("paper") if name != "cql" else None
     enc = VectorEncoderFactory(hidden_units=[256, 256])
     common = {"gamma": GAMMA, "observation_scaler": d3rlpy.preprocessing.StandardObservationScaler(),
               "reward_scaler": d3rlpy.preprocessing.MultiplyRewardScaler(REWARD_SCALE)}
     if name == "iql":
-        return d3rlpy.algos.IQLConfig(batch_size=256, actor_learning_rate=3e-4, critic_learning_rate=3e-4,
-                                      actor_encoder_factory=enc, critic_encoder_factory=enc,
-                                      value_encoder_factory=enc, tau=0.005, expectile=0.7, weight_temp=3.0,
-                                      max_weight=100.0, **common).create(device="cpu:0")
+        return d3rlpy.algos.IQLConfig(batch_size=ours.batch_size, actor_learning_rate=ours.learning_rate,
+                                      critic_learning_rate=ours.learning_rate, actor_encoder_factory=enc,
+                                      critic_encoder_factory=enc, value_encoder_factory=enc, tau=ours.tau,
+                                      expectile=ours.expectile, weight_temp=ours.beta, max_weight=ours.max_weight,
+                                      **common).create(device="cpu:0")
     if name == "td3bc":
-        return d3rlpy.algos.TD3PlusBCConfig(batch_size=256, actor_learning_rate=3e-4, critic_learning_rate=3e-4,
-                                            actor_encoder_factory=enc, critic_encoder_factory=enc, tau=0.005,
-                                            alpha=2.5, **common).create(device="cpu:0")
-    if name == "cql":  # d3rlpy's defaults for continuous CQL, at the shared width
+        return d3rlpy.algos.TD3PlusBCConfig(batch_size=ours.batch_size, actor_learning_rate=ours.learning_rate,
+                                            critic_learning_rate=ours.learning_rate, actor_encoder_factory=enc,
+                                            critic_encoder_factory=enc, tau=ours.tau, alpha=ours.bc_alpha,
+                                            **common).create(device="cpu:0")
+    if name == "cql":
         return d3rlpy.algos.CQLConfig(batch_size=256, actor_encoder_factory=enc, critic_encoder_factory=enc,
                                       **common).create(device="cpu:0")
-    if name == "bc":  # the package's BC: lr 1e-3, batch 512
-        return d3rlpy.algos.BCConfig(batch_size=512, learning_rate=1e-3, encoder_factory=enc,
-                                     policy_type="deterministic",
+    if name == "bc":
+        return d3rlpy.algos.BCConfig(batch_size=ours.batch_size, learning_rate=ours.learning_rate,
+                                     encoder_factory=enc, policy_type="deterministic",
                                      observation_scaler=common["observation_scaler"]).create(device="cpu:0")
     raise ConfigError(f"unknown d3rlpy algorithm '{name}'; choose from {', '.join(ALGOS)}")
 

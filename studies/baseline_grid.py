@@ -35,6 +35,7 @@ def main(argv=None) -> int:
     from covert_hunt.data.schema import read_dataset
     from covert_hunt.evaluation.statistics import interval
     from covert_hunt.experiments.stages import dataset_file
+    from covert_hunt.learn.configs import flat_config
     from covert_hunt.learn.registry import check_row, learner
     from covert_hunt.learn.runs import evaluate_runs
     from covert_hunt.rows import Row
@@ -56,8 +57,16 @@ def main(argv=None) -> int:
         for seed in args.seeds:
             run = out / f"{row.slug}-s{seed}"
             metrics_path = run / "eval" / "metrics.json"
-            if not metrics_path.is_file():
-                cfg = spec.make_config("paper", **{**row.training_options, "seed": seed})
+            cfg = spec.make_config("paper", **{**row.training_options, "seed": seed})
+            if metrics_path.is_file():  # read back only what this row asks for (defaults may have moved)
+                trained = json.loads((run / "config.json").read_text())["hyperparameters"]
+                moved = {k: (trained.get(k), v) for k, v in flat_config(cfg).items() if trained.get(k) != v}
+                if moved:
+                    print(f"error: {run} was trained with {', '.join(f'{k}={a!r}' for k, (a, _) in moved.items())}, "
+                          f"the row '{row}' now means {', '.join(f'{k}={b!r}' for k, (_, b) in moved.items())}: "
+                          "name the option in the row, or use another --out", file=sys.stderr)
+                    return 2
+            else:
                 spec.train(data, cfg, run, progress=False)
                 evaluate_runs([run], args.episodes, 0, "ddpg", figures=False, split="validation")
             rollout = np.load(run / "eval" / "rollout.npz")
