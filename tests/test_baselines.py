@@ -270,7 +270,9 @@ def test_iql_and_td3bc_options():
         iql.SPEC.make_config("paper", expectile=0.3)
     with pytest.raises(ConfigError, match="bc_alpha"):
         td3bc.SPEC.make_config("paper", bc_alpha=-1)
-    for algo in (iql, td3bc):  # the published settings, with the other Q-learners' discount and scale
+    for algo in (iql, td3bc):  # the published widths, with the other Q-learners' discount and scale
         cfg = algo.SPEC.make_config("paper")
-        assert (cfg.hidden_dim, cfg.learning_rate, cfg.batch_size, cfg.tau, cfg.gamma, cfg.reward_scale) == \
-            (256, 3e-4, 256, 0.005, 0.95, 0.01)
+        assert (cfg.hidden_dim, cfg.batch_size, cfg.tau, cfg.gamma, cfg.reward_scale) == (256, 256, 0.005, 0.95, 0.01)
+    # the learning rates and alpha chosen on validation episodes (docs/baselines.md)
+    assert iql.SPEC.make_config("paper").learning_rate == 3e-3
+    assert (td3bc.SPEC.make_config("paper").learning_rate, td3bc.SPEC.make_config("paper").bc_alpha) == (1e-3, 1.0)

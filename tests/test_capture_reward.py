@@ -11,6 +11,7 @@ from covert_hunt.config import ConfigError, EnvConfig
 from covert_hunt.data.collect import collect
 from covert_hunt.data.relabel import recompute_rewards, reward_overrides, with_reward
 from covert_hunt.data.schema import Dataset, write_dataset
+from covert_hunt.experiments.presets import CAPTURE_REWARD, make_plan
 from covert_hunt.learn.registry import check_row
 from covert_hunt.rows import Row
 
@@ -68,7 +69,10 @@ def test_a_default_capture_reward_leaves_stored_configs_and_stage_keys_as_they_w
     assert EnvConfig.from_stored(EnvConfig().to_dict()) == EnvConfig()
     reward = EnvConfig().reward
     assert reward.best_step == pytest.approx(730.0)                    # zeta d*/1 km + nu
-    assert reward.absorbing_capture(0.95) == pytest.approx(14600.0)
+    assert reward.absorbing_capture(0.95) == pytest.approx(14600.0) == CAPTURE_REWARD
+    aligned = [str(r) for r in make_plan("paper").algorithms if r.reward_overrides]
+    assert aligned == ["iql:reward.capture=14600", "td3bc:reward.capture=14600",    # the paper preset's
+                       "iql+guard:reward.capture=14600", "td3bc+guard:reward.capture=14600"]  # aligned rows
     with pytest.raises(ConfigError, match="reward.capture"):
         EnvConfig().override(["reward.capture=-1"])
 

@@ -13,6 +13,10 @@ from covert_hunt.learn.registry import ALGORITHMS, check_row
 from covert_hunt.policies.guard_config import GUARDS
 from covert_hunt.rows import Row, rows
 
+CAPTURE_REWARD = 14_600.0
+"""reward.capture of the aligned rows: capture as the absorbing success state at gamma 0.95
+(``RewardConfig.absorbing_capture(0.95)``, docs/model.md "Paying for capture")"""
+
 PAPER_EXECUTION = "@inverse_model=learned,covert_guidance=0"
 """a planner executed as the paper does: the learned inverse dynamics on unguided plans"""
 
@@ -22,6 +26,8 @@ PRESETS = {
               "episodes": 200, "seeds": 5,
               "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8",  # %BC: the floor of docs/baselines.md
                              "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
+                             # the objective that pays for capture (docs/baselines.md), beside the paper's
+                             *(f"{name}:reward.capture={CAPTURE_REWARD:g}" for name in ("iql", "td3bc")),
                              "amadp" + PAPER_EXECUTION, "madiff" + PAPER_EXECUTION],
               # claim 3, the attention ablation: rows of the same table without +guard twins
               "ablations": ["amadp:attention=self", "amadp:attention=off"],

@@ -46,12 +46,14 @@ from covert_hunt.learn.td3 import CriticConfig
 
 @dataclass
 class IQLConfig(CriticConfig):
-    """IQL hyper-parameters: the paper's MuJoCo setting (2 x 256, Adam 3e-4, batch 256, tau 0.005,
-    expectile 0.7, beta 3) with the discount and reward scale of the other Q-learners (gamma 0.95,
-    rewards x 0.01) and BC's budget of gradient steps (20 000)."""
+    """IQL hyper-parameters: the paper's MuJoCo setting (2 x 256, batch 256, tau 0.005, expectile
+    0.7, beta 3) with the discount and reward scale of the other Q-learners (gamma 0.95, rewards x
+    0.01), BC's budget of gradient steps (20 000) and the learning rate chosen on validation
+    episodes within that budget (docs/baselines.md, "Tuning on validation")."""
 
-    learning_rate: float = 3e-4
-    """Adam learning rate of every network (IQL: 3e-4)"""
+    learning_rate: float = 3e-3
+    """Adam learning rate of every network (IQL: 3e-4 over 1M steps; within 20 000 steps 1e-3 captures
+    35.5 points more validation episodes than 3e-4, shown, and 3e-3 the most; docs/baselines.md)"""
     hidden_dim: int = 256
     """units per hidden layer (IQL: 256)"""
     batch_size: int = 256

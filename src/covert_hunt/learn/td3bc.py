@@ -25,12 +25,14 @@ from covert_hunt.learn.td3 import TD3Config, TD3Learner
 
 @dataclass
 class TD3BCConfig(TD3Config):
-    """TD3+BC hyper-parameters: the paper's (2 x 256, Adam 3e-4, batch 256, tau 0.005, policy
-    noise 0.2 clipped at 0.5, delay 2, alpha 2.5) with the discount and reward scale of the other
-    Q-learners (gamma 0.95, rewards x 0.01) and BC's budget of gradient steps (20 000)."""
+    """TD3+BC hyper-parameters: the paper's (2 x 256, batch 256, tau 0.005, policy noise 0.2
+    clipped at 0.5, delay 2) with the discount and reward scale of the other Q-learners (gamma
+    0.95, rewards x 0.01), BC's budget of gradient steps (20 000), and the learning rate and alpha
+    chosen on validation episodes within that budget (docs/baselines.md, "Tuning on validation")."""
 
-    learning_rate: float = 3e-4
-    """Adam learning rate of actor and critics (TD3+BC: 3e-4)"""
+    learning_rate: float = 1e-3
+    """Adam learning rate of actor and critics (TD3+BC: 3e-4 over 1M steps; within 20 000 steps 1e-3
+    captures 14.5 points more validation episodes, shown)"""
     hidden_dim: int = 256
     """units per hidden layer (TD3+BC: 256)"""
     batch_size: int = 256
@@ -39,9 +41,9 @@ class TD3BCConfig(TD3Config):
     """Polyak rate of the target networks (TD3+BC: 0.005)"""
     grad_clip: float = 0.0
     """per-hunter gradient-norm clip (TD3+BC: none)"""
-    bc_alpha: float = 2.5
-    """alpha: the weight of the normalised Q term against the imitation term (TD3+BC: 2.5;
-    0 is plain BC with a critic beside it)"""
+    bc_alpha: float = 1.0
+    """alpha: the weight of the normalised Q term against the imitation term (TD3+BC: 2.5; 1 captures
+    22 points more validation episodes at lr 1e-3, shown; 0 is plain BC with a critic beside it)"""
     train_steps: int = 20_000
     """gradient steps (BC's budget)"""
     eval_every: int = 2000
