@@ -35,7 +35,7 @@ PRESETS = {
               # off the ceiling: the test episodes again under the ocean current no dataset episode had
               "settings": {"current": ["world.current=true"]},
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
-    # `make demo`: the whole pipeline in about five minutes on two cores, long enough to capture.
+    # `make demo`: the whole pipeline in about eight minutes on two cores, long enough to capture.
     # AMADP as shipped (D-guided plans, the vehicle model) beside the paper's execution (the @ row);
     # guard_rows name rows without their ':' options, so the @ row gets no +guard twin here.
     "demo": {"env": [], "dataset": {"tier": "mixed", "episodes": 200, "seed": 0}, "algo_preset": "demo",
