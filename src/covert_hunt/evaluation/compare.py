@@ -101,7 +101,6 @@ def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
     m = {key: [np.stack([getattr(x, key) for x in side]).astype(float) for side in (base, other)]
          for key in ("captured", "violations", "steps", "first_covert")}
     success = st.difference(m["captured"][0], m["captured"][1], paired_seeds=True)
-    rates = [st.ratio_interval(m["violations"][i], m["steps"][i]).value for i in (0, 1)]
     viol = st.ratio_difference((m["violations"][0], m["steps"][0]), (m["violations"][1], m["steps"][1]),
                                paired_seeds=True)
     diff = m["captured"][1] - m["captured"][0]
@@ -113,7 +112,8 @@ def paired_difference(base: list[Outcomes], other: list[Outcomes]) -> dict:
         "success_ci": (success["low"], success["high"]), "success_mdd": success["mdd"],
         "success_verdict": success["verdict"],
         "won": int((diff > 0).sum()), "lost": int((diff < 0).sum()),
-        "violations": (rates[0], rates[1], viol["value"], viol["se"]), "violations_ci": (viol["low"], viol["high"]),
+        "violations": (viol["base_rate"], viol["other_rate"], viol["value"], viol["se"]),
+        "violations_ci": (viol["low"], viol["high"]),
         "first_covert": float(np.median(first[1][both] - first[0][both])) if both.any() else float("nan"),
     }
 

@@ -122,7 +122,8 @@ def ratio_interval(numerator, denominator, reps: int = REPS, seed: int = 0) -> E
 
 def ratio_difference(base: tuple, other: tuple, paired_seeds: bool = False, reps: int = REPS, seed: int = 0) -> dict:
     """``other``'s pooled rate minus ``base``'s, each a (numerator, denominator) pair of S × E
-    matrices over the same E episodes, resampled as :func:`difference` resamples."""
+    matrices over the same E episodes, resampled as :func:`difference` resamples; the two rates
+    themselves as ``base_rate`` and ``other_rate``."""
     (an, ad), (bn, bd) = (tuple(_matrix(x) for x in side) for side in (base, other))
     if an.shape[1] != bn.shape[1]:
         raise ValueError(f"the rows played different episodes ({an.shape[1]} and {bn.shape[1]})")
@@ -132,8 +133,9 @@ def ratio_difference(base: tuple, other: tuple, paired_seeds: bool = False, reps
     e_idx = _draws(rng, an.shape[1], reps)
     sa = _draws(rng, an.shape[0], reps)
     sb = sa if paired_seeds else _draws(rng, bn.shape[0], reps)
-    est = _estimate(_pooled(bn, bd) - _pooled(an, ad), _pooled(bn, bd, sb, e_idx) - _pooled(an, ad, sa, e_idx))
-    return {**est.as_dict(), "mdd": MDD_Z * est.se, "verdict": verdict(est)}
+    rate_a, rate_b = _pooled(an, ad), _pooled(bn, bd)
+    est = _estimate(rate_b - rate_a, _pooled(bn, bd, sb, e_idx) - _pooled(an, ad, sa, e_idx))
+    return {**est.as_dict(), "mdd": MDD_Z * est.se, "verdict": verdict(est), "base_rate": rate_a, "other_rate": rate_b}
 
 
 def difference(base, other, aggregate: str = "mean", paired_seeds: bool = False, reps: int = REPS,
