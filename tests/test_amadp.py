@@ -369,3 +369,34 @@ def test_mish_is_atens_within_rounding():
     xr = x.clone().requires_grad_()
     F.mish(xr).sum().backward()
     torch.testing.assert_close(xg.grad, xr.grad, rtol=1e-5, atol=1e-5)
+
+
+def test_a_planner_evaluation_cut_mid_way_resumes_to_the_same_end(tiny_dataset, tmp_path):
+    """The rollout snapshot carries the planner's plans and torch generator: a guarded planner's
+    evaluation resumed after a cut ends exactly as the uninterrupted one."""
+    from covert_hunt.evaluation.rollout import rollout_many
+    from covert_hunt.learn.runs import load_policy
+    from covert_hunt.policies import make_target_policy
+    from covert_hunt.policies.guard import guarded
+
+    cfg = amadp.SPEC.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
+    amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
+
+    def play(**kw):
+        policy = guarded(load_policy(tmp_path / "run", steps=2), "covert")
+        return rollout_many(policy.cfg, [policy], make_target_policy("scripted", policy.cfg), 2, seed=0,
+                            split="validation", **kw)[0]
+
+    whole = play()
+
+    def cut(_done, calls=[]):  # noqa: B006 - the counter of this one rollout
+        calls.append(1)
+        if len(calls) == 7:
+            raise KeyboardInterrupt
+    path = tmp_path / "rollout.snapshot"
+    with pytest.raises(KeyboardInterrupt):
+        play(progress=cut, snapshot=path, snapshot_every_s=0)
+    resumed = play(snapshot=path, snapshot_every_s=0)
+    assert resumed.resumed_at == 6
+    for key in ("positions", "kl", "active", "captured", "lengths", "guard_tier"):
+        np.testing.assert_array_equal(getattr(resumed, key), getattr(whole, key), err_msg=key)

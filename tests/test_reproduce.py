@@ -51,6 +51,7 @@ def test_interrupted_reproduce_resumes_to_the_same_table(tmp_path):
         assert (tmp_path / "a" / "figures" / name).stat().st_size > 0
     curve = resumed["per_seed"][0]["curve"]
     assert [s for s, _ in curve] == [3, 6]  # the periodic evaluations survived the interruption
+    assert not list(tmp_path.rglob("rollout.snapshot"))  # every finished evaluation removed its snapshot
 
     # a rerun finds every stage done and changes nothing
     markers = sorted((tmp_path / "a" / "stages").glob("*/done.json"))

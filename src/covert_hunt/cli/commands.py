@@ -178,15 +178,19 @@ def cmd_evaluate(args) -> int:
         raise ConfigError(f"--out names one folder but {len(args.run)} runs are evaluated: drop --out (each run "
                           "writes into its own RUN/eval)")
     guard, options = _guard(args)
+
+    def out_folder(run):
+        return Path(args.out) if args.out else (Path(run) if Path(run).is_dir() else Path(run).parent) / \
+            ("eval" if guard == "none" else "eval-guard")
+
+    snapshot = out_folder(args.run[0]) / "rollout.snapshot" if args.resumable else None
     results = evaluate_runs(args.run, args.episodes, args.seed, args.target, [args.out] if args.out else None,
                             guard=guard, guard_options=options, env_overrides=args.set, split=args.split,
-                            partial=args.partial, **overrides)
+                            partial=args.partial, snapshot=snapshot, **overrides)
     for run, (metrics, _) in zip(args.run, results, strict=True):
         _print_table(metrics, f"evaluate {run}{'' if guard == 'none' else ' + guard'} vs {args.target}, "
                               f"{args.episodes} {args.split} episodes")
-        out = Path(args.out) if args.out else (Path(run) if Path(run).is_dir() else Path(run).parent) / \
-            ("eval" if guard == "none" else "eval-guard")
-        print(f"wrote {out}/metrics.json, rollout.npz, trajectory.png, kl_per_step.png")
+        print(f"wrote {out_folder(run)}/metrics.json, rollout.npz, trajectory.png, kl_per_step.png")
     if len(results) > 1:  # the runs as the seeds of one row: the crossed bootstrap over runs and episodes
         import numpy as np
 

@@ -125,6 +125,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default RUN/eval, RUN/eval-guard when guarded)")
     p.add_argument("--partial", action="store_true",
                    help="evaluate a run that has not finished training (its checkpoint as it is; recorded)")
+    p.add_argument("--resumable", action="store_true",
+                   help="keep a snapshot of the rollout in the (first) output folder every two minutes, and "
+                        "continue from it when the same command runs again")
     p.add_argument("--threads", type=_int_at_least(1), default=2, help="threads for torch and the simulator")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="change one key of the run's environment for this evaluation, e.g. --set "

@@ -3,7 +3,6 @@ loaded and evaluated by :func:`covert_hunt.learn.runs.evaluate_run`."""
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +25,7 @@ def evaluation_stream(split: str, seed: int, episodes: int) -> dict:
 
 def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Path,
                     figures: bool = True, extra: dict | None = None,
-                    split: str = "test") -> tuple[dict, Rollout]:
+                    split: str = "test", snapshot: str | Path | None = None) -> tuple[dict, Rollout]:
     """Play episodes 0..``episodes``-1 of the ``split`` stream with ``seed`` (one batch) with a
     hunter policy; write ``metrics.json``,
     ``rollout.npz`` (tracks, per-step D: Fig. 3a/3b data) and, with ``figures``, the trajectory
@@ -34,12 +33,15 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
 
     ``decision_latency_ms`` is the wall time of one decision for the whole batch (all episodes
     and hunters planned together), ``latency_per_episode_ms`` that divided by the episodes.
-    ``extra`` is recorded in the metrics as it is (what was changed for this evaluation)."""
-    return evaluate_policies([policy], episodes, seed, target, [out], figures, [extra], split)[0]
+    ``extra`` is recorded in the metrics as it is (what was changed for this evaluation). With
+    ``snapshot`` (a file path) the rollout keeps a snapshot there and resumes from one
+    (:func:`~covert_hunt.evaluation.rollout.rollout_many`); ``wall_time_s`` then sums every part."""
+    return evaluate_policies([policy], episodes, seed, target, [out], figures, [extra], split, snapshot)[0]
 
 
 def evaluate_policies(policies: list, episodes: int, seed: int, target: str, outs: list, figures: bool = True,
-                      extras: list | None = None, split: str = "test") -> list[tuple[dict, Rollout]]:
+                      extras: list | None = None, split: str = "test",
+                      snapshot: str | Path | None = None) -> list[tuple[dict, Rollout]]:
     """:func:`evaluate_policy` of several policies (several seeds of one learner) on the same
     episodes, played in one world (:func:`~covert_hunt.evaluation.rollout.rollout_many`); each
     writes into its own folder of ``outs``. The wall time is the joint rollout's, shared out:
@@ -50,9 +52,9 @@ def evaluate_policies(policies: list, episodes: int, seed: int, target: str, out
         raise ValueError(f"{len(policies)} policies but {len(outs)} output folders")
     cfg = policies[0].cfg
     stream = evaluation_stream(split, seed, episodes)
-    start = time.perf_counter()
-    rollouts = rollout_many(cfg, policies, make_target_policy(target, cfg), episodes, seed, split=split)
-    wall = (time.perf_counter() - start) / len(policies)
+    rollouts = rollout_many(cfg, policies, make_target_policy(target, cfg), episodes, seed, split=split,
+                            snapshot=snapshot)
+    wall = rollouts[0].elapsed_s / len(policies)
     results = []
     for policy, ro, out, extra in zip(policies, rollouts, outs, extras or [None] * len(policies), strict=True):
         metrics = summarise(ro)
@@ -62,6 +64,8 @@ def evaluate_policies(policies: list, episodes: int, seed: int, target: str, out
                        latency_per_episode_ms=1e3 * wall / max(decisions, 1) / episodes, **(extra or {}))
         if len(policies) > 1:
             metrics["rollout_shared_by"] = len(policies)
+        if ro.resumed_at:
+            metrics["resumed_at_decision"] = ro.resumed_at
         _record_policy(metrics, policy, ro)
         out = Path(out)
         save_rollout(out, ro)

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from covert_hunt.config import EnvConfig
+from covert_hunt.evaluation import snapshot as snap
 from covert_hunt.policies.base import Policy
 from covert_hunt.policies.guard import TIERS
 from covert_hunt.world import HuntWorld, seeding
@@ -29,6 +32,8 @@ class Rollout:
     kl_bound: float
     max_gap: float = float("nan")  # the encirclement threshold [rad] (world.encirclement_max_gap_deg)
     guard_tier: np.ndarray | None = None  # (T, B) a covert guard's tier of each decision (guard.TIERS)
+    elapsed_s: float = float("nan")  # the rollout's wall time, every resumed part included
+    resumed_at: int = 0  # the decision a snapshot resumed it from (0: played in one go)
 
 
 class PolicyBlocks(Policy):
@@ -69,21 +74,36 @@ def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed
 
 
 def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes: int, seed: int,
-                 progress=None, split: str = "test") -> list[Rollout]:
+                 progress=None, split: str = "test", snapshot: str | Path | None = None,
+                 snapshot_every_s: float = 120.0) -> list[Rollout]:
     """:func:`rollout` of several hunter policies (several seeds of a learner, say) on the same
     episodes in one world of ``len(hunters)`` × ``episodes``: the simulator, the target policy and
     each step's bookkeeping run once for all of them. Returns one Rollout per policy, each as
-    :func:`rollout` of that policy alone would record it."""
-    S = len(hunters)
-    world = HuntWorld(cfg, batch_size=S * episodes)
-    starts = [seeding.episode_entropy(split, seed, b) for b in range(episodes)]
-    world.reset(seed=seed, stream=split, episode_seeds=starts * S)
+    :func:`rollout` of that policy alone would record it.
+
+    With a ``snapshot`` path the rollout pickles its whole state there every ``snapshot_every_s``
+    seconds (0: every decision) and, when that file exists, continues from it instead of starting
+    (:mod:`~covert_hunt.evaluation.snapshot`): an evaluation cut off by the end of its process
+    resumes where it was and ends as it would have. The file is removed when the rollout ends."""
+    start, S = time.perf_counter(), len(hunters)
+    expected = snap.fingerprint(cfg, hunters, target, episodes, seed, split)
+    saved = snap.load(snapshot, expected) if snapshot is not None else None
     policy = hunters[0] if S == 1 else PolicyBlocks(hunters, episodes)
-    policy.reset(S * episodes)
-    target.reset(S * episodes)
-    pos = [world.vehicles[..., :2].copy()]
-    rec = {k: [] for k in ("kl", "covert_ok", "detected", "collisions", "rewards", "active")}
-    tiers = []
+    if saved is None:
+        world = HuntWorld(cfg, batch_size=S * episodes)
+        starts = [seeding.episode_entropy(split, seed, b) for b in range(episodes)]
+        world.reset(seed=seed, stream=split, episode_seeds=starts * S)
+        policy.reset(S * episodes)
+        target.reset(S * episodes)
+        pos = [world.vehicles[..., :2].copy()]
+        rec = {k: [] for k in ("kl", "covert_ok", "detected", "collisions", "rewards", "active")}
+        tiers, before, resumed_at = [], 0.0, 0
+    else:  # the caller's policy objects take their saved state: what it reads of them afterwards is true
+        for p, kept in zip([*hunters, target], [*saved["hunters"], saved["target"]], strict=True):
+            snap.adopt(p, kept)
+        world, pos, rec, tiers = saved["world"], saved["pos"], saved["rec"], saved["tiers"]
+        before, resumed_at = saved["elapsed_s"], len(pos) - 1
+    last = time.perf_counter()
     while not world.done.all():
         actions = policy.act(world.hunter_observations())
         if getattr(policy, "tier", None) is not None:  # a covert guard: which of its steps decided
@@ -95,6 +115,13 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
             rec[key].append(val)
         if progress is not None:
             progress(int(world.done.sum()))
+        now = time.perf_counter()
+        if snapshot is not None and now - last >= snapshot_every_s and not world.done.all():
+            snap.save(snapshot, {"fingerprint": expected, "world": world, "hunters": hunters, "target": target,
+                                 "pos": pos, "rec": rec, "tiers": tiers, "elapsed_s": before + now - start})
+            last = now
+    elapsed = before + time.perf_counter() - start
+    snap.remove(snapshot)
     positions, steps = np.stack(pos), {k: np.stack(v) for k, v in rec.items()}
     tier = np.stack(tiers) if tiers else None
     out = []
@@ -105,7 +132,8 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
                            captured=world.captured[rows].copy(), lengths=world.t[rows].copy(),
                            obstacles=world.obstacles[rows].copy(), kl_bound=world.kl_bound,
                            max_gap=float(np.radians(cfg.world.encirclement_max_gap_deg)),
-                           guard_tier=None if tier is None else tier[:T, rows]))
+                           guard_tier=None if tier is None else tier[:T, rows], elapsed_s=elapsed,
+                           resumed_at=resumed_at))
     return out
 
 

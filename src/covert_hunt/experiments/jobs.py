@@ -1,7 +1,7 @@
 """The units of work of a reproduction. Each is a plain function of one job of
 :mod:`~covert_hunt.experiments.plan`, so it runs the same in-process or as a Ray task on any node,
 and each is idempotent: it returns the cached result of a finished stage and resumes an unfinished
-one from its checkpoint."""
+one from its checkpoint (training) or its rollout snapshot (evaluation)."""
 
 from __future__ import annotations
 
@@ -22,6 +22,10 @@ from covert_hunt.learn.runs import evaluate_run
 from covert_hunt.policies import make_hunter_policy
 from covert_hunt.policies.guard import guarded
 from covert_hunt.threads import set_threads
+
+SNAPSHOT = "rollout.snapshot"
+"""a stage's evaluation in progress (:mod:`covert_hunt.evaluation.snapshot`): a stage cut off
+mid-evaluation resumes from it"""
 
 
 def collect_dataset(job: DatasetJob) -> dict:
@@ -62,7 +66,8 @@ def train_and_evaluate(job: TrainJob) -> dict:
     write_json(folder / "timing.json", timing)
     if job.stop_after is not None:  # an interruption, for tests: leave the stage unfinished
         return {"interrupted": True}
-    metrics, _ = evaluate_run(run, job.episodes, job.eval_seed, job.target, out=folder / "eval", figures=False)
+    metrics, _ = evaluate_run(run, job.episodes, job.eval_seed, job.target, out=folder / "eval", figures=False,
+                              snapshot=folder / SNAPSHOT)
     curve = RunLogger(run).read("eval/success_rate")
     done = mark_done(folder, {"algorithm": str(job.row), "seed": job.seed, "metrics": metrics,
                               "curve": curve, "eval_dir": str(folder / "eval"), **timing})
@@ -84,7 +89,7 @@ def evaluate_guarded(job: GuardJob) -> dict:
     sampling = {"plan_options": job.plan_options} if job.plan_options else {}
     metrics, _ = evaluate_run(Path(job.train_dir) / "run", job.episodes, job.eval_seed, job.target,
                               out=folder / "eval", figures=False, guard=job.guard, guard_options=job.guard_options,
-                              env_overrides=job.env_overrides, **sampling)
+                              env_overrides=job.env_overrides, snapshot=folder / SNAPSHOT, **sampling)
     return mark_done(folder, {"algorithm": str(job.row), "seed": job.seed, "metrics": metrics,
                               "curve": trained["curve"], "train_time_s": trained["train_time_s"],
                               "eval_dir": str(folder / "eval"), **({"setting": job.setting} if job.setting else {})})
@@ -100,6 +105,6 @@ def evaluate_reference(job: ReferenceJob) -> dict:
                      **job.guard_options)
     extra = {"env_overrides": list(job.env_overrides)} if job.env_overrides else None
     metrics, _ = evaluate_policy(policy, job.episodes, job.eval_seed, job.target, folder / "eval", figures=False,
-                                 extra=extra)
+                                 extra=extra, snapshot=folder / SNAPSHOT)
     return mark_done(folder, {"algorithm": str(job.row), "metrics": metrics, "eval_dir": str(folder / "eval"),
                               **setting})

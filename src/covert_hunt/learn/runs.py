@@ -103,22 +103,24 @@ def load_policy(run: str | Path, env_cfg=None, expect: str | None = None, **over
 def evaluate_run(run: str | Path, episodes: int = 50, seed: int = 0, target: str = "ddpg",
                  out: str | Path | None = None, figures: bool = True, guard: str | None = None,
                  guard_options: dict | None = None, env_overrides: list[str] | None = None,
-                 split: str = "test", partial: bool = False, **overrides) -> tuple[dict, Rollout]:
+                 split: str = "test", partial: bool = False, snapshot: str | Path | None = None,
+                 **overrides) -> tuple[dict, Rollout]:
     """Load a trained run's policy (``overrides`` go to its loader), wrap it in ``guard``
     (:func:`~covert_hunt.policies.guard.guarded`) and :func:`evaluate_policy` it; ``out``
     defaults to ``RUN/eval`` (``RUN/eval-guard`` when guarded). ``env_overrides``
     (``section.key=value``) change the run's environment for this evaluation only (a capture rule,
     the current, the detector, the sensing of the target), not the observation's size. Episodes of the run's own dataset
     are refused (:func:`~covert_hunt.world.seeding.check_disjoint`), and so is a run that has not
-    finished training unless ``partial``; the metrics record the checkpoint's step."""
+    finished training unless ``partial``; the metrics record the checkpoint's step. ``snapshot``: a
+    file the rollout keeps its state in and resumes from (:func:`~covert_hunt.evaluation.evaluate.evaluate_policy`)."""
     return evaluate_runs([run], episodes, seed, target, [out], figures, guard, guard_options, env_overrides,
-                         split, partial, **overrides)[0]
+                         split, partial, snapshot, **overrides)[0]
 
 
 def evaluate_runs(runs: list, episodes: int = 50, seed: int = 0, target: str = "ddpg", outs: list | None = None,
                   figures: bool = True, guard: str | None = None, guard_options: dict | None = None,
                   env_overrides: list[str] | None = None, split: str = "test", partial: bool = False,
-                  **overrides) -> list[tuple[dict, Rollout]]:
+                  snapshot: str | Path | None = None, **overrides) -> list[tuple[dict, Rollout]]:
     """:func:`evaluate_run` of several runs (the seeds of one learner) on the same episodes in one
     world (:func:`~covert_hunt.evaluation.evaluate.evaluate_policies`); each writes into its own
     ``outs`` folder (default as :func:`evaluate_run`). The runs must share one environment."""
@@ -142,7 +144,8 @@ def evaluate_runs(runs: list, episodes: int = 50, seed: int = 0, target: str = "
                        "training_finished": loaded.finished,
                        **({"env_overrides": list(env_overrides)} if env_overrides else {}),
                        **({"policy_overrides": overrides} if overrides else {})})  # how this evaluation differs
-    return evaluate_policies(policies, episodes, seed, target, folders, figures, extras, split=split)
+    return evaluate_policies(policies, episodes, seed, target, folders, figures, extras, split=split,
+                             snapshot=snapshot)
 
 
 def run_dataset_seeding(run: str | Path) -> dict | None:
