@@ -62,37 +62,62 @@ def per_hunter_dataset(ds, features: str = "egocentric"):
         timeouts=trunc[idx].astype(np.float32), action_space=d3rlpy.ActionSpace.CONTINUOUS)
 
 
+def settings(name: str) -> dict:
+    """The package's ``paper`` settings of learner ``name`` that d3rlpy is given (CQL: d3rlpy's
+    defaults at batch 256); recorded with every result, so a result of other settings is never
+    read back as this one."""
+    if name == "cql":
+        return {"batch_size": 256}
+    ours = learner(name).make_config("paper")
+    keys = {"iql": ("batch_size", "learning_rate", "tau", "expectile", "beta", "max_weight"),
+            "td3bc": ("batch_size", "learning_rate", "tau", "bc_alpha"), "bc": ("batch_size", "learning_rate")}
+    if name not in keys:
+        raise ConfigError(f"unknown d3rlpy algorithm '{name}'; choose from {', '.join(ALGOS)}")
+    return {key: getattr(ours, key) for key in keys[name]}
+
+
 def make_algo(name: str, seed: int):
-    """d3rlpy's algorithm with the package's ``paper`` settings of the same learner (width,
-    learning rate, batch size, tau, expectile, beta, alpha; gamma 0.95, rewards x 0.01, observations
-    standardised); CQL with d3rlpy's defaults at the shared width."""
+    """d3rlpy's algorithm with the package's ``paper`` settings of the same learner
+    (:func:`settings`: width, learning rate, batch size, tau, expectile, beta, alpha; gamma 0.95,
+    rewards x 0.01, observations standardised); CQL with d3rlpy's defaults at the shared width."""
     import d3rlpy
     from d3rlpy.models import VectorEncoderFactory
 
     d3rlpy.seed(seed)
-    ours = learner(name).make_config("paper") if name != "cql" else None
+    ours = settings(name)
     enc = VectorEncoderFactory(hidden_units=[256, 256])
     common = {"gamma": GAMMA, "observation_scaler": d3rlpy.preprocessing.StandardObservationScaler(),
               "reward_scaler": d3rlpy.preprocessing.MultiplyRewardScaler(REWARD_SCALE)}
+    lr = {"actor_learning_rate": ours.get("learning_rate"), "critic_learning_rate": ours.get("learning_rate")}
     if name == "iql":
-        return d3rlpy.algos.IQLConfig(batch_size=ours.batch_size, actor_learning_rate=ours.learning_rate,
-                                      critic_learning_rate=ours.learning_rate, actor_encoder_factory=enc,
-                                      critic_encoder_factory=enc, value_encoder_factory=enc, tau=ours.tau,
-                                      expectile=ours.expectile, weight_temp=ours.beta, max_weight=ours.max_weight,
-                                      **common).create(device="cpu:0")
+        return d3rlpy.algos.IQLConfig(batch_size=ours["batch_size"], **lr, actor_encoder_factory=enc,
+                                      critic_encoder_factory=enc, value_encoder_factory=enc, tau=ours["tau"],
+                                      expectile=ours["expectile"], weight_temp=ours["beta"],
+                                      max_weight=ours["max_weight"], **common).create(device="cpu:0")
     if name == "td3bc":
-        return d3rlpy.algos.TD3PlusBCConfig(batch_size=ours.batch_size, actor_learning_rate=ours.learning_rate,
-                                            critic_learning_rate=ours.learning_rate, actor_encoder_factory=enc,
-                                            critic_encoder_factory=enc, tau=ours.tau, alpha=ours.bc_alpha,
+        return d3rlpy.algos.TD3PlusBCConfig(batch_size=ours["batch_size"], **lr, actor_encoder_factory=enc,
+                                            critic_encoder_factory=enc, tau=ours["tau"], alpha=ours["bc_alpha"],
                                             **common).create(device="cpu:0")
     if name == "cql":
-        return d3rlpy.algos.CQLConfig(batch_size=256, actor_encoder_factory=enc, critic_encoder_factory=enc,
-                                      **common).create(device="cpu:0")
-    if name == "bc":
-        return d3rlpy.algos.BCConfig(batch_size=ours.batch_size, learning_rate=ours.learning_rate,
-                                     encoder_factory=enc, policy_type="deterministic",
-                                     observation_scaler=common["observation_scaler"]).create(device="cpu:0")
-    raise ConfigError(f"unknown d3rlpy algorithm '{name}'; choose from {', '.join(ALGOS)}")
+        return d3rlpy.algos.CQLConfig(batch_size=ours["batch_size"], actor_encoder_factory=enc,
+                                      critic_encoder_factory=enc, **common).create(device="cpu:0")
+    return d3rlpy.algos.BCConfig(batch_size=ours["batch_size"], learning_rate=ours["learning_rate"],
+                                 encoder_factory=enc, policy_type="deterministic",
+                                 observation_scaler=common["observation_scaler"]).create(device="cpu:0")
+
+
+def recorded(folder: Path, wanted: dict) -> dict | None:
+    """The metrics of a finished result in ``folder`` if it was made as ``wanted`` says (None if
+    there is none); one made otherwise is refused in one line, never overwritten."""
+    path = folder / "metrics.json"
+    if not path.is_file():
+        return None
+    metrics = json.loads(path.read_text())
+    differ = sorted(k for k, v in wanted.items() if metrics.get(k) != v)
+    if differ:
+        raise ConfigError(f"'{folder}' holds a result made with other {', '.join(differ)} (the package's settings "
+                          "moved since?); pass another --out, or move it away to redo it")
+    return metrics
 
 
 class D3RLPYPolicy(FeaturePolicy):
@@ -139,22 +164,28 @@ def main(argv=None) -> int:
         return 2
     data = per_hunter_dataset(ds)
     out = Path(args.out)
+    reward = json.loads(ds.attrs["config"])["reward"]
     for name in args.algos:
         for seed in args.seeds:
             folder = out / f"{name}-s{seed}"
-            if (folder / "metrics.json").is_file():
-                print(f"{folder}: done")
-                continue
+            wanted = {"d3rlpy": name, "training_seed": seed, "steps": args.steps, "settings": settings(name),
+                      "reward": reward, "split": args.split, "episodes": args.episodes}
+            try:
+                if recorded(folder, wanted) is not None:
+                    print(f"{folder}: done")
+                    continue
+            except ConfigError as err:
+                print(f"error: {err}", file=sys.stderr)
+                return 2
             algo = make_algo(name, seed)
             start = time.perf_counter()
             algo.fit(data, n_steps=args.steps, n_steps_per_epoch=args.steps, show_progress=False,
                      logger_adapter=d3rlpy.logging.NoopAdapterFactory())
             train_s = time.perf_counter() - start
+            extra = {k: v for k, v in wanted.items() if k not in ("split", "episodes")}
             metrics, _ = evaluate_policy(D3RLPYPolicy(ds.config, algo, name), args.episodes, 0, "ddpg",
                                          folder, figures=False, split=args.split,
-                                         extra={"d3rlpy": name, "training_seed": seed, "steps": args.steps,
-                                                "train_time_s": train_s,
-                                                "reward": json.loads(ds.attrs["config"])["reward"]})
+                                         extra={**extra, "train_time_s": train_s})
             print(f"d3rlpy {name} seed {seed}: success {metrics['success_rate']:.1%}, violations after first covert "
                   f"{metrics.get('violation_rate_after_first_covert', float('nan')):.1%}, trained {train_s:.0f} s")
     return 0

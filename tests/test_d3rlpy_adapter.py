@@ -39,3 +39,19 @@ def test_per_hunter_episodes_and_a_policy_that_acts():
     world.reset(seed=5)
     act = policy.act(world.hunter_observations())
     assert act.shape == (2, M, 2) and np.all(np.abs(act) <= 1)
+
+
+def test_a_result_of_other_settings_is_refused_not_read_back(tmp_path):
+    import json
+
+    from covert_hunt.config import ConfigError
+
+    spec = importlib.util.spec_from_file_location("d3rlpy_check", BENCH)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    wanted = {"d3rlpy": "iql", "training_seed": 0, "steps": 20_000, "settings": bench.settings("iql")}
+    assert bench.recorded(tmp_path, wanted) is None
+    (tmp_path / "metrics.json").write_text(json.dumps({**wanted, "success_rate": 0.5}))
+    assert bench.recorded(tmp_path, wanted)["success_rate"] == 0.5
+    with pytest.raises(ConfigError, match="other settings.*another --out"):
+        bench.recorded(tmp_path, {**wanted, "settings": {**wanted["settings"], "learning_rate": 3e-4}})
