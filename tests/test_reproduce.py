@@ -370,3 +370,33 @@ def test_bad_rows_and_publish_targets_are_refused_before_any_stage(tmp_path, alg
     assert not (tmp_path / "out" / "stages").exists()
     if publish:
         assert target.read_text() == "precious"
+
+
+def test_status_counts_the_stages_done_and_estimates_the_rest_from_them(tmp_path, capsys):
+    from covert_hunt.experiments.status import plan_status
+
+    plan = tiny_plan(algorithms=("bc",))
+    before = plan_status(plan, tmp_path)["total"]
+    assert before["done"] == 0 and before["unestimated"] == before["stages"] > 0  # nothing timed yet
+    reproduce(plan, tmp_path, progress=False)
+    wider = make_plan("quick", seeds=2, algorithms=("bc",), algo_overrides=TINY_MLP,
+                      env_overrides=["world.max_steps=20"], episodes=2, dataset_episodes=4)
+    files = sorted((p, p.stat().st_mtime_ns) for p in tmp_path.rglob("*"))
+    status = plan_status(wider, tmp_path)
+    assert sorted((p, p.stat().st_mtime_ns) for p in tmp_path.rglob("*")) == files  # it writes nothing
+    rows = {r["row"]: r for r in status["rows"]}
+    assert rows["bc"]["done"] == 1 and rows["bc"]["stages"] == 2
+    assert rows["bc"]["left_s"] == pytest.approx(rows["bc"]["spent_s"])  # seed 1 estimated as seed 0 took
+    assert status["total"]["unestimated"] == 0
+    capsys.readouterr()
+    main(["reproduce", "--preset", "quick", "--seeds", "2", "--algorithms", "bc", "--out", str(tmp_path),
+          "--opt", "train_steps=7", "--status"])  # another plan: none of its stages done
+    out = capsys.readouterr().out.splitlines()
+    assert out[1].split()[:2] == ["bc", "0/2"] and out[-1].startswith("0 of ")
+
+
+def test_the_paper_ablations_train_three_seeds_beside_five():
+    plan = make_plan("paper")
+    assert plan.seeds == 5
+    assert plan.seeds_of(Row.parse("amadp:attention=off")) == 3 and plan.seeds_of(Row.parse("amadp")) == 5
+    assert make_plan("paper", seeds=2).seeds_of(Row.parse("amadp:attention=self")) == 2

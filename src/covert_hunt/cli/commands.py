@@ -218,6 +218,13 @@ def cmd_reproduce(args) -> int:
     algorithms = rows(args.algorithms) if args.algorithms else None  # parsed once, here
     plan = make_plan(args.preset, args.seeds, algorithms, args.target, _algo_overrides(args.opt),
                      args.set, args.episodes, args.dataset_episodes, guard=args.guard, guard_options=options)
+    if args.status:
+        from covert_hunt.experiments.status import format_status, plan_status
+
+        if args.retrain_evader:
+            raise ConfigError("--status reads the stages played against the shipped evader; drop --retrain-evader")
+        print(format_status(plan_status(plan, args.out), args.workers))
+        return 0
     results = reproduce(plan, args.out, workers=args.workers, address=args.ray_address,
                         retrain_evader=args.retrain_evader, progress=not args.quiet, publish=args.publish,
                         report_only=args.report_only, threads=args.threads)

@@ -147,8 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("reproduce", help="reproduce the paper's experiments (resumable, parallel on Ray)",
                        description=cmd_reproduce.__doc__)
     p.add_argument("--preset", default="quick", choices=["paper", "demo", "quick"],
-                   help="paper: Table I, 400-episode dataset, 50 final episodes; demo: ~5 min, captures; "
-                        "quick: seconds, smoke test")
+                   help="paper: Table I, 400-episode dataset, 5 seeds x 200 test episodes; demo: ~8 min, "
+                        "captures; quick: seconds, smoke test")
     p.add_argument("--seeds", type=_int_at_least(1), default=None,
                    help="training seeds per algorithm (default: the preset's; paper 5, others 3)")
     p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
@@ -175,6 +175,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--publish", metavar="DIR", help="also copy results.md and figures into DIR (e.g. docs)")
     p.add_argument("--report-only", action="store_true",
                    help="train nothing: report the finished jobs (others may still be running) and list the rest")
+    p.add_argument("--status", action="store_true",
+                   help="run and write nothing: print each row's stages done, the job time spent and the job time "
+                        "left, estimated from the finished stages")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_reproduce)
 

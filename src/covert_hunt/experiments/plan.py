@@ -58,6 +58,13 @@ class Plan:
     """harder evaluation settings: name -> ``section.key=value`` overrides of the test episodes'
     environment (not of what the hunters were trained on), each a second evaluation of every
     unguarded row"""
+    row_seeds: dict = field(default_factory=dict)
+    """trained row (as text) -> its number of training seeds where it is not :attr:`seeds` (the
+    paper preset's ablations: 3)"""
+
+    def seeds_of(self, trained: Row) -> int:
+        """Training seeds of a trained row (seeds 0 .. n-1)."""
+        return int(self.row_seeds.get(str(trained), self.seeds))
 
     @cached_property
     def env_config(self) -> EnvConfig:

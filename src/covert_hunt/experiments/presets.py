@@ -29,8 +29,8 @@ PRESETS = {
                              # the objective that pays for capture (docs/baselines.md), beside the paper's
                              *(f"{name}:reward.capture={CAPTURE_REWARD:g}" for name in ("iql", "td3bc")),
                              "amadp" + PAPER_EXECUTION, "madiff" + PAPER_EXECUTION],
-              # claim 3, the attention ablation: rows of the same table without +guard twins
-              "ablations": ["amadp:attention=self", "amadp:attention=off"],
+              # claim 3, the attention ablation: rows of the same table without +guard twins, 3 seeds
+              "ablations": ["amadp:attention=self", "amadp:attention=off"], "ablation_seeds": 3,
               "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],  # the mixed tier's
               # off the ceiling: the test episodes again under the ocean current no dataset episode had
               "settings": {"current": ["world.current=true"]},
@@ -83,7 +83,9 @@ def make_plan(preset: str, seeds: int | None = None, algorithms=None, target: st
                 algo_preset=base["algo_preset"], algo_overrides=dict(algo_overrides or {}),
                 episodes=base["episodes"] if episodes is None else episodes, evader=EvaderSpec(**base["evader"]),
                 guard=chosen, guard_options=dict(guard_options or {}),
-                settings={k: list(v) for k, v in base.get("settings", {}).items()})
+                settings={k: list(v) for k, v in base.get("settings", {}).items()},
+                row_seeds={str(row.trained): min(seeds, base["ablation_seeds"]) for row in ablations
+                           if "ablation_seeds" in base})
     _ = plan.env_config  # a bad environment override fails here, in one line
     for overrides in plan.settings.values():
         plan.env_config.override(list(overrides))

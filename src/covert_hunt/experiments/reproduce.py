@@ -61,18 +61,11 @@ def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain
     env_cfg, target = plan.env_config, plan.target
     if retrain_evader:
         target = _retrained_evader(plan, env_cfg, out, progress)
-    env = env_cfg.to_dict()
-
-    evader = target_identity(target)
-    ds_key = {**asdict(plan.dataset), "env": env, **evader, "seed_scheme": SEED_SCHEME}
-    dataset = jobs.collect_dataset(DatasetJob(ds_key, str(stage_dir(out, "dataset", ds_key))))
-
     in_process = workers <= 1 and address is None
     if threads is None:
         threads = 2 if in_process else 1  # parallel workers get one core each
-    train_jobs = _train_jobs(plan, ds_key, dataset["path"], evader, target, out, threads, stop_after,
-                             progress and in_process)
-    ref_jobs = _reference_jobs(plan, env, evader, target, out)
+    ds_job, train_jobs, ref_jobs = planned_jobs(plan, out, target, threads, stop_after, progress and in_process)
+    dataset = jobs.collect_dataset(ds_job)
 
     if report_only:
         finished = [(job, read_done(Path(job.dir))) for job in train_jobs]
@@ -105,6 +98,18 @@ def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain
     return results
 
 
+def planned_jobs(plan: Plan, out: Path, target: str, threads: int = 1, stop_after: int | None = None,
+                 progress: bool = False) -> tuple[DatasetJob, list[TrainJob], list[ReferenceJob]]:
+    """Every job of the plan in ``out`` (the dataset's, each training's with its evaluations, the
+    references'), done or not; nothing is run or written."""
+    env, evader = plan.env_config.to_dict(), target_identity(target)
+    ds_key = {**asdict(plan.dataset), "env": env, **evader, "seed_scheme": SEED_SCHEME}
+    ds_dir = stage_dir(out, "dataset", ds_key)
+    train_jobs = _train_jobs(plan, ds_key, str(ds_dir / "dataset.h5"), evader, target, out, threads, stop_after,
+                             progress)
+    return DatasetJob(ds_key, str(ds_dir)), train_jobs, _reference_jobs(plan, env, evader, target, out)
+
+
 def _trained_rows(plan: Plan) -> list[Row]:
     """The training runs the plan's rows evaluate, each once, the slow diffusion learners first (so
     parallel workers finish together)."""
@@ -117,7 +122,7 @@ def _train_jobs(plan: Plan, ds_key: dict, dataset: str, evader: dict, target: st
     """One job per (learner, seed), each with its ``+guard`` evaluation where the plan asks for it."""
     made = []
     for trained in _trained_rows(plan):
-        for seed in range(plan.seeds):
+        for seed in range(plan.seeds_of(trained)):
             overrides = _overrides(plan, trained)
             key = {"algorithm": str(trained), "preset": plan.algo_preset, "overrides": overrides,
                    "config": _resolved_config(plan, trained, overrides, seed), "seed": seed,
