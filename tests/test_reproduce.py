@@ -235,6 +235,16 @@ def test_ray_runner_reports_the_progress_of_running_jobs(tmp_path):
     _report_progress(Bar(), specs, seen)
     _report_progress(Bar(), specs, seen)                 # unchanged: said once
     assert lines == ["  amadp/seed0: step 2000 of 20000"]
+    # an evaluation stage: its rollout snapshot's progress
+    from covert_hunt.evaluation.snapshot import progress_path
+    from covert_hunt.experiments.jobs import SNAPSHOT
+
+    stage = tmp_path / "guard-amadp-s0"
+    stage.mkdir()
+    specs.append(SimpleNamespace(name="amadp+guard/seed0", dir=str(stage)))
+    write_json(progress_path(stage / SNAPSHOT), {"decision": 120, "ended": 35, "episodes": 200})
+    _report_progress(Bar(), specs, seen)
+    assert lines[-1] == "  amadp+guard/seed0: evaluating: decision 120, 35 of 200 episodes ended"
 
 
 KILLED_DRIVER = """

@@ -1,5 +1,7 @@
 """A rollout cut off mid-way resumes from its snapshot and ends as the uninterrupted one."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -44,10 +46,11 @@ def test_a_cut_rollout_resumes_to_the_same_end(cfg, tmp_path):
         rollout_many(cfg, _hunters(cfg), make_target_policy("ddpg", cfg), 3, seed=1, split="validation",
                      progress=_cut_after(17), snapshot=path, snapshot_every_s=0)
     assert path.is_file()
+    assert json.loads(snap.progress_path(path).read_text()) == {"decision": 16, "ended": 0, "episodes": 6}
     resumed_hunters = _hunters(cfg)  # a new process: fresh policies, their state from the snapshot
     resumed = rollout_many(cfg, resumed_hunters, make_target_policy("ddpg", cfg), 3, seed=1, split="validation",
                            snapshot=path, snapshot_every_s=0)
-    assert not path.exists()  # removed once the rollout ended
+    assert not path.exists() and not snap.progress_path(path).exists()  # removed once the rollout ended
     for a, b in zip(whole, resumed, strict=True):
         assert b.resumed_at == 16 and a.resumed_at == 0  # the 17th decision, cut before its snapshot, replayed
         for key in FIELDS:

@@ -118,7 +118,9 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
         now = time.perf_counter()
         if snapshot is not None and now - last >= snapshot_every_s and not world.done.all():
             snap.save(snapshot, {"fingerprint": expected, "world": world, "hunters": hunters, "target": target,
-                                 "pos": pos, "rec": rec, "tiers": tiers, "elapsed_s": before + now - start})
+                                 "pos": pos, "rec": rec, "tiers": tiers, "elapsed_s": before + now - start},
+                      progress={"decision": len(pos) - 1, "ended": int(world.done.sum()),
+                                "episodes": int(world.done.size)})
             last = now
     elapsed = before + time.perf_counter() - start
     snap.remove(snapshot)

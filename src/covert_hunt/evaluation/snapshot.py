@@ -33,14 +33,25 @@ def fingerprint(cfg, policies, target, episodes: int, seed: int, split: str) -> 
             "seed": int(seed), "split": split}
 
 
-def save(path: str | Path, state: dict) -> None:
-    """Write ``state`` (with its ``fingerprint``) to ``path`` atomically."""
+def progress_path(path: str | Path) -> Path:
+    """Where a snapshot's progress is written (JSON: decisions played, episodes ended of all), for
+    whoever watches the evaluation (``reproduce``'s Ray runner prints it)."""
+    path = Path(path)
+    return path.with_name(path.name + ".progress.json")
+
+
+def save(path: str | Path, state: dict, progress: dict | None = None) -> None:
+    """Write ``state`` (with its ``fingerprint``) to ``path`` atomically, and ``progress`` beside it."""
+    from covert_hunt.jsonio import write_json
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
         pickle.dump(state, f, protocol=pickle.HIGHEST_PROTOCOL)
     os.replace(tmp, path)
+    if progress is not None:
+        write_json(progress_path(path), progress)
 
 
 def load(path: str | Path, expected: dict) -> dict | None:
@@ -74,5 +85,7 @@ def adopt(obj, saved) -> None:
 
 
 def remove(path: str | Path | None) -> None:
+    """Remove a finished rollout's snapshot and its progress."""
     if path is not None:
         Path(path).unlink(missing_ok=True)
+        progress_path(path).unlink(missing_ok=True)

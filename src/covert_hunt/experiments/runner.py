@@ -58,22 +58,30 @@ def _finished(bar, spec) -> None:
 
 
 def _report_progress(bar, specs, seen: dict) -> None:
-    """One line per job whose ``progress_file`` (written by the training loop at each checkpoint)
-    moved since the last report."""
+    """One line per job whose progress moved since the last report: a training's ``progress_file``
+    (written by the training loop at each checkpoint), an evaluation's snapshot progress
+    (:func:`covert_hunt.evaluation.snapshot.progress_path` of the stage's ``rollout.snapshot``)."""
     import json
     from pathlib import Path
 
+    from covert_hunt.evaluation.snapshot import progress_path
+    from covert_hunt.experiments.jobs import SNAPSHOT
+
     for spec in specs:
-        path = getattr(spec, "progress_file", None)
-        if not path or not Path(path).exists():
-            continue
-        try:
-            prog = json.loads(Path(path).read_text())
-        except (OSError, ValueError):  # being replaced right now: next time
-            continue
-        if seen.get(spec.name) != prog["step"]:
-            seen[spec.name] = prog["step"]
-            bar.write(f"  {spec.name}: step {prog['step']} of {prog['train_steps']}")
+        paths = [getattr(spec, "progress_file", None),
+                 progress_path(Path(spec.dir) / SNAPSHOT) if getattr(spec, "dir", None) else None]
+        for path in (p for p in paths if p and Path(p).exists()):
+            try:
+                prog = json.loads(Path(path).read_text())
+            except (OSError, ValueError):  # being replaced right now: next time
+                continue
+            if "train_steps" in prog:
+                line = f"step {prog['step']} of {prog['train_steps']}"
+            else:
+                line = f"evaluating: decision {prog['decision']}, {prog['ended']} of {prog['episodes']} episodes ended"
+            if seen.get((spec.name, str(path))) != line:
+                seen[(spec.name, str(path))] = line
+                bar.write(f"  {spec.name}: {line}")
 
 
 def _run_on_ray(fn, specs, workers, address, retries, bar, report_every: float = 30.0):
