@@ -7,7 +7,7 @@ OUT ?= runs/demo
 WORKERS ?= 2
 SEEDS ?= 5
 
-.PHONY: demo test bench reproduce sanity d3rlpy lint clean
+.PHONY: demo test bench reproduce reproduce-alert sanity d3rlpy lint clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -26,6 +26,11 @@ demo: $(STAMP)
 # The paper preset (Table I), 5 seeds x 200 test episodes, on a local Ray with WORKERS workers; rerun to resume.
 reproduce: $(STAMP)
 	$(BIN)/covert-hunt reproduce --preset paper --seeds $(SEEDS) --workers $(WORKERS) --out runs/paper --publish docs
+
+# Where being heard costs the hunt: every learner retrained on the alert-gated scenario's own dataset,
+# 3 seeds x 200 test episodes, published to docs/alert-gated/ (its own results page).
+reproduce-alert: $(STAMP)
+	$(BIN)/covert-hunt reproduce --preset alert-gated --workers $(WORKERS) --out runs/alert-gated --publish docs/alert-gated
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks studies

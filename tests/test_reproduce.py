@@ -410,3 +410,15 @@ def test_the_paper_ablations_train_three_seeds_beside_five():
     assert plan.seeds == 5
     assert plan.seeds_of(Row.parse("amadp:attention=off")) == 3 and plan.seeds_of(Row.parse("amadp")) == 5
     assert make_plan("paper", seeds=2).seeds_of(Row.parse("amadp:attention=self")) == 2
+
+
+def test_the_alert_gated_preset_is_the_scenario_config_against_the_gap_seeker():
+    from pathlib import Path
+
+    from covert_hunt.config import EnvConfig
+
+    plan = make_plan("alert-gated")
+    config = Path(__file__).resolve().parents[1] / "configs" / "alert_gated.yaml"
+    assert plan.env_config == EnvConfig.from_yaml(config)
+    assert plan.target == "gap-seeker" and plan.seeds == 3 and plan.episodes == 200
+    assert make_plan("alert-gated", target="ddpg").target == "ddpg" and make_plan("paper").target == "ddpg"

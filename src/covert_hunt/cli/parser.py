@@ -146,9 +146,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("reproduce", help="reproduce the paper's experiments (resumable, parallel on Ray)",
                        description=cmd_reproduce.__doc__)
-    p.add_argument("--preset", default="quick", choices=["paper", "demo", "quick"],
-                   help="paper: Table I, 400-episode dataset, 5 seeds x 200 test episodes; demo: ~8 min, "
-                        "captures; quick: seconds, smoke test")
+    p.add_argument("--preset", default="quick", choices=["paper", "alert-gated", "demo", "quick"],
+                   help="paper: Table I, 400-episode dataset, 5 seeds x 200 test episodes; alert-gated: the "
+                        "same learners where being heard costs the hunt (configs/alert_gated.yaml), 3 seeds; "
+                        "demo: ~8 min, captures; quick: seconds, smoke test")
     p.add_argument("--seeds", type=_int_at_least(1), default=None,
                    help="training seeds per algorithm (default: the preset's; paper 5, others 3)")
     p.add_argument("--out", default="runs/reproduce", help="output folder (rerun to resume)")
@@ -161,7 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ray-address", help="connect to an existing Ray cluster (e.g. 10.0.0.1:6379)")
     p.add_argument("--threads", type=_int_at_least(1),
                    help="torch threads per job (default: 2 in-process, 1 per Ray worker)")
-    p.add_argument("--target", default="ddpg", choices=sorted(TARGET_POLICIES), help="target policy")
+    p.add_argument("--target", choices=sorted(TARGET_POLICIES),
+                   help="target policy (default: the preset's; alert-gated: gap-seeker, the others: ddpg)")
     p.add_argument("--retrain-evader", action="store_true", help="retrain the DDPG evader instead of the shipped one")
     p.add_argument("--opt", action="append", metavar="KEY=VALUE",
                    help="override a learner hyper-parameter for every learner that has it (repeatable)")

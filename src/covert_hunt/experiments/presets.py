@@ -35,6 +35,16 @@ PRESETS = {
               # off the ceiling: the test episodes again under the ocean current no dataset episode had
               "settings": {"current": ["world.current=true"]},
               "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
+    # Where being heard costs the hunt (configs/alert_gated.yaml, docs/model.md): its own mixed dataset
+    # against the alert-gated gap-seeker, every learner's paper preset retrained there, 3 seeds x 200
+    # test episodes; `make reproduce-alert` publishes it to docs/alert-gated/.
+    "alert-gated": {"env": ["covert.detector=sequential", "covert.sequential_threshold=6.9", "evasion.gate=alarm",
+                            "evasion.patrol_speed=0.1", "evasion.sprint_speed=0.4", "evasion.sprint_budget=8000"],
+                    "target": "gap-seeker", "dataset": {"tier": "mixed", "episodes": 400, "seed": 0},
+                    "algo_preset": "paper", "episodes": 200, "seeds": 3,
+                    "algorithms": [*ALGORITHMS, "bc:top_fraction=0.8"],
+                    "references": ["covert", "noisy-covert", "late-covert", "greedy", "random"],
+                    "evader": {"steps": 100_000, "seed": 0}, "guard": "covert"},
     # `make demo`: the whole pipeline in about eight minutes on two cores, long enough to capture.
     # AMADP as shipped (D-guided plans, the vehicle model) beside the paper's execution (the @ row);
     # guard_rows name rows without their ':' options, so the @ row gets no +guard twin here.
@@ -50,7 +60,7 @@ PRESETS = {
 }
 
 
-def make_plan(preset: str, seeds: int | None = None, algorithms=None, target: str = "ddpg",
+def make_plan(preset: str, seeds: int | None = None, algorithms=None, target: str | None = None,
               algo_overrides: dict | None = None, env_overrides: list[str] | None = None,
               episodes: int | None = None, dataset_episodes: int | None = None, guard: str | None = None,
               guard_options: dict | None = None) -> Plan:
@@ -79,7 +89,8 @@ def make_plan(preset: str, seeds: int | None = None, algorithms=None, target: st
         learners, references = _with_guard_rows(learners, twins), _with_guard_rows(references, twins)
     dataset = DatasetSpec(**{**base["dataset"], **({} if dataset_episodes is None else {"episodes": dataset_episodes})})
     plan = Plan(preset=preset, seeds=seeds, algorithms=rows((*learners, *ablations)), references=references,
-                target=target, env=(*base["env"], *(env_overrides or [])), dataset=dataset,
+                target=base.get("target", "ddpg") if target is None else target,
+                env=(*base["env"], *(env_overrides or [])), dataset=dataset,
                 algo_preset=base["algo_preset"], algo_overrides=dict(algo_overrides or {}),
                 episodes=base["episodes"] if episodes is None else episodes, evader=EvaderSpec(**base["evader"]),
                 guard=chosen, guard_options=dict(guard_options or {}),

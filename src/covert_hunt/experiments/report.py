@@ -13,7 +13,7 @@ import numpy as np
 from covert_hunt.evaluation.rollout import format_metric
 from covert_hunt.experiments import evidence
 from covert_hunt.experiments.plan import Plan, TrainJob
-from covert_hunt.experiments.presets import make_plan
+from covert_hunt.experiments.presets import PRESETS, make_plan
 from covert_hunt.files import write_text
 from covert_hunt.jsonio import write_json
 from covert_hunt.provenance import provenance
@@ -136,6 +136,10 @@ def results_markdown(plan: Plan, dataset: dict, rows: list[dict], session: dict,
     if plan.algorithms != make_plan(plan.preset, guard=plan.guard).algorithms:  # not the preset's own
         cmd += " --algorithms " + " ".join(map(str, plan.algorithms))
     cmd += "".join(f" --opt {k}={v}" for k, v in plan.algo_overrides.items())
+    preset = PRESETS[plan.preset]
+    cmd += "".join(f" --set {o}" for o in plan.env[len(preset["env"]):])  # beyond the preset's own
+    if plan.target != preset.get("target", "ddpg"):
+        cmd += f" --target {plan.target}"
     if session.get("missing"):
         cmd += " --report-only"
     return f"""# Results ({plan.preset} preset)
