@@ -8,7 +8,8 @@ from covert_hunt.policies import guard_search
 
 @pytest.mark.parametrize("M,C", [(2, 7), (3, 6), (4, 4)])
 @pytest.mark.parametrize("keep", [True, False])
-def test_pick_joint_is_the_arrays_argmin(M, C, keep):
+@pytest.mark.parametrize("recovering", [True, False])
+def test_pick_joint_is_the_arrays_argmin(M, C, keep, recovering):
     rng = np.random.default_rng(M * 10 + C)
     b, P = 40, M * (M - 1) // 2
     # a coarse grid of values makes ties, which the first-minimum rule must break as argmin does
@@ -19,10 +20,37 @@ def test_pick_joint_is_the_arrays_argmin(M, C, keep):
     apart = rng.random((b, 2, P, C, C)) > 0.1
     d_now = rng.random(b) * 0.02
     reached = rng.random(b) < 0.5
-    got = guard_search.pick_joint(terms, cost, apart, 0.005, 0.01, d_now, reached, keep)
-    want = guard_search.pick_joint_arrays(terms, cost, apart, 0.005, 0.01, d_now, reached, keep)
+    got = guard_search.pick_joint(terms, cost, apart, 0.005, 0.01, d_now, reached, keep, recovering)
+    want = guard_search.pick_joint_arrays(terms, cost, apart, 0.005, 0.01, d_now, reached, keep, recovering)
     for g, w in zip(got, want, strict=True):
         np.testing.assert_array_equal(g, w)
+
+
+@pytest.mark.parametrize("budget", [0.004, 0.012, 1.0])
+def test_the_pruned_search_keeps_the_first_cheapest_met_combination(budget):
+    """Branch and bound: once a combination meets the budget, combinations whose first hunters
+    already cost as much are skipped, and where only the tiers under the bound count, prefixes
+    already over it; with many combinations under the budget (or few), costs on a coarse grid
+    (ties) and blocked candidates, the pick is still the arrays' first minimum."""
+    rng = np.random.default_rng(int(budget * 1000))
+    b, M, C = 60, 3, 12
+    terms = rng.integers(0, 5, size=(b, 2, M - 1, C, C)) * 0.002
+    cost = 0.5 + rng.integers(0, 4, size=(b, M, C)) * 0.25
+    cost[:, :, 0] = 0.0
+    cost[rng.random((b, M, C)) < 0.15] = np.inf
+    apart = rng.random((b, 2, 3, C, C)) > 0.05
+    d_now, reached = rng.random(b) * 0.02, rng.random(b) < 0.5
+    got = guard_search.pick_joint(terms, cost, apart, budget, 2 * budget, d_now, reached, True, True)
+    want = guard_search.pick_joint_arrays(terms, cost, apart, budget, 2 * budget, d_now, reached, True, True)
+    assert budget < 0.01 or want[1].mean() > 0.5  # the loose budgets: most episodes met, the cost pruning runs
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g, w)
+
+
+def test_negative_terms_are_refused():
+    terms, cost, apart = -np.ones((1, 2, 1, 2, 2)), np.zeros((1, 2, 2)), np.ones((1, 2, 1, 2, 2), bool)
+    with pytest.raises(ValueError, match=">= 0"):
+        guard_search.pick_joint(terms, cost, apart, 0.1, 0.2, np.zeros(1), np.zeros(1, bool), True)
 
 
 def test_pick_recovery_and_least_divergence():

@@ -358,7 +358,7 @@ class CovertGuard(Policy):
         # getting less covert than it is (``calm``) or the policy's own way (``keep``).
         pick, met, near, d_pick = guard_search.pick_joint(
             np.stack(terms, 1), cost, np.stack(apart, 1), self.budget, self.budget / self.margin,
-            np.asarray(d_now, float), np.asarray(reached, bool), self.forming == "keep")
+            np.asarray(d_now, float), np.asarray(reached, bool), self.forming == "keep", recovering=self.recovery > 2)
         # Recovering with nothing under the bound: two decisions are too short to see a hunter turn
         # round (a 180-degree turn takes about two), so a jammer facing away stops instead of
         # going back for the target, every decision again. Judge recovery over `recovery` decisions.

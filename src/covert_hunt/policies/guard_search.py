@@ -13,6 +13,10 @@ hunters, so the arrays built here are small and per pair:
 The kernels walk the combinations in C order (the last hunter fastest, as ``np.unravel_index``
 reads a flat index) and keep the first minimum, so they pick exactly what the equivalent
 (b, C**M) NumPy arrays would, with the same floating-point sums; episodes run in parallel.
+:func:`pick_joint` skips the subtrees of combinations that cannot be picked (branch and bound on
+the partial sums of costs and KL terms, both >= 0): after a combination met the budget, those
+already costing as much, and, where only the tiers under the bound decide (a formation still
+forming, one whose fall-back is the recovery search), those already over it.
 """
 
 from __future__ import annotations
@@ -71,8 +75,35 @@ def _fill(terms, cost, apart, pair, b, idx, h0, h1, dp, cp, okp):
             okp[k, h] = ok
 
 
+@numba.njit(cache=True, inline="always")
+def _hopeless_prefix(cp, dp, L, best, only_near, bound):
+    """The lowest hunter h < ``L`` such that no combination sharing candidates 0..h can still be
+    picked, -1 if none (branch and bound: the search skips them, and picks the same). Costs and
+    KL terms are >= 0, so a prefix's partial sums (``cp`` cost, ``dp`` D at both decisions) bound
+    every completion's from below: once a combination met the budget (``best`` below the near
+    tier, score = cost), a prefix costing no less cannot win; where only the tiers under the bound
+    count (``only_near``), a prefix already over the bound at either decision cannot."""
+    for h in range(L):
+        if best < _NEAR and cp[h] >= best:
+            return h
+        if only_near and (dp[0, h] > bound or dp[1, h] > bound):
+            return h
+    return -1
+
+
+@numba.njit(cache=True, inline="always")
+def _skip_subtree(idx, C, s, L):
+    """Move the odometer to the last combination sharing ``idx[0..s]`` (levels s+1..L-1 at C-1);
+    returns how many outer combinations that passes over, the current one included."""
+    rest = 0
+    for h in range(s + 1, L):
+        rest = rest * C + (C - 1 - idx[h])
+        idx[h] = C - 1
+    return rest + 1
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
-def _pick_joint(terms, cost, apart, pair, budget, bound, d_now, reached, keep_forming):
+def _pick_joint(terms, cost, apart, pair, budget, bound, d_now, reached, keep_forming, recovering):
     B, M, C = cost.shape
     pick = np.zeros(B, np.int64)
     met_any = np.zeros(B, np.bool_)
@@ -85,9 +116,17 @@ def _pick_joint(terms, cost, apart, pair, budget, bound, d_now, reached, keep_fo
         best_offset, best_x = -1.0, np.inf
         met_b, near_b, L = False, False, M - 1
         last_ok = np.ones(C, np.bool_)
+        # where nothing above the bound can be the answer: a formation still forming keeps its
+        # proposal without one under the bound, one that has been covert goes to the recovery search
+        only_near = (keep_forming and not reached[b]) or (recovering and reached[b])
         h = 0
         while h >= 0:  # over the other hunters' candidates; the last hunter's C in the loop inside
             _fill(terms, cost, apart, pair, b, idx, h, L, dp, cp, okp)
+            s = _hopeless_prefix(cp, dp, L, best, only_near, bound)
+            if s >= 0:
+                flat += _skip_subtree(idx, C, s, L) * C
+                h = _next(idx, C, L)
+                continue
             if L == 0:
                 base1 = base2 = base_cost = 0.0
                 last_ok[:] = True
@@ -104,6 +143,8 @@ def _pick_joint(terms, cost, apart, pair, budget, bound, d_now, reached, keep_fo
                 else:
                     d1 = base1 + terms[b, 0, L - 1, j, c]
                     d2 = base2 + terms[b, 1, L - 1, j, c]
+                if only_near and (d1 > bound or d2 > bound):
+                    continue
                 total = base_cost + cost[b, L, c]
                 open_ = last_ok[c] and np.isfinite(total)
                 met = d1 <= budget and d2 <= budget and open_
@@ -132,7 +173,7 @@ def _pick_joint(terms, cost, apart, pair, budget, bound, d_now, reached, keep_fo
             flat += C
             h = _next(idx, C, L)
         met_any[b], near_any[b] = met_b, near_b
-        if keep_forming and not reached[b] and not near_any[b]:
+        if only_near and not near_any[b]:  # forming: the proposal; recovering: replaced by pick_recovery
             at = 0
             best_d = 0.0  # combination 0: every hunter's first candidate
             for i in range(1, M):
@@ -141,7 +182,7 @@ def _pick_joint(terms, cost, apart, pair, budget, bound, d_now, reached, keep_fo
     return pick, met_any, near_any, d_pick
 
 
-def pick_joint(terms, cost, apart, budget, bound, d_now, reached, keep_forming):
+def pick_joint(terms, cost, apart, budget, bound, d_now, reached, keep_forming, recovering=False):
     """The search's tiers for b episodes over two decisions (``terms`` (b, 2, M-1, C, C),
     ``cost`` (b, M, C), ``apart`` (b, 2, P, C, C)).
 
@@ -149,11 +190,17 @@ def pick_joint(terms, cost, apart, budget, bound, d_now, reached, keep_forming):
     cost where both meet ``bound``; 1e6 + cost, for a formation not yet ``reached``, where the
     first decision is no less covert than ``d_now``; else 2e6 (3e6 if not apart or blocked) +
     (D1 + D2 once reached, D1 before) / budget. ``keep_forming``: an episode not yet reached with
-    nothing under the bound takes combination 0 (every proposal). Returns the flat pick (b,),
-    whether some combination met the budget (b,) and the bound (b,), and D1 at the pick (b,)."""
-    return _pick_joint(np.ascontiguousarray(terms, float), np.ascontiguousarray(cost, float),
-                       np.ascontiguousarray(apart, bool), _pair_index(cost.shape[1]), float(budget), float(bound),
-                       np.ascontiguousarray(d_now, float), np.ascontiguousarray(reached, bool), bool(keep_forming))
+    nothing under the bound takes combination 0 (every proposal). ``recovering``: the caller
+    replaces the pick of every ``reached`` episode with nothing under the bound (the guard's
+    recovery search), so the search spends nothing on it and returns combination 0 there. Returns
+    the flat pick (b,), whether some combination met the budget (b,) and the bound (b,), and D1 at
+    the pick (b,). KL terms and costs must be >= 0 (the search bounds subtrees by partial sums)."""
+    terms, cost = np.ascontiguousarray(terms, float), np.ascontiguousarray(cost, float)
+    if (terms < 0).any() or (cost < 0).any():
+        raise ValueError("the joint search needs KL terms and change costs >= 0")
+    return _pick_joint(terms, cost, np.ascontiguousarray(apart, bool), _pair_index(cost.shape[1]), float(budget),
+                       float(bound), np.ascontiguousarray(d_now, float), np.ascontiguousarray(reached, bool),
+                       bool(keep_forming), bool(recovering))
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -239,7 +286,7 @@ def combine(tables: np.ndarray, M: int, op: str) -> np.ndarray:
     return out.reshape(b, -1)
 
 
-def pick_joint_arrays(terms, cost, apart, budget, bound, d_now, reached, keep_forming):
+def pick_joint_arrays(terms, cost, apart, budget, bound, d_now, reached, keep_forming, recovering=False):
     """:func:`pick_joint` written as (b, C**M) arrays: its definition, for tests and the benchmark
     (a few dozen passes over b × C**M values: the former implementation)."""
     b, M, C = cost.shape
@@ -256,4 +303,6 @@ def pick_joint_arrays(terms, cost, apart, budget, bound, d_now, reached, keep_fo
     pick = np.argmin(score, axis=1)
     if keep_forming:
         pick = np.where(~reached & ~near.any(axis=1), 0, pick)
+    if recovering:
+        pick = np.where(reached & ~near.any(axis=1), 0, pick)
     return pick, met.any(axis=1), near.any(axis=1), D1[np.arange(b), pick]
