@@ -72,3 +72,12 @@ def test_pick_recovery_and_least_divergence():
     np.testing.assert_array_equal(pick, np.argmin(score, axis=1))
     np.testing.assert_array_equal(d1, D[0][np.arange(b), pick])
     np.testing.assert_array_equal(guard_search.least_divergence(terms[:, :1]), D[0].min(axis=1))
+
+
+@pytest.mark.parametrize("M", [2, 3, 4])
+def test_least_divergence_is_the_least_over_every_combination_bit_for_bit(M):
+    rng = np.random.default_rng(M)
+    terms = rng.random((25, 1, M - 1, 6, 6)) ** 3 * 0.01
+    terms[0, 0, 0, 2, 3] = np.nan  # a combination with a NaN term is never the least
+    D = guard_search.combine(terms[:, 0], M, "sum")
+    np.testing.assert_array_equal(guard_search.least_divergence(terms), np.where(np.isnan(D), np.inf, D).min(axis=1))

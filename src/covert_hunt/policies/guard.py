@@ -339,11 +339,17 @@ class CovertGuard(Policy):
         cand, later = self.predictor.candidates(proposed, states, self.headings)                     # (b, M, C, 2) each
         C = cand.shape[2]
         one = self.predictor.advance(states[:, :, None], cand, obstacles)              # (b, M, C, 8)
-        two = self.predictor.advance(one, later, obstacles)
         step = vel * self.cfg.world.decision_period
+        terms = [self._pair_terms(one[..., [X, Y]], now + step, 1)]
+        # A formation still forming keeps its proposal unless some combination is under the bound
+        # at both decisions, so its second decision is predicted only for candidates that can be
+        # in one under the bound at the first (about a tenth); the others' are never read.
+        needed = np.ones(cand.shape[:3], bool)
+        if self.forming == "keep":
+            needed[~reached] = guard_search.live_candidates(terms[0][~reached], self.budget / self.margin)
+        two = self.predictor.advance_where(one, later, obstacles, needed)
         start = states[..., [X, Y]]
-        terms = [self._pair_terms(one[..., [X, Y]], now + step, 1),
-                 self._pair_terms(two[..., [X, Y]], now + 2 * step, 2)]
+        terms.append(self._pair_terms(two[..., [X, Y]], now + 2 * step, 2))
         apart = [self._pair_apart(one[..., [X, Y]], start), self._pair_apart(two[..., [X, Y]], start)]
         turn = np.abs((cand[..., 0] - proposed[:, :, None, 0] + 1.0) % 2.0 - 1.0)
         cost = _CHANGE_COST + turn + 0.5 * np.abs(cand[..., 1] - proposed[:, :, None, 1])

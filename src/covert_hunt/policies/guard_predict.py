@@ -63,6 +63,17 @@ class HunterPredictor:
                                    w.decision_period, contacts=Contacts(rocks, 0, w.arena_size, 0.0))
         return flat.reshape(run.shape)
 
+    def advance_where(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray, where: np.ndarray
+                      ) -> np.ndarray:
+        """:meth:`advance` of the vehicles ``where`` (b, ...) is true only; the others keep their
+        ``states`` (b, ..., 8). Each vehicle is integrated on its own, so those advanced end exactly
+        as in a call over them all."""
+        out = np.array(states)
+        b = np.nonzero(where)[0]  # each chosen vehicle's episode, for its obstacles
+        if len(b):
+            out[where] = self.advance(states[where][:, None], actions[where][:, None], obstacles[b])[:, 0]
+        return out
+
     def predict(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
         """Positions [m] (b, ..., 2) after one decision from ``states`` (b, ..., 8) under ``actions``
         (b, ..., 2), among ``obstacles`` (b, K, 3) when given (:meth:`advance`)."""

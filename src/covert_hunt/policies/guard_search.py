@@ -233,6 +233,16 @@ def _pick_recovery(terms, cost, apart, pair, budget):
     return pick, d_pick
 
 
+def live_candidates(terms, bound) -> np.ndarray:
+    """(b, M, C): the candidates that can be part of a combination whose D at the first decision
+    is within ``bound``, from that decision's ``terms`` (b, M-1, C, C) — a superset (separations
+    and blocking not counted). The terms are >= 0 and added in order, so such a combination's
+    every term, and the jammer candidate's sum of each transmitter's least term, are within it."""
+    transmitter = terms.min(axis=2) <= bound                       # (b, M-1, Ci)
+    jammer = terms.min(axis=3).sum(axis=1) <= bound                # (b, Cj)
+    return np.concatenate([jammer[:, None], transmitter], axis=1)
+
+
 def pick_recovery(terms, cost, apart, budget):
     """For formations that have been covert and have nothing under the bound: the least D summed
     over all K decisions (``terms`` (b, K, M-1, C, C), ``apart`` (b, K, P, C, C)), scored 2e6
@@ -242,29 +252,21 @@ def pick_recovery(terms, cost, apart, budget):
                           np.ascontiguousarray(apart, bool), _pair_index(cost.shape[1]), float(budget))
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def _least_divergence(terms):
-    B, _, T, C, _ = terms.shape  # T = M - 1 transmitters
-    M = T + 1
-    out = np.empty(B)
-    for b in numba.prange(B):
-        idx = np.zeros(M, np.int64)
-        dp = np.zeros(M)
-        best = np.inf
-        h = 0
-        while h >= 0:
-            for g in range(max(h, 1), M):
-                dp[g] = dp[g - 1] + terms[b, 0, g - 1, idx[0], idx[g]]
-            if dp[M - 1] < best:
-                best = dp[M - 1]
-            h = _next(idx, C, M)
-        out[b] = best
-    return out
-
-
 def least_divergence(terms):
-    """(b,) the least D over every joint combination, for ``terms`` (b, 1, M-1, C, C)."""
-    return _least_divergence(np.ascontiguousarray(terms, float))
+    """(b,) the least D over every joint combination, for ``terms`` (b, 1, M-1, C, C).
+
+    A combination's D is its transmitters' terms summed for the jammer's candidate they share,
+    each term depending on its own transmitter's candidate alone: the least is, for each jammer
+    candidate, the sum of each transmitter's least term, least over the jammer's — O(M C²) where
+    walking the C**M combinations is O(C**M). Summed in the walk's order, with terms >= 0 and
+    rounding monotonic, it is the walk's minimum bit for bit (a NaN term counted as +inf: the walk
+    never takes a NaN sum)."""
+    terms = np.asarray(terms, float)[:, 0]
+    t = np.where(np.isnan(terms), np.inf, terms).min(axis=3)      # (b, M-1, Cj): each transmitter's least
+    total = np.zeros((t.shape[0], t.shape[2]))
+    for i in range(t.shape[1]):  # in the walk's order: 0 + t_1 + ... + t_{M-1}
+        total = total + t[:, i]
+    return total.min(axis=1)
 
 
 def pairs_of(M: int) -> list[tuple[int, int]]:
