@@ -409,9 +409,19 @@ class CovertGuard(Policy):
         under the bound itself, worst case for a target predicted at ``target`` (b, 2) two
         decisions ahead (the ``viability`` option)."""
         cand, _ = self.predictor.candidates(proposed, states, self.headings)
-        two = self.predictor.advance(states[:, :, None], cand, obstacles)
-        terms = self._pair_terms(two[..., [X, Y]], target, 2)[:, None]
-        return guard_search.least_divergence(terms) <= self.budget / self.margin
+        bound = self.budget / self.margin
+
+        def least(rows, cands):
+            two = self.predictor.advance(states[rows][:, :, None], cands, obstacles[rows])
+            return guard_search.least_divergence(self._pair_terms(two[..., [X, Y]], target[rows], 2)[:, None])
+
+        # one combination under the bound is enough, and a covert formation holding its proposal
+        # one more decision usually is: the other candidates are predicted only where it is not
+        viable = least(slice(None), cand[:, :, :1]) <= bound
+        rest = np.flatnonzero(~viable)
+        if len(rest):
+            viable[rest] = least(rest, cand[rest]) <= bound
+        return viable
 
     def _pair_terms(self, pos: np.ndarray, target: np.ndarray, decisions: int) -> np.ndarray:
         """(b, M-1, C, C): transmitter i's term of the worst-case D (as :meth:`divergence`, the
