@@ -84,3 +84,6 @@ def test_the_fingerprint_names_what_decides_the_episodes(cfg):
     assert base != snap.fingerprint(cfg, hunters, target, 3, 1, "test")
     assert base != snap.fingerprint(cfg, hunters[:1], target, 3, 1, "validation")
     assert base != snap.fingerprint(EnvConfig(), hunters, target, 3, 1, "validation")
+    # two trained runs of one learner share its name: the caller's key tells them apart
+    assert snap.fingerprint(cfg, hunters, target, 3, 1, "validation", {"runs": ["a"]}) != \
+        snap.fingerprint(cfg, hunters, target, 3, 1, "validation", {"runs": ["b"]})

@@ -40,8 +40,8 @@ def evaluate_policy(policy, episodes: int, seed: int, target: str, out: str | Pa
 
 
 def evaluate_policies(policies: list, episodes: int, seed: int, target: str, outs: list, figures: bool = True,
-                      extras: list | None = None, split: str = "test",
-                      snapshot: str | Path | None = None) -> list[tuple[dict, Rollout]]:
+                      extras: list | None = None, split: str = "test", snapshot: str | Path | None = None,
+                      snapshot_key: dict | None = None) -> list[tuple[dict, Rollout]]:
     """:func:`evaluate_policy` of several policies (several seeds of one learner) on the same
     episodes, played in one world (:func:`~covert_hunt.evaluation.rollout.rollout_many`); each
     writes into its own folder of ``outs``. The wall time is the joint rollout's, shared out:
@@ -53,7 +53,7 @@ def evaluate_policies(policies: list, episodes: int, seed: int, target: str, out
     cfg = policies[0].cfg
     stream = evaluation_stream(split, seed, episodes)
     rollouts = rollout_many(cfg, policies, make_target_policy(target, cfg), episodes, seed, split=split,
-                            snapshot=snapshot)
+                            snapshot=snapshot, snapshot_key={"extras": extras, **(snapshot_key or {})})
     wall = rollouts[0].elapsed_s / len(policies)
     results = []
     for policy, ro, out, extra in zip(policies, rollouts, outs, extras or [None] * len(policies), strict=True):

@@ -75,7 +75,7 @@ def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed
 
 def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes: int, seed: int,
                  progress=None, split: str = "test", snapshot: str | Path | None = None,
-                 snapshot_every_s: float = 120.0) -> list[Rollout]:
+                 snapshot_every_s: float = 120.0, snapshot_key: dict | None = None) -> list[Rollout]:
     """:func:`rollout` of several hunter policies (several seeds of a learner, say) on the same
     episodes in one world of ``len(hunters)`` × ``episodes``: the simulator, the target policy and
     each step's bookkeeping run once for all of them. Returns one Rollout per policy, each as
@@ -84,9 +84,10 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
     With a ``snapshot`` path the rollout pickles its whole state there every ``snapshot_every_s``
     seconds (0: every decision) and, when that file exists, continues from it instead of starting
     (:mod:`~covert_hunt.evaluation.snapshot`): an evaluation cut off by the end of its process
-    resumes where it was and ends as it would have. The file is removed when the rollout ends."""
+    resumes where it was and ends as it would have. The file is removed when the rollout ends;
+    ``snapshot_key`` (JSON-able) is part of what a snapshot must match, e.g. the trained runs."""
     start, S = time.perf_counter(), len(hunters)
-    expected = snap.fingerprint(cfg, hunters, target, episodes, seed, split)
+    expected = snap.fingerprint(cfg, hunters, target, episodes, seed, split, snapshot_key)
     saved = snap.load(snapshot, expected) if snapshot is not None else None
     policy = hunters[0] if S == 1 else PolicyBlocks(hunters, episodes)
     if saved is None:

@@ -25,12 +25,13 @@ FORMAT = 1
 """the snapshot layout's version: a snapshot of another version is refused"""
 
 
-def fingerprint(cfg, policies, target, episodes: int, seed: int, split: str) -> dict:
+def fingerprint(cfg, policies, target, episodes: int, seed: int, split: str, key: dict | None = None) -> dict:
     """What identifies one evaluation: the environment, the policies' and the target's names, the
-    episode stream."""
+    episode stream, and the caller's ``key`` (which trained runs the policies are: two runs of one
+    learner share its name)."""
     return {"format": FORMAT, "env": cfg.to_dict(), "policies": [p.name for p in policies],
             "target": getattr(target, "name", type(target).__name__), "episodes": int(episodes),
-            "seed": int(seed), "split": split}
+            "seed": int(seed), "split": split, "key": key}
 
 
 def progress_path(path: str | Path) -> Path:

@@ -145,7 +145,7 @@ def evaluate_runs(runs: list, episodes: int = 50, seed: int = 0, target: str = "
                        **({"env_overrides": list(env_overrides)} if env_overrides else {}),
                        **({"policy_overrides": overrides} if overrides else {})})  # how this evaluation differs
     return evaluate_policies(policies, episodes, seed, target, folders, figures, extras, split=split,
-                             snapshot=snapshot)
+                             snapshot=snapshot, snapshot_key={"runs": [str(Path(r).resolve()) for r in runs]})
 
 
 def run_dataset_seeding(run: str | Path) -> dict | None:
