@@ -342,11 +342,14 @@ class CovertGuard(Policy):
         step = vel * self.cfg.world.decision_period
         terms = [self._pair_terms(one[..., [X, Y]], now + step, 1)]
         # A formation still forming keeps its proposal unless some combination is under the bound
-        # at both decisions, so its second decision is predicted only for candidates that can be
-        # in one under the bound at the first (about a tenth); the others' are never read.
+        # at both decisions, and one that has been covert goes to the recovery search without one:
+        # the joint search reads the second decision only of candidates that can be in a
+        # combination under the bound at the first (often a tenth), so only theirs is predicted
+        # now; the recovery search's formations get the rest below.
+        recovering = self.recovery > 2
         needed = np.ones(cand.shape[:3], bool)
-        if self.forming == "keep":
-            needed[~reached] = guard_search.live_candidates(terms[0][~reached], self.budget / self.margin)
+        lean = (~reached if self.forming == "keep" else np.zeros(b, bool)) | (reached if recovering else False)
+        needed[lean] = guard_search.live_candidates(terms[0][lean], self.budget / self.margin)
         two = self.predictor.advance_where(one, later, obstacles, needed)
         start = states[..., [X, Y]]
         terms.append(self._pair_terms(two[..., [X, Y]], now + 2 * step, 2))
@@ -364,14 +367,19 @@ class CovertGuard(Policy):
         # getting less covert than it is (``calm``) or the policy's own way (``keep``).
         pick, met, near, d_pick = guard_search.pick_joint(
             np.stack(terms, 1), cost, np.stack(apart, 1), self.budget, self.budget / self.margin,
-            np.asarray(d_now, float), np.asarray(reached, bool), self.forming == "keep", recovering=self.recovery > 2)
+            np.asarray(d_now, float), np.asarray(reached, bool), self.forming == "keep", recovering=recovering)
         # Recovering with nothing under the bound: two decisions are too short to see a hunter turn
         # round (a 180-degree turn takes about two), so a jammer facing away stops instead of
         # going back for the target, every decision again. Judge recovery over `recovery` decisions.
         stuck = np.flatnonzero(reached & ~near)
-        if self.recovery > 2 and len(stuck):
+        if recovering and len(stuck):
+            rest = np.zeros_like(needed)  # their candidates' second decision, not predicted above
+            rest[stuck] = ~needed[stuck]
+            if rest.any():
+                two = np.where(rest[..., None], self.predictor.advance_where(one, later, obstacles, rest), two)
             ahead = two[stuck]
-            terms_s, apart_s = [t[stuck] for t in terms], [a[stuck] for a in apart]
+            terms_s = [terms[0][stuck], self._pair_terms(ahead[..., [X, Y]], now[stuck] + 2 * step[stuck], 2)]
+            apart_s = [apart[0][stuck], self._pair_apart(ahead[..., [X, Y]], start[stuck])]
             for k in range(3, self.recovery + 1):
                 ahead = self.predictor.advance(ahead, later[stuck], obstacles[stuck])
                 terms_s.append(self._pair_terms(ahead[..., [X, Y]], now[stuck] + k * step[stuck], k))
