@@ -341,11 +341,9 @@ class CovertGuard(Policy):
         one = self.predictor.advance(states[:, :, None], cand, obstacles)              # (b, M, C, 8)
         step = vel * self.cfg.world.decision_period
         terms = [self._pair_terms(one[..., [X, Y]], now + step, 1)]
-        # A formation still forming keeps its proposal unless some combination is under the bound
-        # at both decisions, and one that has been covert goes to the recovery search without one:
-        # the joint search reads the second decision only of candidates that can be in a
-        # combination under the bound at the first (often a tenth), so only theirs is predicted
-        # now; the recovery search's formations get the rest below.
+        # Forming (kept without a combination under the bound) and recovering formations (sent to
+        # the recovery search without one): the joint search reads the second decision only of
+        # candidates that can be under the bound at the first (often a tenth); the rest come below.
         recovering = self.recovery > 2
         needed = np.ones(cand.shape[:3], bool)
         lean = (~reached if self.forming == "keep" else np.zeros(b, bool)) | (reached if recovering else False)
@@ -393,19 +391,8 @@ class CovertGuard(Policy):
         return choice, met, d_pick, tier
 
     def _pair_apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """(b, P, C, C) for the P pairs of hunters i < j (in that order): whether candidates
-        (ci, cj) of positions ``pos`` (b, M, C, 2) stay ``min_separation`` apart, or no nearer
-        than the pair is now at ``start`` (b, M, 2). Each candidate is predicted alone; two that
-        pass through each other are a plan the world stops at contact, so their D is a fiction."""
-        b, M, C = pos.shape[:3]
-        sep = self.cfg.world.min_separation
-        pairs = guard_search.pairs_of(M)
-        out = np.empty((b, len(pairs), C, C), bool)
-        for p, (i, j) in enumerate(pairs):
-            gap = np.linalg.norm(pos[:, i, :, None] - pos[:, j, None, :], axis=-1)     # (b, C, C)
-            now = np.linalg.norm(start[:, i] - start[:, j], axis=-1)[:, None, None]
-            out[:, p] = (gap >= sep) | (gap >= now - 0.5)
-        return out
+        """(b, P, C, C) :func:`~covert_hunt.policies.guard_search.pair_apart` at the world's separation."""
+        return guard_search.pair_apart(pos, start, self.cfg.world.min_separation)
 
     def apart(self, pos: np.ndarray, start: np.ndarray) -> np.ndarray:
         """(b, C**M) whether every pair of hunters in each joint combination of ``pos`` stays apart

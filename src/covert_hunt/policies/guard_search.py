@@ -269,6 +269,21 @@ def least_divergence(terms):
     return total.min(axis=1)
 
 
+def pair_apart(pos: np.ndarray, start: np.ndarray, separation: float) -> np.ndarray:
+    """(b, P, C, C) for the P pairs of hunters i < j (in that order): whether candidates (ci, cj)
+    of positions ``pos`` (b, M, C, 2) stay ``separation`` apart, or no nearer than the pair is now
+    at ``start`` (b, M, 2). Each candidate is predicted alone; two that pass through each other
+    are a plan the world stops at contact, so their D is a fiction."""
+    b, M, C = pos.shape[:3]
+    pairs = pairs_of(M)
+    out = np.empty((b, len(pairs), C, C), bool)
+    for p, (i, j) in enumerate(pairs):
+        gap = np.linalg.norm(pos[:, i, :, None] - pos[:, j, None, :], axis=-1)     # (b, C, C)
+        now = np.linalg.norm(start[:, i] - start[:, j], axis=-1)[:, None, None]
+        out[:, p] = (gap >= separation) | (gap >= now - 0.5)
+    return out
+
+
 def pairs_of(M: int) -> list[tuple[int, int]]:
     """The hunter pairs i < j in the order of ``apart``'s pair axis."""
     return [(i, j) for i in range(M) for j in range(i + 1, M)]
