@@ -140,9 +140,9 @@ def guard_rows(env_cfg, episodes: int) -> None:
     captured = {}
     original = guard_search.pick_joint
 
-    def keep_inputs(*args):
-        captured["args"] = args
-        return original(*args)
+    def keep_inputs(*args, **kwargs):
+        captured["args"], captured["kwargs"] = args, kwargs
+        return original(*args, **kwargs)
 
     guard_search.pick_joint = keep_inputs
     times = []
@@ -159,10 +159,11 @@ def guard_rows(env_cfg, episodes: int) -> None:
     finally:
         guard_search.pick_joint = original
     b, M, C = captured["args"][1].shape
-    kernel = median_time(lambda: original(*captured["args"]), 10)
-    arrays = median_time(lambda: guard_search.pick_joint_arrays(*captured["args"]), 3)
-    same = all(np.array_equal(a, b) for a, b in zip(original(*captured["args"]),
-                                                    guard_search.pick_joint_arrays(*captured["args"]), strict=True))
+    args, kwargs = captured["args"], captured["kwargs"]
+    kernel = median_time(lambda: original(*args, **kwargs), 10)
+    arrays = median_time(lambda: guard_search.pick_joint_arrays(*args, **kwargs), 3)
+    same = all(np.array_equal(a, b) for a, b in zip(original(*args, **kwargs),
+                                                    guard_search.pick_joint_arrays(*args, **kwargs), strict=True))
     print(f"  guard, {episodes} episodes (greedy pursuit inside, its own time taken out): "
           f"median {np.median(times[10:]) * 1e3:.1f} ms a decision "
           f"({guard.stats['guarded'] / guard.stats['decisions']:.0%} of decisions searched)")
