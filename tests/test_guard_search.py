@@ -81,3 +81,18 @@ def test_least_divergence_is_the_least_over_every_combination_bit_for_bit(M):
     terms[0, 0, 0, 2, 3] = np.nan  # a combination with a NaN term is never the least
     D = guard_search.combine(terms[:, 0], M, "sum")
     np.testing.assert_array_equal(guard_search.least_divergence(terms), np.where(np.isnan(D), np.inf, D).min(axis=1))
+
+
+def test_the_benchmarks_guard_row_runs_the_search_as_the_guard_calls_it(capsys):
+    """benchmarks/bench_learners.py times the search on the guard's own inputs (keywords included)."""
+    import importlib.util
+    from pathlib import Path
+
+    from covert_hunt.config import EnvConfig
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_learners.py"
+    spec = importlib.util.spec_from_file_location("bench_learners", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    bench.guard_rows(EnvConfig(), 4)
+    assert "same picks: True" in capsys.readouterr().out
