@@ -83,7 +83,7 @@ def test_least_divergence_is_the_least_over_every_combination_bit_for_bit(M):
     np.testing.assert_array_equal(guard_search.least_divergence(terms), np.where(np.isnan(D), np.inf, D).min(axis=1))
 
 
-def test_the_benchmarks_guard_row_runs_the_search_as_the_guard_calls_it(capsys):
+def test_the_benchmarks_guard_row_runs_the_search_as_the_guard_calls_it(capsys, monkeypatch):
     """benchmarks/bench_learners.py times the search on the guard's own inputs (keywords included)."""
     import importlib.util
     from pathlib import Path
@@ -91,6 +91,7 @@ def test_the_benchmarks_guard_row_runs_the_search_as_the_guard_calls_it(capsys):
     from covert_hunt.config import EnvConfig
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_learners.py"
+    monkeypatch.syspath_prepend(str(path.parent))  # its sibling modules
     spec = importlib.util.spec_from_file_location("bench_learners", path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
