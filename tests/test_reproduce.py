@@ -422,3 +422,32 @@ def test_the_alert_gated_preset_is_the_scenario_config_against_the_gap_seeker():
     assert plan.env_config == EnvConfig.from_yaml(config)
     assert plan.target == "gap-seeker" and plan.seeds == 3 and plan.episodes == 200
     assert make_plan("alert-gated", target="ddpg").target == "ddpg" and make_plan("paper").target == "ddpg"
+
+
+def test_an_evaluation_cut_after_a_snapshot_resumes_to_the_same_table(tmp_path, monkeypatch):
+    """A stage's evaluation ended by a kill right after one of its snapshots: rerun, it continues
+    from the snapshot and the table is the uninterrupted one."""
+    import importlib
+
+    from covert_hunt.evaluation import snapshot
+
+    rollout = importlib.import_module("covert_hunt.evaluation.rollout")  # the module (the package exports its function)
+    plan = tiny_plan(algorithms=("bc",))
+    full = reproduce(plan, tmp_path / "a", progress=False)
+    saved, real = [], snapshot.save
+
+    def save_then_die(path, state, progress=None):
+        real(path, state, progress)
+        saved.append(path)
+        if len(saved) == 5:
+            raise KeyboardInterrupt  # the session ends here
+    monkeypatch.setattr(rollout, "SNAPSHOT_EVERY_S", 0.0)
+    monkeypatch.setattr(snapshot, "save", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(plan, tmp_path / "b", progress=False)
+    assert saved[-1].is_file()
+    monkeypatch.setattr(snapshot, "save", real)
+    resumed = reproduce(plan, tmp_path / "b", progress=False)
+    assert table(resumed) == table(full)
+    stage = saved[-1].parent
+    assert json.loads((stage / "eval" / "metrics.json").read_text())["resumed_at_decision"] > 0

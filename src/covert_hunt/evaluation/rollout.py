@@ -65,6 +65,10 @@ class PolicyBlocks(Policy):
         return None if any(t is None for t in tiers) else np.concatenate(tiers)
 
 
+SNAPSHOT_EVERY_S = 120.0
+"""seconds between a rollout's snapshots: a 3-MB pickle of a planner's evaluation takes ~30 ms"""
+
+
 def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed: int,
             progress=None, split: str = "test") -> Rollout:
     """Play episodes 0..``episodes``-1 of seed stream (``split``, ``seed``) in one batch until
@@ -75,17 +79,18 @@ def rollout(cfg: EnvConfig, hunters: Policy, target: Policy, episodes: int, seed
 
 def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes: int, seed: int,
                  progress=None, split: str = "test", snapshot: str | Path | None = None,
-                 snapshot_every_s: float = 120.0, snapshot_key: dict | None = None) -> list[Rollout]:
+                 snapshot_every_s: float | None = None, snapshot_key: dict | None = None) -> list[Rollout]:
     """:func:`rollout` of several hunter policies (several seeds of a learner, say) on the same
     episodes in one world of ``len(hunters)`` × ``episodes``: the simulator, the target policy and
     each step's bookkeeping run once for all of them. Returns one Rollout per policy, each as
     :func:`rollout` of that policy alone would record it.
 
     With a ``snapshot`` path the rollout pickles its whole state there every ``snapshot_every_s``
-    seconds (0: every decision) and, when that file exists, continues from it instead of starting
-    (:mod:`~covert_hunt.evaluation.snapshot`): an evaluation cut off by the end of its process
-    resumes where it was and ends as it would have. The file is removed when the rollout ends;
-    ``snapshot_key`` (JSON-able) is part of what a snapshot must match, e.g. the trained runs."""
+    seconds (default :data:`SNAPSHOT_EVERY_S`; 0: every decision) and, when that file exists,
+    continues from it instead of starting (:mod:`~covert_hunt.evaluation.snapshot`): an
+    evaluation cut off by the end of its process resumes where it was and ends as it would have.
+    The file is removed when the rollout ends; ``snapshot_key`` (JSON-able) is part of what a
+    snapshot must match, e.g. the trained runs."""
     start, S = time.perf_counter(), len(hunters)
     expected = snap.fingerprint(cfg, hunters, target, episodes, seed, split, snapshot_key)
     saved = snap.load(snapshot, expected) if snapshot is not None else None
@@ -104,7 +109,7 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
             snap.adopt(p, kept)
         world, pos, rec, tiers = saved["world"], saved["pos"], saved["rec"], saved["tiers"]
         before, resumed_at = saved["elapsed_s"], len(pos) - 1
-    last = time.perf_counter()
+    every, last = SNAPSHOT_EVERY_S if snapshot_every_s is None else snapshot_every_s, time.perf_counter()
     while not world.done.all():
         actions = policy.act(world.hunter_observations())
         if getattr(policy, "tier", None) is not None:  # a covert guard: which of its steps decided
@@ -117,7 +122,7 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
         if progress is not None:
             progress(int(world.done.sum()))
         now = time.perf_counter()
-        if snapshot is not None and now - last >= snapshot_every_s and not world.done.all():
+        if snapshot is not None and now - last >= every and not world.done.all():
             snap.save(snapshot, {"fingerprint": expected, "world": world, "hunters": hunters, "target": target,
                                  "pos": pos, "rec": rec, "tiers": tiers, "elapsed_s": before + now - start},
                       progress={"decision": len(pos) - 1, "ended": int(world.done.sum()),
