@@ -53,13 +53,14 @@ def test_negative_terms_are_refused():
         guard_search.pick_joint(terms, cost, apart, 0.1, 0.2, np.zeros(1), np.zeros(1, bool), True)
 
 
-def test_pick_recovery_and_least_divergence():
-    rng = np.random.default_rng(1)
-    b, M, C, K = 30, 3, 5, 5
+@pytest.mark.parametrize("b,M,C,K", [(30, 3, 5, 5), (40, 3, 9, 4), (20, 4, 5, 3)])
+def test_pick_recovery_and_least_divergence(b, M, C, K):
+    """The recovery search (pruned by its partial sums) picks the arrays' first minimum."""
+    rng = np.random.default_rng(b + M + C + K)
     terms = rng.integers(0, 8, size=(b, K, M - 1, C, C)) * 0.003
     cost = 10.0 + rng.random((b, M, C))
     cost[rng.random((b, M, C)) < 0.1] = np.inf
-    apart = rng.random((b, K, 3, C, C)) > 0.15
+    apart = rng.random((b, K, M * (M - 1) // 2, C, C)) > 0.15
     D = [guard_search.combine(terms[:, k], M, "sum") for k in range(K)]
     ok = [guard_search.combine(apart[:, k], M, "and") for k in range(K)]
     total = sum(cost[:, i].reshape([b] + [1] * i + [C] + [1] * (M - 1 - i)) for i in range(M))

@@ -203,6 +203,22 @@ def pick_joint(terms, cost, apart, budget, bound, d_now, reached, keep_forming, 
                        bool(keep_forming), bool(recovering))
 
 
+@numba.njit(cache=True, inline="always")
+def _no_better_recovery(dp, M, best, budget):
+    """The lowest hunter h < M-1 whose prefix's D, summed over the decisions as the score sums it,
+    already puts every completion at or above ``best`` (the score is >= 2e6 + that sum / budget,
+    terms >= 0 and rounding monotonic), -1 if none: branch and bound, the same pick."""
+    if not np.isfinite(best):
+        return -1
+    for h in range(M - 1):
+        lower = dp[0, h] + dp[1, h]
+        for k in range(2, dp.shape[0]):
+            lower += dp[k, h]
+        if _OPEN + lower / budget >= best:
+            return h
+    return -1
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def _pick_recovery(terms, cost, apart, pair, budget):
     B, M, C = cost.shape
@@ -216,6 +232,11 @@ def _pick_recovery(terms, cost, apart, pair, budget):
         h = 0
         while h >= 0:
             _fill(terms, cost, apart, pair, b, idx, h, M, dp, cp, okp)
+            s = _no_better_recovery(dp, M, best, budget)
+            if s >= 0:  # every completion of hunters 0..s scores no better than the best so far
+                flat += _skip_subtree(idx, C, s, M)
+                h = _next(idx, C, M)
+                continue
             d1 = dp[0, M - 1]
             total_d = d1 + dp[1, M - 1]
             for k in range(2, K):
@@ -239,15 +260,18 @@ def live_candidates(terms, bound) -> np.ndarray:
     and blocking not counted). The terms are >= 0 and added in order, so such a combination's
     every term, and the jammer candidate's sum of each transmitter's least term, are within it."""
     transmitter = terms.min(axis=2) <= bound                       # (b, M-1, Ci)
-    jammer = terms.min(axis=3).sum(axis=1) <= bound                # (b, Cj)
-    return np.concatenate([jammer[:, None], transmitter], axis=1)
+    least = terms.min(axis=3)                                      # (b, M-1, Cj)
+    total = np.zeros((least.shape[0], least.shape[2]))
+    for i in range(least.shape[1]):  # in the search's order
+        total = total + least[:, i]
+    return np.concatenate([(total <= bound)[:, None], transmitter], axis=1)
 
 
 def pick_recovery(terms, cost, apart, budget):
     """For formations that have been covert and have nothing under the bound: the least D summed
     over all K decisions (``terms`` (b, K, M-1, C, C), ``apart`` (b, K, P, C, C)), scored 2e6
     (3e6 where blocked or not apart over the first two) + sum / budget, plus 1e5 where two
-    hunters would meet in decisions 3..K. Returns the flat pick (b,) and D1 at it (b,)."""
+    hunters would meet in decisions 3..K. Returns the flat pick (b,) and D1 at it (b,). Terms >= 0."""
     return _pick_recovery(np.ascontiguousarray(terms, float), np.ascontiguousarray(cost, float),
                           np.ascontiguousarray(apart, bool), _pair_index(cost.shape[1]), float(budget))
 
