@@ -451,3 +451,12 @@ def test_an_evaluation_cut_after_a_snapshot_resumes_to_the_same_table(tmp_path, 
     assert table(resumed) == table(full)
     stage = saved[-1].parent
     assert json.loads((stage / "eval" / "metrics.json").read_text())["resumed_at_decision"] > 0
+
+
+def test_the_report_checks_the_baselines_against_bc(tmp_path):
+    """The claims table carries the baselines' checks (docs/baselines.md) for the rows the plan ran."""
+    results = reproduce(tiny_plan(algorithms=("bc", "omar")), tmp_path, progress=False)
+    claims = {c["claim"]: c for c in results["claims"]}
+    assert claims["B: OMAR vs BC"]["row"] == "omar" and claims["B: OMAR vs BC"]["other"] == "bc"
+    assert "B: IQL vs BC" not in claims  # a row the plan did not run
+    assert "the baselines' checks (B)" in (tmp_path / "results.md").read_text()

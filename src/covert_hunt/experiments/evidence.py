@@ -27,6 +27,16 @@ CLAIMS = [
     ("2: AMADP vs BC", "amadp", "bc"),
     ("3: adaptive vs self-attention", "amadp", "amadp:attention=self"),
     ("3: adaptive vs no attention", "amadp", "amadp:attention=off"),
+    # the baselines' checks (docs/baselines.md): offline RL against BC and %BC, and what paying
+    # for capture does to the learners that read rewards
+    ("B: IQL, capture paid, vs %BC", "iql:reward.capture=14600", "bc:top_fraction=0.8"),
+    ("B: TD3+BC, capture paid, vs %BC", "td3bc:reward.capture=14600", "bc:top_fraction=0.8"),
+    ("B: IQL vs BC", "iql", "bc"),
+    ("B: TD3+BC vs BC", "td3bc", "bc"),
+    ("B: MACQL vs BC", "macql", "bc"),
+    ("B: OMAR vs BC", "omar", "bc"),
+    ("B: IQL, capture paid vs the paper's reward", "iql:reward.capture=14600", "iql"),
+    ("B: TD3+BC, capture paid vs the paper's reward", "td3bc:reward.capture=14600", "td3bc"),
 ]
 
 SCRIPTED = " (scripted)"
@@ -160,7 +170,8 @@ def claims_table(rows: list[dict]) -> str:
         lines.append(f"| {r['claim']} (`{r['row']}` − `{r['other']}`) | {r['seeds'][0]} / {r['seeds'][1]} | "
                      f"{_cell(s, True, unit='')} | {100 * s['mdd']:.1f} | {s['verdict']} | {poi_text} | "
                      f"{_cell(v, True, 2, unit='')} | {v['verdict']} |")
-    return ("\nThe paper's claims on the test episodes: row minus other, episodes paired, seeds resampled "
+    return ("\nThe paper's claims (1–3) and the baselines' checks (B) on the test episodes: row minus other, "
+            "episodes paired, seeds resampled "
             "within each row; *shown* where the 95 % interval excludes 0, else *not shown at this power*, "
             "with the smallest difference this design detects 80 % of the time beside it.\n\n"
             + "\n".join(lines) + "\n")
