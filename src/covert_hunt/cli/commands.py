@@ -159,6 +159,7 @@ def cmd_train(args) -> int:
 def cmd_evaluate(args) -> int:
     """Evaluate trained runs: metrics, per-step D trace (Fig. 3b data), trajectory figure. Several
     runs of one environment (a learner's seeds) are played on the same episodes in one world."""
+    from covert_hunt.evaluation.snapshot import FILENAME
     from covert_hunt.learn.registry import plans
     from covert_hunt.learn.runs import evaluate_runs, run_algorithm
     from covert_hunt.threads import set_threads
@@ -183,7 +184,7 @@ def cmd_evaluate(args) -> int:
         return Path(args.out) if args.out else (Path(run) if Path(run).is_dir() else Path(run).parent) / \
             ("eval" if guard == "none" else "eval-guard")
 
-    snapshot = out_folder(args.run[0]) / "rollout.snapshot" if args.resumable else None
+    snapshot = out_folder(args.run[0]) / FILENAME if args.resumable else None
     results = evaluate_runs(args.run, args.episodes, args.seed, args.target, [args.out] if args.out else None,
                             guard=guard, guard_options=options, env_overrides=args.set, split=args.split,
                             partial=args.partial, snapshot=snapshot, **overrides)

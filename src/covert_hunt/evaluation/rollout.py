@@ -92,7 +92,7 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
     The file is removed when the rollout ends; ``snapshot_key`` (JSON-able) is part of what a
     snapshot must match, e.g. the trained runs."""
     start, S = time.perf_counter(), len(hunters)
-    expected = snap.fingerprint(cfg, hunters, target, episodes, seed, split, snapshot_key)
+    expected = snap.fingerprint(cfg, hunters, target, episodes, seed, split, snapshot_key) if snapshot else None
     saved = snap.load(snapshot, expected) if snapshot is not None else None
     policy = hunters[0] if S == 1 else PolicyBlocks(hunters, episodes)
     if saved is None:

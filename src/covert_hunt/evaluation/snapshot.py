@@ -20,9 +20,14 @@ import pickle
 from pathlib import Path
 
 from covert_hunt.config import ConfigError
+from covert_hunt.jsonio import write_json
 
 FORMAT = 1
 """the snapshot layout's version: a snapshot of another version is refused"""
+
+FILENAME = "rollout.snapshot"
+"""a snapshot's name in the folder of the evaluation it belongs to (a reproduction's stage,
+``evaluate --resumable``'s output folder)"""
 
 
 def fingerprint(cfg, policies, target, episodes: int, seed: int, split: str, key: dict | None = None) -> dict:
@@ -43,8 +48,6 @@ def progress_path(path: str | Path) -> Path:
 
 def save(path: str | Path, state: dict, progress: dict | None = None) -> None:
     """Write ``state`` (with its ``fingerprint``) to ``path`` atomically, and ``progress`` beside it."""
-    from covert_hunt.jsonio import write_json
-
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")

@@ -12,6 +12,7 @@ from pathlib import Path
 from covert_hunt.data.collect import collect_to_file
 from covert_hunt.data.relabel import relabel
 from covert_hunt.data.schema import read_dataset
+from covert_hunt.evaluation import snapshot
 from covert_hunt.evaluation.evaluate import evaluate_policy
 from covert_hunt.experiments.plan import DatasetJob, GuardJob, ReferenceJob, TrainJob
 from covert_hunt.experiments.stages import mark_done, read_done
@@ -23,7 +24,7 @@ from covert_hunt.policies import make_hunter_policy
 from covert_hunt.policies.guard import guarded
 from covert_hunt.threads import set_threads
 
-SNAPSHOT = "rollout.snapshot"
+SNAPSHOT = snapshot.FILENAME
 """a stage's evaluation in progress (:mod:`covert_hunt.evaluation.snapshot`): a stage cut off
 mid-evaluation resumes from it"""
 

@@ -64,12 +64,11 @@ def _report_progress(bar, specs, seen: dict) -> None:
     import json
     from pathlib import Path
 
-    from covert_hunt.evaluation.snapshot import progress_path
-    from covert_hunt.experiments.jobs import SNAPSHOT
+    from covert_hunt.evaluation.snapshot import FILENAME, progress_path
 
     for spec in specs:
         paths = [getattr(spec, "progress_file", None),
-                 progress_path(Path(spec.dir) / SNAPSHOT) if getattr(spec, "dir", None) else None]
+                 progress_path(Path(spec.dir) / FILENAME) if getattr(spec, "dir", None) else None]
         for path in (p for p in paths if p and Path(p).exists()):
             try:
                 prog = json.loads(Path(path).read_text())
