@@ -51,6 +51,8 @@ def test_negative_terms_are_refused():
     terms, cost, apart = -np.ones((1, 2, 1, 2, 2)), np.zeros((1, 2, 2)), np.ones((1, 2, 1, 2, 2), bool)
     with pytest.raises(ValueError, match=">= 0"):
         guard_search.pick_joint(terms, cost, apart, 0.1, 0.2, np.zeros(1), np.zeros(1, bool), True)
+    with pytest.raises(ValueError, match=">= 0"):
+        guard_search.pick_recovery(terms, cost, apart, 0.1)
 
 
 @pytest.mark.parametrize("b,M,C,K", [(30, 3, 5, 5), (40, 3, 9, 4), (20, 4, 5, 3)])

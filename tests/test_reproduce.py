@@ -245,6 +245,13 @@ def test_ray_runner_reports_the_progress_of_running_jobs(tmp_path):
     write_json(progress_path(stage / SNAPSHOT), {"decision": 120, "ended": 35, "episodes": 200})
     _report_progress(Bar(), specs, seen)
     assert lines[-1] == "  amadp+guard/seed0: evaluating: decision 120, 35 of 200 episodes ended"
+    # a training job's +guard twin, evaluated by the same worker after it: reported under its name
+    twin = tmp_path / "guard-bc-s0"
+    twin.mkdir()
+    specs[1].guard = SimpleNamespace(name="bc+guard/seed0", dir=str(twin))
+    write_json(progress_path(twin / SNAPSHOT), {"decision": 40, "ended": 3, "episodes": 200})
+    _report_progress(Bar(), specs, seen)
+    assert lines[-1] == "  bc+guard/seed0: evaluating: decision 40, 3 of 200 episodes ended"
 
 
 KILLED_DRIVER = """

@@ -60,16 +60,19 @@ def _finished(bar, spec) -> None:
 def _report_progress(bar, specs, seen: dict) -> None:
     """One line per job whose progress moved since the last report: a training's ``progress_file``
     (written by the training loop at each checkpoint), an evaluation's snapshot progress
-    (:func:`covert_hunt.evaluation.snapshot.progress_path` of the stage's ``rollout.snapshot``)."""
+    (:func:`covert_hunt.evaluation.snapshot.progress_path` of the stage's ``rollout.snapshot``, and of
+    its ``+guard`` stage's for a training job that runs one)."""
     import json
     from pathlib import Path
 
     from covert_hunt.evaluation.snapshot import FILENAME, progress_path
 
     for spec in specs:
-        paths = [getattr(spec, "progress_file", None),
-                 progress_path(Path(spec.dir) / FILENAME) if getattr(spec, "dir", None) else None]
-        for path in (p for p in paths if p and Path(p).exists()):
+        guard = getattr(spec, "guard", None)  # a training job evaluates its +guard twin next, in its own folder
+        sources = [(spec.name, getattr(spec, "progress_file", None)),
+                   *((job.name, progress_path(Path(job.dir) / FILENAME))
+                     for job in (spec, guard) if getattr(job, "dir", None))]
+        for name, path in ((n, p) for n, p in sources if p and Path(p).exists()):
             try:
                 prog = json.loads(Path(path).read_text())
             except (OSError, ValueError):  # being replaced right now: next time
@@ -78,9 +81,9 @@ def _report_progress(bar, specs, seen: dict) -> None:
                 line = f"step {prog['step']} of {prog['train_steps']}"
             else:
                 line = f"evaluating: decision {prog['decision']}, {prog['ended']} of {prog['episodes']} episodes ended"
-            if seen.get((spec.name, str(path))) != line:
-                seen[(spec.name, str(path))] = line
-                bar.write(f"  {spec.name}: {line}")
+            if seen.get((name, str(path))) != line:
+                seen[(name, str(path))] = line
+                bar.write(f"  {name}: {line}")
 
 
 def _run_on_ray(fn, specs, workers, address, retries, bar, report_every: float = 30.0):

@@ -271,9 +271,13 @@ def pick_recovery(terms, cost, apart, budget):
     """For formations that have been covert and have nothing under the bound: the least D summed
     over all K decisions (``terms`` (b, K, M-1, C, C), ``apart`` (b, K, P, C, C)), scored 2e6
     (3e6 where blocked or not apart over the first two) + sum / budget, plus 1e5 where two
-    hunters would meet in decisions 3..K. Returns the flat pick (b,) and D1 at it (b,). Terms >= 0."""
-    return _pick_recovery(np.ascontiguousarray(terms, float), np.ascontiguousarray(cost, float),
-                          np.ascontiguousarray(apart, bool), _pair_index(cost.shape[1]), float(budget))
+    hunters would meet in decisions 3..K. Returns the flat pick (b,) and D1 at it (b,). KL terms must
+    be >= 0 (the search bounds subtrees by partial sums)."""
+    terms = np.ascontiguousarray(terms, float)
+    if (terms < 0).any():
+        raise ValueError("the recovery search needs KL terms >= 0")
+    return _pick_recovery(terms, np.ascontiguousarray(cost, float), np.ascontiguousarray(apart, bool),
+                          _pair_index(cost.shape[1]), float(budget))
 
 
 def least_divergence(terms):
