@@ -252,6 +252,15 @@ def test_ray_runner_reports_the_progress_of_running_jobs(tmp_path):
     write_json(progress_path(twin / SNAPSHOT), {"decision": 40, "ended": 3, "episodes": 200})
     _report_progress(Bar(), specs, seen)
     assert lines[-1] == "  bc+guard/seed0: evaluating: decision 40, 3 of 200 episodes ended"
+    # a finished training waiting in the queue (an @ row reads it) is not reported again
+    done_stage = tmp_path / "train-amadp-s1"
+    (done_stage / "run").mkdir(parents=True)
+    write_json(done_stage / "run" / "progress.json", {"step": 20000, "train_steps": 20000})
+    write_json(done_stage / "done.json", {})
+    said = len(lines)
+    _report_progress(Bar(), [SimpleNamespace(name="amadp/seed1", dir=str(done_stage),
+                                             progress_file=str(done_stage / "run" / "progress.json"))], seen)
+    assert len(lines) == said
 
 
 KILLED_DRIVER = """

@@ -66,13 +66,19 @@ def _report_progress(bar, specs, seen: dict) -> None:
     from pathlib import Path
 
     from covert_hunt.evaluation.snapshot import FILENAME, progress_path
+    from covert_hunt.experiments.stages import read_done
 
     for spec in specs:
         guard = getattr(spec, "guard", None)  # a training job evaluates its +guard twin next, in its own folder
-        sources = [(spec.name, getattr(spec, "progress_file", None)),
-                   *((job.name, progress_path(Path(job.dir) / FILENAME))
+        sources = [(spec, getattr(spec, "progress_file", None)),
+                   *((job, progress_path(Path(job.dir) / FILENAME))
                      for job in (spec, guard) if getattr(job, "dir", None))]
-        for name, path in ((n, p) for n, p in sources if p and Path(p).exists()):
+        for job, path in sources:
+            # a finished stage queued again (the training an @ or +guard row reads) says nothing
+            finished = getattr(job, "dir", None) and read_done(Path(job.dir)) is not None
+            if finished or not path or not Path(path).exists():
+                continue
+            name = job.name
             try:
                 prog = json.loads(Path(path).read_text())
             except (OSError, ValueError):  # being replaced right now: next time
