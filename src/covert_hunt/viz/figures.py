@@ -62,8 +62,9 @@ def success_curves_figure(curves: dict, path: str | Path, title: str = "Success 
         mean = np.array([m for m, _ in stats])
         half = np.nan_to_num(np.array([h for _, h in stats]))
         colour = ALGO_COLOURS.get(base)  # a variant keeps its learner's colour
+        seeds = f"{len(per_seed)} seed{'s' if len(per_seed) != 1 else ''}"
         ax.plot(steps, mean, ls=style, marker=ALGO_MARKERS.get(base, "o"), mfc="none",
-                color=colour, ms=5, label=f"{base.upper()}{':' + variant if variant else ''} ({len(per_seed)} seeds)")
+                color=colour, ms=5, label=f"{base.upper()}{':' + variant if variant else ''} ({seeds})")
         ax.fill_between(steps, np.clip(mean - half, 0, 1), np.clip(mean + half, 0, 1), color=colour,
                         alpha=0.15 if style == "-" else 0.05)  # variants' bands fainter: the learners' stay readable
     if all_steps and max(all_steps) > 20 * min(all_steps):  # learners train for different step counts
