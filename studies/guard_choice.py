@@ -91,7 +91,7 @@ def main() -> None:
                 options = {} if value is None else {option: value}
                 try:
                     res = cached(out, f"{tag}--{option}-{value}--{'-'.join(env) or 'paper'}",
-                                 lambda o=options: play(name, runs, env, o, args.episodes))
+                                 lambda n=name, e=env, o=options: play(n, runs, e, o, args.episodes))
                 except ConfigError as err:
                     raise SystemExit(f"error: {err}") from None
                 if value == default:
