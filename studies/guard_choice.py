@@ -39,7 +39,7 @@ GRID = {
 }
 
 
-def play(name: str, runs: dict, env: list[str], options: dict | None, episodes: int):
+def play(name: str, runs: dict, env: list[str], options: dict, episodes: int):
     cfg = EnvConfig().override(env)
     if name in runs:
         from covert_hunt.learn.runs import load_policy
@@ -47,7 +47,7 @@ def play(name: str, runs: dict, env: list[str], options: dict | None, episodes: 
         policy = load_policy(runs[name], cfg)
     else:
         policy = make_hunter_policy(name, cfg)
-    hunters = guarded(policy, None if options is None else "covert", cfg=cfg, **(options or {}))
+    hunters = guarded(policy, "covert", cfg=cfg, **options)
     return rollout(cfg, hunters, make_target_policy("ddpg", cfg), episodes, 0, split="validation")
 
 

@@ -236,8 +236,8 @@ def test_ray_runner_reports_the_progress_of_running_jobs(tmp_path):
     _report_progress(Bar(), specs, seen)                 # unchanged: said once
     assert lines == ["  amadp/seed0: step 2000 of 20000"]
     # an evaluation stage: its rollout snapshot's progress
+    from covert_hunt.evaluation.snapshot import FILENAME as SNAPSHOT
     from covert_hunt.evaluation.snapshot import progress_path
-    from covert_hunt.experiments.jobs import SNAPSHOT
 
     stage = tmp_path / "guard-amadp-s0"
     stage.mkdir()

@@ -24,10 +24,6 @@ from covert_hunt.policies import make_hunter_policy
 from covert_hunt.policies.guard import guarded
 from covert_hunt.threads import set_threads
 
-SNAPSHOT = snapshot.FILENAME
-"""a stage's evaluation in progress (:mod:`covert_hunt.evaluation.snapshot`): a stage cut off
-mid-evaluation resumes from it"""
-
 
 def collect_dataset(job: DatasetJob) -> dict:
     """Collect the offline dataset (written atomically, so an interrupted one is simply redone)."""
@@ -68,7 +64,7 @@ def train_and_evaluate(job: TrainJob) -> dict:
     if job.stop_after is not None:  # an interruption, for tests: leave the stage unfinished
         return {"interrupted": True}
     metrics, _ = evaluate_run(run, job.episodes, job.eval_seed, job.target, out=folder / "eval", figures=False,
-                              snapshot=folder / SNAPSHOT)
+                              snapshot=folder / snapshot.FILENAME)
     curve = RunLogger(run).read("eval/success_rate")
     done = mark_done(folder, {"algorithm": str(job.row), "seed": job.seed, "metrics": metrics,
                               "curve": curve, "eval_dir": str(folder / "eval"), **timing})
@@ -90,7 +86,7 @@ def evaluate_guarded(job: GuardJob) -> dict:
     sampling = {"plan_options": job.plan_options} if job.plan_options else {}
     metrics, _ = evaluate_run(Path(job.train_dir) / "run", job.episodes, job.eval_seed, job.target,
                               out=folder / "eval", figures=False, guard=job.guard, guard_options=job.guard_options,
-                              env_overrides=job.env_overrides, snapshot=folder / SNAPSHOT, **sampling)
+                              env_overrides=job.env_overrides, snapshot=folder / snapshot.FILENAME, **sampling)
     return mark_done(folder, {"algorithm": str(job.row), "seed": job.seed, "metrics": metrics,
                               "curve": trained["curve"], "train_time_s": trained["train_time_s"],
                               "eval_dir": str(folder / "eval"), **({"setting": job.setting} if job.setting else {})})
@@ -106,6 +102,6 @@ def evaluate_reference(job: ReferenceJob) -> dict:
                      **job.guard_options)
     extra = {"env_overrides": list(job.env_overrides)} if job.env_overrides else None
     metrics, _ = evaluate_policy(policy, job.episodes, job.eval_seed, job.target, folder / "eval", figures=False,
-                                 extra=extra, snapshot=folder / SNAPSHOT)
+                                 extra=extra, snapshot=folder / snapshot.FILENAME)
     return mark_done(folder, {"algorithm": str(job.row), "metrics": metrics, "eval_dir": str(folder / "eval"),
                               **setting})

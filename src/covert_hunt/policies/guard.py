@@ -374,7 +374,7 @@ class CovertGuard(Policy):
             rest = np.zeros_like(needed)  # their candidates' second decision, not predicted above
             rest[stuck] = ~needed[stuck]
             if rest.any():
-                two = np.where(rest[..., None], self.predictor.advance_where(one, later, obstacles, rest), two)
+                self.predictor.advance_where(one, later, obstacles, rest, out=two)
             ahead = two[stuck]
             terms_s = [terms[0][stuck], self._pair_terms(ahead[..., [X, Y]], now[stuck] + 2 * step[stuck], 2)]
             apart_s = [apart[0][stuck], self._pair_apart(ahead[..., [X, Y]], start[stuck])]

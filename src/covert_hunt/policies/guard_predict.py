@@ -63,12 +63,12 @@ class HunterPredictor:
                                    w.decision_period, contacts=Contacts(rocks, 0, w.arena_size, 0.0))
         return flat.reshape(run.shape)
 
-    def advance_where(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray, where: np.ndarray
-                      ) -> np.ndarray:
+    def advance_where(self, states: np.ndarray, actions: np.ndarray, obstacles: np.ndarray, where: np.ndarray,
+                      out: np.ndarray | None = None) -> np.ndarray:
         """:meth:`advance` of the vehicles ``where`` (b, ...) is true only; the others keep their
-        ``states`` (b, ..., 8). Each vehicle is integrated on its own, so those advanced end exactly
-        as in a call over them all."""
-        out = np.array(states)
+        ``states`` (b, ..., 8), or what ``out`` holds when given (written in place and returned).
+        Each vehicle is integrated on its own, so those advanced end exactly as in a call over them all."""
+        out = np.array(states) if out is None else out
         b = np.nonzero(where)[0]  # each chosen vehicle's episode, for its obstacles
         if len(b):
             out[where] = self.advance(states[where][:, None], actions[where][:, None], obstacles[b])[:, 0]
