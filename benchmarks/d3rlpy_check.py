@@ -3,20 +3,27 @@ TD3+BC, CQL and BC trained on the same per-hunter transitions and scored by the 
 
 What d3rlpy sees is what the package's MLP learners see: every hunter's egocentric features
 (:mod:`covert_hunt.learn.features`, with the agent id, so one network serves all hunters as the
-package's shared actor does), its normalised action, the shared hunter reward (the dataset's, or
-relabelled with ``--set reward.capture=...``), termination at capture only (a truncation at the
-horizon is a timeout, which bootstraps). Each hunter's part of an episode is one d3rlpy episode.
-The trained d3rlpy algorithm acts through the same feature encoder and target tracker as the
-package's policies and is evaluated on the same split's episodes.
+package's shared actor does), its action as the package's learners see it (below), the shared
+hunter reward (the dataset's, or relabelled with ``--set reward.capture=...``), termination at
+capture only (a truncation at the horizon is a timeout, which bootstraps). Each hunter's part of
+an episode is one d3rlpy episode. The trained d3rlpy algorithm acts through the same feature
+encoder and target tracker as the package's policies and is evaluated on the same split's
+episodes.
 
-Differences that remain, by construction: d3rlpy's actors output the raw action (a_0 = -1 and +1,
-both due west, are two ends of a line, where the package's actors and critics read the heading
-as (cos, sin)); d3rlpy's CQL is SAC-based (Kumar et al. 2020's continuous CQL), the package's
-MACQL is TD3-based (OMAR's); d3rlpy bootstraps a timed-out episode's last transition from a zero
-observation.
+The action d3rlpy learns is, by default (``--action heading``), the package's learners' action
+features: the heading theta = pi a_0 as (cos theta, sin theta) and the speed a_1
+(:func:`covert_hunt.learn.mlp.action_features`), decoded when acting by atan2 as the package's
+heading actors are — so its actors regress, and its critics read, what the package's do.
+``--action raw`` gives it the normalised action itself, on which a_0 = -1 and +1 (both due west)
+are the two ends of a line.
+
+Differences that remain, by construction: d3rlpy's actors squash every output with tanh (the
+package's heading actor leaves (u, v) free, only their direction is read); d3rlpy's CQL is
+SAC-based (Kumar et al. 2020's continuous CQL), the package's MACQL is TD3-based (OMAR's); d3rlpy
+bootstraps a timed-out episode's last transition from a zero observation.
 
     pip install -e '.[d3rlpy]'       # a benchmark-only extra (make d3rlpy does it in .venv-d3rlpy)
-    python benchmarks/d3rlpy_check.py --dataset runs/paper --out runs/d3rlpy [--set reward.capture=14600]
+    python benchmarks/d3rlpy_check.py --dataset runs/paper --out runs/d3rlpy-heading [--set reward.capture=14600]
 """
 
 from __future__ import annotations
@@ -34,10 +41,11 @@ from covert_hunt.data.relabel import relabel
 from covert_hunt.data.schema import read_dataset
 from covert_hunt.experiments.stages import dataset_file
 from covert_hunt.learn.features import EgoFeatures
-from covert_hunt.learn.mlp import FeaturePolicy, transition_features
+from covert_hunt.learn.mlp import FeaturePolicy, action_features, action_from_features, transition_features
 from covert_hunt.learn.registry import learner
 
 ALGOS = ("iql", "td3bc", "cql", "bc")
+ACTIONS = ("heading", "raw")
 GAMMA, REWARD_SCALE = 0.95, 0.01  # the package's Q-learners'
 
 
@@ -46,12 +54,30 @@ def hunter_features(env_cfg, features: str = "egocentric") -> EgoFeatures:
     return EgoFeatures(env_cfg, covert=features == "covert", time=True)
 
 
-def per_hunter_dataset(ds, features: str = "egocentric"):
-    """d3rlpy's MDPDataset of every hunter's transitions, each hunter's part of an episode one episode."""
+def to_heading(act: np.ndarray) -> np.ndarray:
+    """Normalised actions (..., 2) as the package's learners see them: (cos pi a_0, sin pi a_0, a_1)."""
+    import torch
+
+    return action_features(torch.as_tensor(np.asarray(act, np.float32)), heading=True).numpy()
+
+
+def from_heading(h: np.ndarray) -> np.ndarray:
+    """The normalised action (..., 2) of action features (u, v, s) (..., 3): (atan2(v, u) / pi, s)."""
+    import torch
+
+    return action_from_features(torch.as_tensor(np.asarray(h, np.float32))).numpy()
+
+
+def per_hunter_dataset(ds, features: str = "egocentric", action: str = "heading"):
+    """d3rlpy's MDPDataset of every hunter's transitions, each hunter's part of an episode one
+    episode; ``action``: what it learns of an action (:data:`ACTIONS`, the module's docstring)."""
     import d3rlpy
 
+    if action not in ACTIONS:
+        raise ConfigError(f"unknown action representation '{action}'; choose from {', '.join(ACTIONS)}")
     obs, _ = transition_features(ds, hunter_features(ds.config, features))
     act, rew = np.asarray(ds["actions"]), np.asarray(ds["rewards"])
+    act = to_heading(act) if action == "heading" else act
     ep, term, trunc = ds.episodes, np.asarray(ds["terminations"]), np.asarray(ds["truncations"])
     order = [(s, n, i) for s, n in zip(ep["starts"], ep["lengths"], strict=True) for i in range(obs.shape[1])]
     idx = np.concatenate([np.arange(s, s + n) for s, n, _ in order])
@@ -123,12 +149,13 @@ def recorded(folder: Path, wanted: dict) -> dict | None:
 class D3RLPYPolicy(FeaturePolicy):
     """A trained d3rlpy algorithm acting for every hunter through the package's feature encoder."""
 
-    def __init__(self, env_cfg, algo, name: str):
+    def __init__(self, env_cfg, algo, name: str, action: str = "heading"):
         super().__init__(env_cfg, f"d3rlpy-{name}", hunter_features(env_cfg))
-        self.algo = algo
+        self.algo, self.heading = algo, action == "heading"
 
     def decide(self, x):
-        return self.algo.predict(x.reshape(-1, x.shape[-1]).astype(np.float32)).reshape(*x.shape[:-1], -1)
+        out = self.algo.predict(x.reshape(-1, x.shape[-1]).astype(np.float32)).reshape(*x.shape[:-1], -1)
+        return from_heading(out) if self.heading else out
 
 
 def main(argv=None) -> int:
@@ -142,6 +169,8 @@ def main(argv=None) -> int:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--split", default="validation", choices=["validation", "test"])
     p.add_argument("--set", action="append", metavar="reward.KEY=VALUE", help="relabel the dataset's reward")
+    p.add_argument("--action", default="heading", choices=ACTIONS,
+                   help="what d3rlpy learns of an action: the package's (cos, sin, speed) or the raw normalised action")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
     import d3rlpy
@@ -162,14 +191,14 @@ def main(argv=None) -> int:
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    data = per_hunter_dataset(ds)
+    data = per_hunter_dataset(ds, action=args.action)
     out = Path(args.out)
     reward = json.loads(ds.attrs["config"])["reward"]
     for name in args.algos:
         for seed in args.seeds:
             folder = out / f"{name}-s{seed}"
             wanted = {"d3rlpy": name, "training_seed": seed, "steps": args.steps, "settings": settings(name),
-                      "reward": reward, "split": args.split, "episodes": args.episodes}
+                      "reward": reward, "split": args.split, "episodes": args.episodes, "action": args.action}
             try:
                 if recorded(folder, wanted) is not None:
                     print(f"{folder}: done")
@@ -183,7 +212,7 @@ def main(argv=None) -> int:
                      logger_adapter=d3rlpy.logging.NoopAdapterFactory())
             train_s = time.perf_counter() - start
             extra = {k: v for k, v in wanted.items() if k not in ("split", "episodes")}
-            metrics, _ = evaluate_policy(D3RLPYPolicy(ds.config, algo, name), args.episodes, 0, "ddpg",
+            metrics, _ = evaluate_policy(D3RLPYPolicy(ds.config, algo, name, args.action), args.episodes, 0, "ddpg",
                                          folder, figures=False, split=args.split,
                                          extra={**extra, "train_time_s": train_s})
             print(f"d3rlpy {name} seed {seed}: success {metrics['success_rate']:.1%}, violations after first covert "

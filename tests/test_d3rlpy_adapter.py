@@ -26,7 +26,12 @@ def test_per_hunter_episodes_and_a_policy_that_acts():
     assert data.size() == 4 * M                                       # each hunter's part of each episode
     assert sum(ep.size() for ep in data.episodes) == ds.num_transitions * M
     first = data.episodes[0]
-    np.testing.assert_array_equal(first.actions, ds["actions"][:first.size(), 0])
+    stored = ds["actions"][:first.size(), 0]
+    theta = np.pi * stored[:, 0]                                      # the heading as (cos, sin), the speed beside it
+    np.testing.assert_allclose(first.actions, np.stack([np.cos(theta), np.sin(theta), stored[:, 1]], -1), atol=1e-6)
+    np.testing.assert_allclose(bench.from_heading(first.actions), stored, atol=1e-5)
+    raw = bench.per_hunter_dataset(ds, action="raw").episodes[0]
+    np.testing.assert_array_equal(raw.actions, stored)
     np.testing.assert_allclose(first.rewards[:, 0], ds["rewards"][:first.size(), 0])
     algo = bench.make_algo("bc", 0)
     algo.fit(data, n_steps=2, n_steps_per_epoch=2, show_progress=False,
