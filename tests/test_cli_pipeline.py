@@ -95,6 +95,36 @@ def test_train_evader_smoke_and_resume(tmp_path, capsys):
     capsys.readouterr()
 
 
+def test_train_evader_on_another_base_and_a_mixed_resume_refused(tmp_path, capsys):
+    """An evader can be a residual on the gap-seeker (the alert-gated scenario's target); a run
+    folder trained one way is never continued another way."""
+    import json
+
+    import numpy as np
+
+    from covert_hunt.config import EnvConfig
+    from covert_hunt.policies.ddpg_evader import DDPGEvader
+    from covert_hunt.policies.scripted_evader import GapSeekingEvader
+
+    out = tmp_path / "evader"
+    assert main(["train-evader", "--steps", "300", "--out", str(out), "--quiet", "--residual", "gap-seeker",
+                 "--residual-scale", "0.5", *SHORT]) == 0
+    meta = json.loads(str(np.load(out / "ddpg_evader.npz")["meta"]))
+    assert meta["residual"] == "gap-seeker" and meta["residual_scale"] == 0.5
+    assert isinstance(DDPGEvader(EnvConfig().override(SHORT[1:]), out / "ddpg_evader.npz").base, GapSeekingEvader)
+    capsys.readouterr()
+    assert main(["train-evader", "--steps", "450", "--out", str(out), "--quiet", *SHORT]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "other residual, residual_scale" in err[0] and "another --out" in err[0]
+    assert main(["train-evader", "--steps", "450", "--out", str(out), "--quiet", "--residual", "gap-seeker",
+                 "--residual-scale", "0.5", "--set", "world.max_steps=40"]) == 2
+    assert "trained with another environment config" in capsys.readouterr().err
+    assert sorted(p.name for p in (out / "checkpoints").glob("*.zip")) == ["step_000000300.zip"]  # kept
+    assert main(["evaluate-evader", "--evader", str(out / "ddpg_evader.npz"), "--episodes", "2",
+                 "--hunters", "greedy", "--targets", "ddpg", "gap-seeker", "--split", "validation", *SHORT]) == 0
+    capsys.readouterr()
+
+
 def test_seeds_evaluated_together(tmp_path, capsys):
     """`covert-hunt evaluate RUN RUN` plays both runs on the same episodes in one world, each
     into its own RUN/eval, with the metrics each would get alone."""

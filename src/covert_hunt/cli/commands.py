@@ -124,7 +124,8 @@ def cmd_train_evader(args) -> int:
     cfg = _load_config(args)
     if args.steps < 1:
         raise ConfigError(f"--steps must be >= 1, got {args.steps}")
-    tcfg = EvaderTrainConfig(steps=args.steps, seed=args.seed)
+    residual = None if args.residual == "none" else args.residual
+    tcfg = EvaderTrainConfig(steps=args.steps, seed=args.seed, residual=residual, residual_scale=args.residual_scale)
     path = train_evader(cfg, tcfg, args.out, progress=not args.quiet)
     print(f"wrote {path}; score it with `covert-hunt evaluate-evader --evader {path}`, or copy it over "
           "src/covert_hunt/assets/ddpg_evader.npz to make it the target of every command")
@@ -251,7 +252,7 @@ def cmd_evaluate_evader(args) -> int:
         for target in args.targets:
             kwargs = {"weights": args.evader} if target == "ddpg" and args.evader else {}
             ro = rollout(cfg, make_hunter_policy(hunters, cfg), make_target_policy(target, cfg, **kwargs),
-                         args.episodes, args.seed)
+                         args.episodes, args.seed, split=args.split)
             m = summarise(ro)
             rows.append({"hunters": hunters, "target": target, "escape_rate": 1 - m["success_rate"], **m})
             print(f"{hunters:14s} {target:10s} {1 - m['success_rate']:8.1%} "

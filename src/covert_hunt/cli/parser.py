@@ -16,6 +16,7 @@ from covert_hunt.cli.commands import (
     cmd_train,
     cmd_train_evader,
 )
+from covert_hunt.policies.ddpg_evader import RESIDUAL_BASES
 from covert_hunt.world.seeding import SPLITS
 
 
@@ -39,6 +40,20 @@ def _int_at_least(minimum: int):
             raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
         return value
     parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
+def _float_in(low: float, high: float):
+    """An argparse type: a number in (``low``, ``high``]."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number, got '{text}'") from None
+        if not low < value <= high:
+            raise argparse.ArgumentTypeError(f"must be in ({low:g}, {high:g}], got {value:g}")
+        return value
+    parse.__name__ = f"number in ({low:g}, {high:g}]"
     return parse
 
 
@@ -86,6 +101,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=60_000, help="environment steps of training")
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed")
     p.add_argument("--out", default="runs/evader", help="run folder (checkpoints; rerun to resume)")
+    p.add_argument("--residual", default="scripted", choices=[*RESIDUAL_BASES, "none"],
+                   help="learn a residual on this target policy (none: the action from scratch)")
+    p.add_argument("--residual-scale", type=_float_in(0.0, 1.0), default=1.0,
+                   help="the residual's velocity is up to this fraction of the target's top speed, in (0, 1]")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
     p.set_defaults(func=cmd_train_evader)
@@ -192,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--evader", help="DDPG weights (.npz); default: the shipped ones")
     p.add_argument("--episodes", type=_int_at_least(1), default=200, help="episodes per pair")
     p.add_argument("--seed", type=_int_at_least(0), default=0, help="seed (the same episodes for every pair)")
+    p.add_argument("--split", default="test", choices=list(SPLITS),
+                   help="episode stream: test (reports) or validation (choosing an evader)")
     p.add_argument("--out", help="write the table as JSON here")
     _add_config_args(p)
     p.set_defaults(func=cmd_evaluate_evader)

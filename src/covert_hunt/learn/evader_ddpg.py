@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from covert_hunt.config import EnvConfig
+from covert_hunt.config import ConfigError, EnvConfig
 
 
 @dataclass
@@ -47,7 +47,8 @@ class EvaderTrainConfig:
     checkpoint_every: int = 10_000
     """steps between checkpoints"""
     residual: str | None = "scripted"
-    """learn a residual on this target policy (None: learn the action from scratch)"""
+    """learn a residual on this target policy, one of ``ddpg_evader.RESIDUAL_BASES`` (None: learn
+    the action from scratch)"""
     residual_scale: float = 1.0
     """the residual's velocity is up to this fraction of V_2"""
 
@@ -61,11 +62,16 @@ def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progr
     from stable_baselines3.common.noise import NormalActionNoise
 
     from covert_hunt.env.target_env import CovertHuntTargetEnv
-    from covert_hunt.policies.ddpg_evader import export_actor
+    from covert_hunt.policies.ddpg_evader import RESIDUAL_BASES, export_actor
     from covert_hunt.provenance import provenance
 
+    if tcfg.residual is not None and tcfg.residual not in RESIDUAL_BASES:
+        raise ConfigError(f"unknown residual base '{tcfg.residual}'; choose from {', '.join(RESIDUAL_BASES)} or none")
+    if not 0 < tcfg.residual_scale <= 1:
+        raise ConfigError(f"residual_scale must be in (0, 1], got {tcfg.residual_scale}")
     torch.set_num_threads(1)
     out = Path(out)
+    check_resumable(out, cfg, tcfg)
     ckpt_dir = out / "checkpoints"
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     (out / "train_config.json").write_text(json.dumps(asdict(tcfg), indent=2))
@@ -118,6 +124,27 @@ def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progr
             "residual_scale": tcfg.residual_scale, "wall_time_s": time.perf_counter() - start,
             "provenance": provenance()}
     return export_actor(model.actor.mu, out / "ddpg_evader.npz", meta)
+
+
+def check_resumable(out: Path, cfg: EnvConfig, tcfg: EvaderTrainConfig) -> None:
+    """Refuse, in one line, to continue a run in ``out`` trained with another environment or other
+    settings (anything but the number of steps): its checkpoints would be silently mixed in."""
+    if not _latest_checkpoint(out / "checkpoints"):
+        return
+    try:
+        before = json.loads((out / "train_config.json").read_text())
+        env_before = json.loads((out / "env_config.json").read_text())
+    except (OSError, ValueError):
+        raise ConfigError(f"'{out}' holds checkpoints without a readable train_config.json/env_config.json; "
+                          "pass another --out") from None
+    now = asdict(tcfg)
+    differ = sorted(k for k in now if k != "steps" and before.get(k) != now[k])
+    what = [f"other {', '.join(differ)}"] if differ else []
+    if env_before != json.loads(cfg.to_json()):
+        what.append("another environment config")
+    if what:
+        raise ConfigError(f"'{out}' holds an evader trained with {' and '.join(what)}; pass another --out "
+                          "to train this one, or the same settings to continue that one")
 
 
 def _latest_checkpoint(folder: Path) -> Path | None:

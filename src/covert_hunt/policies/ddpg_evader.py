@@ -19,11 +19,11 @@ import numpy as np
 from covert_hunt.config import ConfigError
 from covert_hunt.files import atomic_path
 from covert_hunt.policies.base import Policy, velocity_to_action
-from covert_hunt.policies.scripted_evader import ScriptedEvader, StationaryTarget
+from covert_hunt.policies.scripted_evader import GapSeekingEvader, ScriptedEvader, StationaryTarget
 from covert_hunt.world.scenario import actions_to_commands
 
 #: The scripted target policies a DDPG evader can be a residual on (its weights' ``residual``).
-RESIDUAL_BASES = {"scripted": ScriptedEvader, "stationary": StationaryTarget}
+RESIDUAL_BASES = {"scripted": ScriptedEvader, "gap-seeker": GapSeekingEvader, "stationary": StationaryTarget}
 
 ASSET = "ddpg_evader.npz"
 
@@ -46,7 +46,7 @@ def apply_residual(base_action, residual, scale: float, vmax: float) -> np.ndarr
 
 class DDPGEvader(Policy):
     """tanh(MLP(obs)) with ReLU hidden layers: the deterministic DDPG actor (as a residual on
-    the scripted evader when it was trained as one; ``meta['residual']`` says)."""
+    one of :data:`RESIDUAL_BASES` when it was trained as one; ``meta['residual']`` says which)."""
 
     name = "ddpg"
 
