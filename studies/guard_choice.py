@@ -8,9 +8,12 @@ The policies are the scripted covert controllers and the runs given. The options
 ``margin``, ``target_uncertainty`` and ``forming`` on the paper's world; ``target_sigmas`` under
 sensing noise of sigma = 10 m on the target position (every policy senses it). A row prints, per
 policy, success and the violations after the first covert step at each value, and the success
-difference against the default with its 95 % interval over episodes and the verdict. The rule of
-docs/evidence.md: an option leaves its default only where another value is shown better.
-Resumable: each (policy, option, value) rollout's summary is kept in OUT as JSON.
+difference against the default with its 95 % interval over episodes and the verdict, and the
+violations' difference (pooled over the episodes' steps after their first covert one) with its
+interval. The rule of docs/evidence.md: an option leaves its default only where another value is
+shown better. Resumable: each (policy, option, value) rollout's summary is kept in OUT as JSON
+(summaries written before they held per-episode violation counts give the violations' difference
+as "—"; remove them to replay).
 """
 
 from __future__ import annotations
@@ -23,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.evaluation.rollout import rollout, summarise
-from covert_hunt.evaluation.statistics import difference
+from covert_hunt.evaluation.rollout import after_first_covert, rollout, summarise
+from covert_hunt.evaluation.statistics import difference, ratio_difference
 from covert_hunt.policies import make_hunter_policy, make_target_policy
 from covert_hunt.policies.guard import guarded
 
@@ -57,11 +60,18 @@ def cached(out: Path, key: str, make) -> dict:
         return json.loads(path.read_text())
     ro = make()
     m = summarise(ro)
+    after = after_first_covert(ro)
     result = {"captured": ro.captured.astype(int).tolist(),
               "violations_after_first_covert": m["violation_rate_after_first_covert"],
-              "success": m["success_rate"]}
+              "success": m["success_rate"],
+              "violations": (after & ~ro.covert_ok).sum(0).tolist(), "covert_steps": after.sum(0).tolist()}
     path.write_text(json.dumps(result))
     return result
+
+
+def points(d: dict, digits: int) -> str:
+    """A difference of rates as points with its 95 % interval."""
+    return f"{100 * d['value']:+.{digits}f} [{100 * d['low']:+.{digits}f}, {100 * d['high']:+.{digits}f}]"
 
 
 def main() -> None:
@@ -84,7 +94,7 @@ def main() -> None:
         print(f"\n### `{option}` (default {default if default is not None else 'by policy'}"
               f"{', under ' + ' '.join(env) if env else ''}; {args.episodes} validation episodes)\n")
         print("| policy | value | success | violations after first covert step | success − default, points "
-              "[95 % CI] | verdict |\n|---|---|---|---|---|---|")
+              "[95 % CI] | verdict | violations − default, points [95 % CI] |\n|---|---|---|---|---|---|---|")
         for name in policies:
             tag = name.replace("%", "pct")
             for value in (default, *others):
@@ -95,13 +105,17 @@ def main() -> None:
                 except ConfigError as err:
                     raise SystemExit(f"error: {err}") from None
                 if value == default:
-                    base, diff, verdict = res, "—", "default"
+                    base, diff, verdict, vdiff = res, "—", "default", "—"
                 else:
                     d = difference(np.array([base["captured"]], float), np.array([res["captured"]], float))
-                    diff = f"{100 * d['value']:+.1f} [{100 * d['low']:+.1f}, {100 * d['high']:+.1f}]"
-                    verdict = d["verdict"]
+                    diff, verdict = points(d, 1), d["verdict"]
+                    vdiff = "—"
+                    if "violations" in base and "violations" in res:
+                        v = ratio_difference(*[tuple(np.array([x[k]], float) for k in ("violations", "covert_steps"))
+                                               for x in (base, res)])
+                        vdiff = f"{points(v, 2)} ({v['verdict']})"
                 print(f"| {name} | {value if value is not None else 'by policy'} | {res['success']:.1%} | "
-                      f"{res['violations_after_first_covert']:.2%} | {diff} | {verdict} |", flush=True)
+                      f"{res['violations_after_first_covert']:.2%} | {diff} | {verdict} | {vdiff} |", flush=True)
     print(f"\n({time.perf_counter() - start:.0f} s)")
 
 
