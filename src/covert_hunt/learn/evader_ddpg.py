@@ -50,7 +50,8 @@ class EvaderTrainConfig:
     """learn a residual on this target policy, one of ``ddpg_evader.RESIDUAL_BASES`` (None: learn
     the action from scratch)"""
     residual_scale: float = 1.0
-    """the residual's velocity is up to this fraction of V_2"""
+    """the residual's velocity is up to this fraction of the target's top speed (V_2, or an alert-gated
+    target's sprint)"""
 
 
 def train_evader(cfg: EnvConfig, tcfg: EvaderTrainConfig, out: str | Path, progress: bool = True) -> Path:
