@@ -173,13 +173,15 @@ def main(argv=None) -> int:
                    help="what d3rlpy learns of an action: the package's (cos, sin, speed) or the raw normalised action")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
+    if min(args.threads, args.steps, args.episodes) < 1:
+        p.error("--threads, --steps and --episodes must be >= 1")
     import d3rlpy
-    import torch
 
     from covert_hunt.evaluation.evaluate import evaluate_policy
+    from covert_hunt.threads import set_threads
     from covert_hunt.world.seeding import check_disjoint, dataset_seeding
 
-    torch.set_num_threads(args.threads)
+    set_threads(args.threads)  # torch's and the simulator kernel's: the evaluation steps the world too
     import logging
 
     import structlog  # d3rlpy's logger: its per-epoch records would bury the table
