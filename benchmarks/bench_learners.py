@@ -1,6 +1,6 @@
 """Where a learner's time goes: AMADP's training step and decision, and the covert guard.
 
-    python benchmarks/bench_learners.py [--threads 2] [--episodes 50 200]
+    python benchmarks/bench_learners.py [--threads 2] [--episodes 50 200] [--sections train decision guard]
 
 Prints, for the paper preset (Table I) with an untrained network on a real dataset batch:
 
@@ -171,21 +171,41 @@ def guard_rows(env_cfg, episodes: int) -> None:
           f"as (b, C**M) arrays {arrays * 1e3:.1f} ms ({arrays / kernel:.1f}x); same picks: {same}")
 
 
+SECTIONS = ("train", "decision", "guard")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--episodes", type=int, nargs="+", default=[50, 200])
     parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats of each decision row")
+    parser.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS,
+                        help="what to measure (default: all three)")
     args = parser.parse_args()
+    if min(args.threads, args.repeats, *args.episodes) < 1:
+        parser.error("--threads, --repeats and --episodes must be >= 1")
     torch.set_num_threads(args.threads)
     from covert_hunt.threads import set_threads
     set_threads(args.threads)
     peak = matmul_flops()
     print(f"torch.matmul 1024x1024: {peak / 1e9:.0f} GFLOP/s on {args.threads} threads")
-    cfg, env_cfg = amadp.SPEC.make_config("paper"), EnvConfig()
-    ds = Dataset(*collect(env_cfg, "mixed", 20, seed=0, target="scripted"))
-    learner = amadp.SPEC.build(cfg, env_cfg)
-    learner.attach(ds)
+    env_cfg = EnvConfig()
+    if "train" in args.sections or "decision" in args.sections:
+        cfg = amadp.SPEC.make_config("paper")
+        ds = Dataset(*collect(env_cfg, "mixed", 20, seed=0, target="scripted"))
+        learner = amadp.SPEC.build(cfg, env_cfg)
+        learner.attach(ds)
+        if "train" in args.sections:
+            train_rows(learner, cfg, peak)
+        if "decision" in args.sections:
+            decision_table(learner, cfg, env_cfg, args.episodes, args.repeats)
+    if "guard" in args.sections:
+        print("\n3. Covert guard")
+        for episodes in args.episodes:
+            guard_rows(env_cfg, episodes)
+
+
+def train_rows(learner, cfg, peak: float) -> None:
     rng = np.random.default_rng(0)
 
     def step():
@@ -206,13 +226,15 @@ def main() -> None:
     print(f"  step: reference {ref * 1e3:.1f} ms, now {now * 1e3:.1f} ms ({ref / now:.2f}x); "
           f"{cfg.train_steps} steps in {now * cfg.train_steps / 60:.1f} min")
 
+
+def decision_table(learner, cfg, env_cfg, episode_counts: list[int], repeats: int) -> None:
     sc = cfg.sampling
     print(f"\n2. AMADP decision (DDIM {sc.sampling_steps} steps, replanning every {sc.replan_every}, "
           f"decentralised: one joint plan per hunter)")
     learner.net.eval()
-    for episodes in args.episodes:
+    for episodes in episode_counts:
         runs = {"reference": [], "now": []}
-        for _ in range(args.repeats):  # interleaved; the median of the repeats by wall time
+        for _ in range(repeats):  # interleaved; the median of the repeats by wall time
             for kind in runs:
                 runs[kind].append(decision_rows(learner, env_cfg, episodes, kind == "reference"))
         rows = {kind: sorted(r, key=lambda row: row[0])[len(r) // 2] for kind, r in runs.items()}
@@ -221,10 +243,6 @@ def main() -> None:
             print(f"  {episodes} episodes, {kind}: {wall * 1e3:.0f} ms a decision ({wall / episodes * 1e3:.2f} ms an "
                   f"episode): {parts}, rest {(wall - sum(stages.values())) * 1e3:.0f} ms")
         print(f"    ratio {rows['reference'][0] / rows['now'][0]:.2f}x")
-
-    print("\n3. Covert guard")
-    for episodes in args.episodes:
-        guard_rows(env_cfg, episodes)
 
 
 if __name__ == "__main__":
