@@ -51,7 +51,7 @@ sanity: $(STAMP)
 D3RLPY_DATA ?= runs/paper
 d3rlpy: $(STAMP)
 	$(BIN)/pip install --quiet -e ".[dev,d3rlpy]" && $(BIN)/pip install --quiet --no-deps "d3rlpy==2.8.1"
-	$(BIN)/python benchmarks/d3rlpy_check.py --dataset $(D3RLPY_DATA) --out runs/d3rlpy
+	$(BIN)/python benchmarks/d3rlpy_check.py --dataset $(D3RLPY_DATA) --out runs/d3rlpy-heading
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix src tests benchmarks studies
