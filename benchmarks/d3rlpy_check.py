@@ -22,7 +22,7 @@ package's heading actor leaves (u, v) free, only their direction is read); d3rlp
 SAC-based (Kumar et al. 2020's continuous CQL), the package's MACQL is TD3-based (OMAR's); d3rlpy
 bootstraps a timed-out episode's last transition from a zero observation.
 
-    pip install -e '.[d3rlpy]'       # a benchmark-only extra (make d3rlpy does it in .venv-d3rlpy)
+    make d3rlpy                      # the benchmark-only extra in .venv (d3rlpy without its pins), then this
     python benchmarks/d3rlpy_check.py --dataset runs/paper --out runs/d3rlpy-heading [--set reward.capture=14600]
 """
 
