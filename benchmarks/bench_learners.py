@@ -187,15 +187,15 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     from covert_hunt.threads import set_threads
     set_threads(args.threads)
-    peak = matmul_flops()
-    print(f"torch.matmul 1024x1024: {peak / 1e9:.0f} GFLOP/s on {args.threads} threads")
     env_cfg = EnvConfig()
     if "train" in args.sections or "decision" in args.sections:
         cfg = amadp.SPEC.make_config("paper")
         ds = Dataset(*collect(env_cfg, "mixed", 20, seed=0, target="scripted"))
         learner = amadp.SPEC.build(cfg, env_cfg)
         learner.attach(ds)
-        if "train" in args.sections:
+        if "train" in args.sections:  # the kernels' FLOP/s are read against this machine's matmul
+            peak = matmul_flops()
+            print(f"torch.matmul 1024x1024: {peak / 1e9:.0f} GFLOP/s on {args.threads} threads")
             train_rows(learner, cfg, peak)
         if "decision" in args.sections:
             decision_table(learner, cfg, env_cfg, args.episodes, args.repeats)

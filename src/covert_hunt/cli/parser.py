@@ -43,20 +43,6 @@ def _int_at_least(minimum: int):
     return parse
 
 
-def _float_in(low: float, high: float):
-    """An argparse type: a number in (``low``, ``high``]."""
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a number, got '{text}'") from None
-        if not low < value <= high:
-            raise argparse.ArgumentTypeError(f"must be in ({low:g}, {high:g}], got {value:g}")
-        return value
-    parse.__name__ = f"number in ({low:g}, {high:g}]"
-    return parse
-
-
 def _add_config_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", metavar="FILE", help="YAML file of config sections (see `covert-hunt config`)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -103,7 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/evader", help="run folder (checkpoints; rerun to resume)")
     p.add_argument("--residual", default="scripted", choices=[*RESIDUAL_BASES, "none"],
                    help="learn a residual on this target policy (none: the action from scratch)")
-    p.add_argument("--residual-scale", type=_float_in(0.0, 1.0), default=1.0,
+    p.add_argument("--residual-scale", type=float, default=1.0,
                    help="the residual's velocity is up to this fraction of the target's top speed, in (0, 1]")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_config_args(p)
