@@ -184,9 +184,8 @@ def main() -> None:
     args = parser.parse_args()
     if min(args.threads, args.repeats, *args.episodes) < 1:
         parser.error("--threads, --repeats and --episodes must be >= 1")
-    torch.set_num_threads(args.threads)
     from covert_hunt.threads import set_threads
-    set_threads(args.threads)
+    set_threads(args.threads)  # torch's and the simulator kernel's
     env_cfg = EnvConfig()
     if "train" in args.sections or "decision" in args.sections:
         cfg = amadp.SPEC.make_config("paper")
