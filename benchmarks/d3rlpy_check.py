@@ -20,7 +20,10 @@ are the two ends of a line.
 Differences that remain, by construction: d3rlpy's actors squash every output with tanh (the
 package's heading actor leaves (u, v) free, only their direction is read); d3rlpy's CQL is
 SAC-based (Kumar et al. 2020's continuous CQL), the package's MACQL is TD3-based (OMAR's); d3rlpy
-bootstraps a timed-out episode's last transition from a zero observation.
+bootstraps a timed-out episode's last transition from a zero observation; d3rlpy's IQL actor is a
+Gaussian (state-independent, per-dimension deviation) fitted by weighted log-likelihood, the
+package's a deterministic one fitted by weighted regression (``--iql-actor regression`` gives
+d3rlpy's IQL the package's actor loss, everything else d3rlpy's).
 
     make d3rlpy                      # the benchmark-only extra in .venv (d3rlpy without its pins), then this
     python benchmarks/d3rlpy_check.py --dataset runs/paper --out runs/d3rlpy-heading [--set reward.capture=14600]
@@ -46,6 +49,7 @@ from covert_hunt.learn.registry import learner
 
 ALGOS = ("iql", "td3bc", "cql", "bc")
 ACTIONS = ("heading", "raw")
+IQL_ACTORS = ("gaussian", "regression")
 GAMMA, REWARD_SCALE = 0.95, 0.01  # the package's Q-learners'
 
 
@@ -100,6 +104,25 @@ def settings(name: str) -> dict:
     if name not in keys:
         raise ConfigError(f"unknown d3rlpy algorithm '{name}'; choose from {', '.join(ALGOS)}")
     return {key: getattr(ours, key) for key in keys[name]}
+
+
+def regression_actor_loss(impl, batch, action):
+    """IQL's advantage-weighted regression as the package's actor does it (eq. 7 with a
+    deterministic actor): the weighted squared error of d3rlpy's squashed mean against the data's
+    action, in place of the Gaussian log-likelihood with its learned per-dimension deviation."""
+    import torch
+    from d3rlpy.algos.qlearning.torch.ddpg_impl import DDPGBaseActorLoss
+
+    with torch.no_grad():
+        weight = impl._compute_weight(batch)
+    error = ((action.squashed_mu - batch.actions) ** 2).sum(-1, keepdim=True)
+    return DDPGBaseActorLoss((weight * error).mean())
+
+
+def use_regression_actor(algo, data) -> None:
+    """Build d3rlpy's IQL ``algo`` for ``data`` and give it :func:`regression_actor_loss`."""
+    algo.build_with_dataset(data)
+    algo.impl.compute_actor_loss = regression_actor_loss.__get__(algo.impl)
 
 
 def make_algo(name: str, seed: int):
@@ -171,6 +194,9 @@ def main(argv=None) -> int:
     p.add_argument("--set", action="append", metavar="reward.KEY=VALUE", help="relabel the dataset's reward")
     p.add_argument("--action", default="heading", choices=ACTIONS,
                    help="what d3rlpy learns of an action: the package's (cos, sin, speed) or the raw normalised action")
+    p.add_argument("--iql-actor", default="gaussian", choices=IQL_ACTORS,
+                   help="IQL's actor loss: d3rlpy's own (weighted Gaussian log-likelihood) or the package's "
+                        "(weighted regression of the squashed mean)")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
     if min(args.threads, args.steps, args.episodes) < 1:
@@ -201,6 +227,8 @@ def main(argv=None) -> int:
             folder = out / f"{name}-s{seed}"
             wanted = {"d3rlpy": name, "training_seed": seed, "steps": args.steps, "settings": settings(name),
                       "reward": reward, "split": args.split, "episodes": args.episodes, "action": args.action}
+            if name == "iql" and args.iql_actor != "gaussian":  # results made before the option stay d3rlpy's own
+                wanted["iql_actor"] = args.iql_actor
             try:
                 if recorded(folder, wanted) is not None:
                     print(f"{folder}: done")
@@ -209,6 +237,8 @@ def main(argv=None) -> int:
                 print(f"error: {err}", file=sys.stderr)
                 return 2
             algo = make_algo(name, seed)
+            if name == "iql" and args.iql_actor == "regression":
+                use_regression_actor(algo, data)
             start = time.perf_counter()
             algo.fit(data, n_steps=args.steps, n_steps_per_epoch=args.steps, show_progress=False,
                      logger_adapter=d3rlpy.logging.NoopAdapterFactory())

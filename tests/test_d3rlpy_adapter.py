@@ -60,3 +60,27 @@ def test_a_result_of_other_settings_is_refused_not_read_back(tmp_path):
     assert bench.recorded(tmp_path, wanted)["success_rate"] == 0.5
     with pytest.raises(ConfigError, match="other settings.*another --out"):
         bench.recorded(tmp_path, {**wanted, "settings": {**wanted["settings"], "learning_rate": 3e-4}})
+
+
+def test_iql_given_the_package_actor_loss_leaves_the_gaussian_deviation_alone():
+    import d3rlpy
+    import torch
+
+    spec = importlib.util.spec_from_file_location("d3rlpy_check", BENCH)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    cfg = EnvConfig().override(["world.max_steps=30"])
+    data = bench.per_hunter_dataset(Dataset(*collect(cfg, "mixed", 4, seed=0, target="scripted")))
+    moved = {}
+    for actor in bench.IQL_ACTORS:
+        algo = bench.make_algo("iql", 0)
+        if actor == "regression":
+            bench.use_regression_actor(algo, data)
+        else:
+            algo.build_with_dataset(data)
+        logstd = [p for n, p in algo.impl.modules.policy.named_parameters() if "logstd" in n]
+        before = [p.detach().clone() for p in logstd]
+        algo.fit(data, n_steps=3, n_steps_per_epoch=3, show_progress=False,
+                 logger_adapter=d3rlpy.logging.NoopAdapterFactory())
+        moved[actor] = any(not torch.equal(a, b) for a, b in zip(before, logstd, strict=True))
+    assert moved == {"gaussian": True, "regression": False}        # only the likelihood fits the deviation
