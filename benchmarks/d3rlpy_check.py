@@ -24,6 +24,10 @@ bootstraps a timed-out episode's last transition from a zero observation; d3rlpy
 Gaussian (state-independent, per-dimension deviation) fitted by weighted log-likelihood, the
 package's a deterministic one fitted by weighted regression (``--iql-actor regression`` gives
 d3rlpy's IQL the package's actor loss, everything else d3rlpy's).
+The package's critics and values are one network per hunter, each fitted on a batch of its own
+hunter's transitions a step; d3rlpy's are one network for all hunters (the agent id tells them
+apart) fitted on one batch of all hunters' transitions, a third as many per hunter at M = 3
+(``--batch-per-hunter`` multiplies d3rlpy's batch by M).
 
     make d3rlpy                      # the benchmark-only extra in .venv (d3rlpy without its pins), then this
     python benchmarks/d3rlpy_check.py --dataset runs/paper --out runs/d3rlpy-heading [--set reward.capture=14600]
@@ -125,15 +129,18 @@ def use_regression_actor(algo, data) -> None:
     algo.impl.compute_actor_loss = regression_actor_loss.__get__(algo.impl)
 
 
-def make_algo(name: str, seed: int):
+def make_algo(name: str, seed: int, batch_scale: int = 1):
     """d3rlpy's algorithm with the package's ``paper`` settings of the same learner
     (:func:`settings`: width, learning rate, batch size, tau, expectile, beta, alpha; gamma 0.95,
-    rewards x 0.01, observations standardised); CQL with d3rlpy's defaults at the shared width."""
+    rewards x 0.01, observations standardised); CQL with d3rlpy's defaults at the shared width.
+    ``batch_scale``: d3rlpy's batch is the package's times this (the number of hunters gives each
+    hunter as many transitions a step as the package's per-hunter networks see)."""
     import d3rlpy
     from d3rlpy.models import VectorEncoderFactory
 
     d3rlpy.seed(seed)
     ours = settings(name)
+    ours["batch_size"] *= batch_scale
     enc = VectorEncoderFactory(hidden_units=[256, 256])
     common = {"gamma": GAMMA, "observation_scaler": d3rlpy.preprocessing.StandardObservationScaler(),
               "reward_scaler": d3rlpy.preprocessing.MultiplyRewardScaler(REWARD_SCALE)}
@@ -197,6 +204,9 @@ def main(argv=None) -> int:
     p.add_argument("--iql-actor", default="gaussian", choices=IQL_ACTORS,
                    help="IQL's actor loss: d3rlpy's own (weighted Gaussian log-likelihood) or the package's "
                         "(weighted regression of the squashed mean)")
+    p.add_argument("--batch-per-hunter", action="store_true",
+                   help="d3rlpy's batch times the number of hunters: its one network then sees as many of each "
+                        "hunter's transitions a step as each of the package's per-hunter networks does")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
     if min(args.threads, args.steps, args.episodes) < 1:
@@ -229,6 +239,8 @@ def main(argv=None) -> int:
                       "reward": reward, "split": args.split, "episodes": args.episodes, "action": args.action}
             if name == "iql" and args.iql_actor != "gaussian":  # results made before the option stay d3rlpy's own
                 wanted["iql_actor"] = args.iql_actor
+            if args.batch_per_hunter:
+                wanted["batch_per_hunter"] = True
             try:
                 if recorded(folder, wanted) is not None:
                     print(f"{folder}: done")
@@ -236,7 +248,7 @@ def main(argv=None) -> int:
             except ConfigError as err:
                 print(f"error: {err}", file=sys.stderr)
                 return 2
-            algo = make_algo(name, seed)
+            algo = make_algo(name, seed, ds.config.world.num_hunters if args.batch_per_hunter else 1)
             if name == "iql" and args.iql_actor == "regression":
                 use_regression_actor(algo, data)
             start = time.perf_counter()
