@@ -52,6 +52,7 @@ D3RLPY_DATA ?= runs/paper
 d3rlpy: $(STAMP)
 	$(BIN)/pip install --quiet -e ".[dev,d3rlpy]" && $(BIN)/pip install --quiet --no-deps "d3rlpy==2.8.1"
 	$(BIN)/python benchmarks/d3rlpy_check.py --dataset $(D3RLPY_DATA) --out runs/d3rlpy-heading
+	$(BIN)/python benchmarks/d3rlpy_check.py --dataset $(D3RLPY_DATA) --out runs/d3rlpy-heading-per-hunter --algos iql --batch-per-hunter
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix src tests benchmarks studies
