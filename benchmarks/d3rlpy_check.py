@@ -54,6 +54,8 @@ from covert_hunt.learn.registry import learner
 ALGOS = ("iql", "td3bc", "cql", "bc")
 ACTIONS = ("heading", "raw")
 IQL_ACTORS = ("gaussian", "regression")
+#: what a result made before these options existed was made with
+OPTION_DEFAULTS = {"iql_actor": "gaussian", "batch_per_hunter": False}
 GAMMA, REWARD_SCALE = 0.95, 0.01  # the package's Q-learners'
 
 
@@ -169,7 +171,7 @@ def recorded(folder: Path, wanted: dict) -> dict | None:
     if not path.is_file():
         return None
     metrics = json.loads(path.read_text())
-    differ = sorted(k for k, v in wanted.items() if metrics.get(k) != v)
+    differ = sorted(k for k, v in wanted.items() if metrics.get(k, OPTION_DEFAULTS.get(k)) != v)
     if differ:
         raise ConfigError(f"'{folder}' holds a result made with other {', '.join(differ)} (the package's settings "
                           "moved since?); pass another --out, or move it away to redo it")
@@ -237,10 +239,9 @@ def main(argv=None) -> int:
             folder = out / f"{name}-s{seed}"
             wanted = {"d3rlpy": name, "training_seed": seed, "steps": args.steps, "settings": settings(name),
                       "reward": reward, "split": args.split, "episodes": args.episodes, "action": args.action}
-            if name == "iql" and args.iql_actor != "gaussian":  # results made before the option stay d3rlpy's own
+            wanted["batch_per_hunter"] = args.batch_per_hunter
+            if name == "iql":
                 wanted["iql_actor"] = args.iql_actor
-            if args.batch_per_hunter:
-                wanted["batch_per_hunter"] = True
             try:
                 if recorded(folder, wanted) is not None:
                     print(f"{folder}: done")

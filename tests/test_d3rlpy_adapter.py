@@ -60,6 +60,10 @@ def test_a_result_of_other_settings_is_refused_not_read_back(tmp_path):
     assert bench.recorded(tmp_path, wanted)["success_rate"] == 0.5
     with pytest.raises(ConfigError, match="other settings.*another --out"):
         bench.recorded(tmp_path, {**wanted, "settings": {**wanted["settings"], "learning_rate": 3e-4}})
+    # a result made before the options existed was d3rlpy's own actor at the package's batch
+    assert bench.recorded(tmp_path, {**wanted, "iql_actor": "gaussian", "batch_per_hunter": False}) is not None
+    with pytest.raises(ConfigError, match="other batch_per_hunter, iql_actor"):
+        bench.recorded(tmp_path, {**wanted, "iql_actor": "regression", "batch_per_hunter": True})
 
 
 def test_iql_given_the_package_actor_loss_leaves_the_gaussian_deviation_alone():
