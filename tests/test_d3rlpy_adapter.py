@@ -15,10 +15,16 @@ pytest.importorskip("d3rlpy")
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "d3rlpy_check.py"
 
 
-def test_per_hunter_episodes_and_a_policy_that_acts():
+def load_bench():
+    """benchmarks/d3rlpy_check.py as a module (benchmarks/ is not a package)."""
     spec = importlib.util.spec_from_file_location("d3rlpy_check", BENCH)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
+    return bench
+
+
+def test_per_hunter_episodes_and_a_policy_that_acts():
+    bench = load_bench()
     cfg = EnvConfig().override(["world.max_steps=30"])
     ds = Dataset(*collect(cfg, "mixed", 4, seed=0, target="scripted"))
     data = bench.per_hunter_dataset(ds)
@@ -51,9 +57,7 @@ def test_a_result_of_other_settings_is_refused_not_read_back(tmp_path):
 
     from covert_hunt.config import ConfigError
 
-    spec = importlib.util.spec_from_file_location("d3rlpy_check", BENCH)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_bench()
     wanted = {"d3rlpy": "iql", "training_seed": 0, "steps": 20_000, "settings": bench.settings("iql")}
     assert bench.recorded(tmp_path, wanted) is None
     (tmp_path / "metrics.json").write_text(json.dumps({**wanted, "success_rate": 0.5}))
@@ -70,9 +74,7 @@ def test_iql_given_the_package_actor_loss_leaves_the_gaussian_deviation_alone():
     import d3rlpy
     import torch
 
-    spec = importlib.util.spec_from_file_location("d3rlpy_check", BENCH)
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = load_bench()
     cfg = EnvConfig().override(["world.max_steps=30"])
     data = bench.per_hunter_dataset(Dataset(*collect(cfg, "mixed", 4, seed=0, target="scripted")))
     moved = {}
