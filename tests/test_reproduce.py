@@ -175,7 +175,7 @@ def test_report_only_reports_finished_jobs_and_lists_the_rest(tmp_path):
     row = results["evidence"][0]
     assert row["seeds"] == 1 and 0.0 <= row["success"]["low"] <= row["success"]["high"] <= 1.0
     assert "| bc | trained policy | 1 × 2 |" in (tmp_path / "results.md").read_text()
-    assert results["session"]["missing"] == ["bc/seed1"]
+    assert results["session"]["missing"] == ["bc/seed1", "bc [current]/seed1"]  # its setting row too
     assert "Partial report" in (tmp_path / "results.md").read_text()
     with pytest.raises(ConfigError, match="no finished training job"):
         reproduce(tiny_plan(algorithms=("omar",)), tmp_path, progress=False, report_only=True)

@@ -225,11 +225,11 @@ def cmd_reproduce(args) -> int:
 
         if args.retrain_evader:
             raise ConfigError("--status reads the stages played against the shipped evader; drop --retrain-evader")
-        print(format_status(plan_status(plan, args.out), args.workers))
+        print(format_status(plan_status(plan, args.out, args.continue_from), args.workers))
         return 0
     results = reproduce(plan, args.out, workers=args.workers, address=args.ray_address,
                         retrain_evader=args.retrain_evader, progress=not args.quiet, publish=args.publish,
-                        report_only=args.report_only, threads=args.threads)
+                        report_only=args.report_only, threads=args.threads, continue_from=args.continue_from)
     from covert_hunt.experiments import evidence
 
     print(evidence.evidence_table(results["evidence"], evidence.executes), end="")

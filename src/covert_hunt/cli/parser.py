@@ -182,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--publish", metavar="DIR", help="also copy results.md and figures into DIR (e.g. docs)")
     p.add_argument("--report-only", action="store_true",
                    help="train nothing: report the finished jobs (others may still be running) and list the rest")
+    p.add_argument("--continue-from", metavar="DIR",
+                   help="take every stage that DIR/ledger/ holds (a published table's per-episode record, e.g. "
+                        "docs) from it and run only the rest; a stage rerun beside its entry is checked against it")
     p.add_argument("--status", action="store_true",
                    help="run and write nothing: print each row's stages done, the job time spent and the job time "
                         "left, estimated from the finished stages")

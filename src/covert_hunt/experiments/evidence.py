@@ -43,19 +43,18 @@ SCRIPTED = " (scripted)"
 
 
 def row_outcomes(trained: list[dict], references: list[dict]) -> dict[str, list[Outcomes]]:
-    """Every row's evaluations in seed order (a scripted row is one evaluation); rows whose
-    evaluation folders cannot be read are left out."""
-    rows: dict[str, list[tuple[int, Outcomes]]] = {}
-    for job in trained:
-        if job.get("eval_dir"):
-            rows.setdefault(job["algorithm"], []).append((job.get("seed", 0), job["eval_dir"]))
-    for ref in references:
-        if ref.get("eval_dir"):
-            rows.setdefault(ref["algorithm"] + SCRIPTED, []).append((0, ref["eval_dir"]))
+    """Every row's evaluations in seed order (a scripted row is one evaluation): each record's
+    ``outcomes`` where it carries them (a ledger's), else its evaluation folder's; rows whose
+    folders cannot be read are left out."""
+    rows: dict[str, list[tuple[int, Outcomes | str]]] = {}
+    for record, suffix in [(job, "") for job in trained] + [(ref, SCRIPTED) for ref in references]:
+        if (found := record.get("outcomes") or record.get("eval_dir")) is not None:
+            rows.setdefault(record["algorithm"] + suffix, []).append((record.get("seed", 0), found))
     out = {}
     for name, runs in rows.items():
         try:
-            out[name] = [load_outcomes(folder) for _, folder in sorted(runs, key=lambda r: r[0])]
+            out[name] = [o if isinstance(o, Outcomes) else load_outcomes(o)
+                         for _, o in sorted(runs, key=lambda r: r[0])]
         except ConfigError:
             continue
     return out

@@ -12,7 +12,7 @@ import numpy as np
 
 from covert_hunt.evaluation.rollout import format_metric
 from covert_hunt.experiments import evidence
-from covert_hunt.experiments.plan import Plan, TrainJob
+from covert_hunt.experiments.plan import Plan
 from covert_hunt.experiments.presets import PRESETS, make_plan
 from covert_hunt.files import write_text
 from covert_hunt.jsonio import write_json
@@ -52,8 +52,8 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(plan: Plan, dataset: dict, trained: list[dict], references: list[dict], specs: list[TrainJob],
-                 out: Path, session: dict) -> dict:
+def write_report(plan: Plan, dataset: dict, trained: list[dict], references: list[dict], out: Path,
+                 session: dict) -> dict:
     out = Path(out)
     fig_dir = out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -80,16 +80,23 @@ def write_report(plan: Plan, dataset: dict, trained: list[dict], references: lis
     writer.writerows(flat)
     write_text(out / "results.csv", table.getvalue())
     results = {"plan": plan.to_dict(), "evidence": ev_rows, "settings": setting_rows, "claims": claims, "rows": rows,
-               "guard_costs": costs, "per_seed": trained,
-               "references": references, "dataset_card": dataset["card"], "session": session,
+               "guard_costs": costs, "per_seed": [_portable(r) for r in trained],
+               "references": [_portable(r) for r in references], "dataset_card": dataset["card"], "session": session,
                "provenance": provenance()}
     write_json(out / "results.json", results)
-    _figures(plan, trained, references, specs, fig_dir)
+    _figures(plan, trained, references, fig_dir)
     evidence.profile_figure(outcomes, fig_dir / "performance_profiles.png")
     return results
 
 
-def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
+def _portable(record: dict) -> dict:
+    """A stage's record as results.json keeps it: its per-episode outcomes are the ledger's."""
+    return {k: v for k, v in record.items() if k != "outcomes"}
+
+
+def _figures(plan, trained, references, fig_dir: Path) -> None:
+    """Fig. 3c from every row's training curve; Fig. 3a/3b and the GIF from the rollouts of the
+    evaluations in this run folder (a ledger's rows have no rollout; with none, they are not drawn)."""
     w = plan.env_config.world
     curves: dict[str, list] = {}
     for job in trained:
@@ -98,23 +105,29 @@ def _figures(plan, trained, references, specs, fig_dir: Path) -> None:
             curves.setdefault(job["algorithm"], []).append(job["curve"])
     figures.success_curves_figure(curves, fig_dir / "fig3c_success_rate.png")
 
-    dirs = {s.name: Path(s.dir) for s in specs}
-    first_seed = {}  # each algorithm's lowest finished seed (seed 0 unless a report is partial)
+    def rollout(record) -> Path | None:
+        path = Path(record["eval_dir"]) / "rollout.npz" if record.get("eval_dir") else None
+        return path if path is not None and path.is_file() else None
+
+    first_seed = {}  # each algorithm's lowest seed evaluated here (seed 0 unless a report is partial)
     for job in sorted(trained, key=lambda j: j["seed"]):
-        where = Path(job["eval_dir"]) if "eval_dir" in job else dirs[f"{job['algorithm']}/seed{job['seed']}"] / "eval"
-        first_seed.setdefault(job["algorithm"], where)
+        if (path := rollout(job)) is not None:
+            first_seed.setdefault(job["algorithm"], path)
+    if not first_seed:
+        return
     traces, bound = {}, None
-    for algo, folder in first_seed.items():
-        data = np.load(folder / "rollout.npz")
+    for algo, path in first_seed.items():
+        data = np.load(path)
         traces[algo], bound = (data["kl"], data["active"]), float(data["bound"])
     extremes = ("covert", "greedy", "covert+guard", "greedy+guard")
     for ref in (r for r in references if r["algorithm"] in extremes):  # the two extremes, guarded or not
-        data = np.load(Path(ref["eval_dir"]) / "rollout.npz")
-        traces[f"{ref['algorithm']} (scripted)"] = (data["kl"], data["active"])
+        if (path := rollout(ref)) is not None:
+            data = np.load(path)
+            traces[f"{ref['algorithm']} (scripted)"] = (data["kl"], data["active"])
     figures.kl_comparison_figure(traces, bound, w.decision_period, fig_dir / "fig3b_kl_per_step.png")
 
     shown_algo = "amadp" if "amadp" in first_seed else next(iter(first_seed))
-    data = np.load(first_seed[shown_algo] / "rollout.npz")
+    data = np.load(first_seed[shown_algo])
     plots.episode_figures(data["positions"], data["obstacles"], data["kl"], data["active"], data["captured"],
                           data["lengths"], float(data["bound"]), w.decision_period, w.arena_size, w.attack_radius,
                           fig_dir, trajectory="fig3a_hunt.png", kl_name=None, gif="hunt.gif",
@@ -140,6 +153,8 @@ def results_markdown(plan: Plan, dataset: dict, rows: list[dict], session: dict,
     cmd += "".join(f" --set {o}" for o in plan.env[len(preset["env"]):])  # beyond the preset's own
     if plan.target != preset.get("target", "ddpg"):
         cmd += f" --target {plan.target}"
+    if (record := session.get("ledger")) is not None:
+        cmd += f" --continue-from {record['from']}"
     if session.get("missing"):
         cmd += " --report-only"
     return f"""# Results ({plan.preset} preset)
@@ -158,7 +173,7 @@ Generated by `{cmd}` (this file is rewritten by every run).
 - Final evaluation: episodes 0–{plan.episodes - 1} of the **test** stream, seed 0 (`test/0`: the same
   episodes for every row, none of them in the dataset or in any training run's periodic checks), against
   the target `{plan.target}`, scored once. Scripted rows are the dataset's behaviour controllers on the
-  same episodes.
+  same episodes.{_ledger_line(session)}
 - Statistics (`covert_hunt.evaluation.statistics`): brackets are 95 % percentile intervals of the crossed
   bootstrap (training seeds and test episodes resampled), so no interval leaves [0, 100 %]; steps to
   capture, violation shares, first covert step and collisions are interquartile means (IQM) over every
@@ -175,6 +190,19 @@ training runs' own `train-eval` episodes vs training step, mean and 95 % CI over
 `figures/performance_profiles.png` (the fraction of runs above each success level and below each
 violation level, rliable), `figures/hunt.gif`.
 """
+
+
+def _ledger_line(session: dict) -> str:
+    """Where the stages came from, when a published ledger supplied some of them."""
+    record = session.get("ledger")
+    if record is None:
+        return ""
+    differ = record["differ"]
+    checked = (f"; {record['checked']} rerun beside their entry, "
+               + (f"{len(differ)} of them not as published ({', '.join(differ)})" if differ
+                  else "every one episode for episode as published")) if record["checked"] else ""
+    return (f"\n- Stages: {record['used']} from the published ledger `{record['from']}/ledger/` (each stage's "
+            f"per-episode outcomes, named by the hash of its whole config){checked}; the rest run for this table.")
 
 
 def _settings_md(plan: Plan, setting_rows: dict) -> str:
@@ -199,7 +227,8 @@ HISTORY = "## History"
 
 
 def publish(out: Path, docs: str | Path) -> None:
-    """Copy results.md and the figures into a docs folder (``docs/results.md``, ``docs/figures/``).
+    """Copy results.md and the figures into a docs folder (``docs/results.md``, ``docs/figures/``;
+    the reproduction writes the table's ledger beside them, :mod:`~covert_hunt.experiments.ledger`).
     The published file's ``## History`` section, where earlier tables are kept by hand, survives
     (appended after the new report), so republishing never loses a former result."""
     docs = Path(docs)

@@ -12,11 +12,12 @@ from __future__ import annotations
 import hashlib
 import time
 from contextlib import nullcontext
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 from covert_hunt.config import ConfigError, EnvConfig
-from covert_hunt.experiments import jobs, report
+from covert_hunt.evaluation.compare import load_outcomes
+from covert_hunt.experiments import jobs, ledger, report
 from covert_hunt.experiments.plan import DatasetJob, GuardJob, Plan, ReferenceJob, TrainJob
 from covert_hunt.experiments.runner import run_jobs
 from covert_hunt.experiments.stages import config_hash, mark_done, read_done, stage_dir
@@ -33,11 +34,14 @@ from covert_hunt.world.seeding import SEED_SCHEME
 
 def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None = None,
               retrain_evader: bool = False, progress: bool = True, publish: str | Path | None = None,
-              stop_after: int | None = None, report_only: bool = False, threads: int | None = None) -> dict:
+              stop_after: int | None = None, report_only: bool = False, threads: int | None = None,
+              continue_from: str | Path | None = None) -> dict:
     """Run (or resume) the plan in ``out``; returns the results. ``stop_after`` trains every job
     only that far and stops, as a kill would (for tests of resumption). ``report_only`` trains
     nothing: it reports the jobs that have finished (while others may still be running) and lists
-    the missing ones. ``threads``: torch threads per job (default 2 in-process, 1 per Ray worker)."""
+    the missing ones. ``threads``: torch threads per job (default 2 in-process, 1 per Ray worker).
+    ``continue_from``: a published folder whose ledger (:mod:`~covert_hunt.experiments.ledger`)
+    supplies every stage it holds, so only the rest runs here."""
     if threads is not None and threads < 1:
         raise ConfigError(f"--threads must be >= 1, got {threads}")
     out = Path(out)
@@ -46,17 +50,23 @@ def reproduce(plan: Plan, out: str | Path, workers: int = 1, address: str | None
     lock = nullcontext() if report_only else folder_lock(out, "running a reproduction into", name=".reproduce.lock")
     with lock:
         return _reproduce(plan, out, workers, address, retrain_evader, progress, publish, stop_after, report_only,
-                          threads)
+                          threads, continue_from)
+
+
+def _extras(job: TrainJob) -> list[GuardJob]:
+    """The evaluations of a training job's run beyond its own: its +guard, @ and setting rows."""
+    return ([job.guard] if job.guard else []) + list(job.variants or [])
 
 
 def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain_evader: bool, progress: bool,
-               publish, stop_after: int | None, report_only: bool, threads: int | None) -> dict:
+               publish, stop_after: int | None, report_only: bool, threads: int | None, continue_from) -> dict:
     start = time.perf_counter()
     _check_algorithms(plan)
     for trained in _trained_rows(plan):  # every variant's options, now
         _resolved_config(plan, trained, _overrides(plan, trained), 0)
     if publish is not None and Path(publish).exists() and not Path(publish).is_dir():
         raise ConfigError(f"--publish '{publish}' is a file; pass a folder (e.g. docs) to publish results.md into")
+    published = ledger.read(continue_from) if continue_from is not None else {}
     write_json(out / "plan.json", plan.to_dict())
     env_cfg, target = plan.env_config, plan.target
     if retrain_evader:
@@ -65,37 +75,84 @@ def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain
     if threads is None:
         threads = 2 if in_process else 1  # parallel workers get one core each
     ds_job, train_jobs, ref_jobs = planned_jobs(plan, out, target, threads, stop_after, progress and in_process)
-    dataset = jobs.collect_dataset(ds_job)
 
-    if report_only:
-        finished = [(job, read_done(Path(job.dir))) for job in train_jobs]
-        trained = [done for _, done in finished if done is not None]
-        missing = [job.name for job, done in finished if done is None]
-        if not trained:
-            raise ConfigError(f"no finished training job in '{out}' to report; run without --report-only first")
-    else:
-        trained = run_jobs(jobs.train_and_evaluate, train_jobs, workers, address, progress=progress,
-                           desc="train + evaluate")
-        missing = []
+    def has(job) -> bool:
+        return Path(job.dir).name in published or read_done(Path(job.dir)) is not None
+
+    # a run is trained only where one of its rows is in neither this folder nor the ledger, and its
+    # worker evaluates the +guard row right after only where that row is not published either
+    to_train = [replace(job, guard=job.guard if job.guard and not has(job.guard) else None)
+                for job in train_jobs if not all(has(j) for j in [job, *_extras(job)])]
+    if report_only and not any(has(job) for job in train_jobs):
+        raise ConfigError(f"no finished training job in '{out}' to report; run without --report-only first")
+    dataset = _dataset(ds_job, continue_from if published else None, needed=bool(to_train))
+    if not report_only:
+        run_jobs(jobs.train_and_evaluate, to_train, workers, address, progress=progress, desc="train + evaluate")
     if stop_after is not None:
         return {"interrupted": True}
-    guard_jobs = [g for job in train_jobs if read_done(Path(job.dir)) is not None
-                  for g in ([job.guard] if job.guard else []) + (job.variants or [])]
-    # the training jobs evaluated their +guard rows; left to do here are the @ rows and the +guard
-    # rows of stages trained before their row was asked for
-    pending = [g for g in guard_jobs if read_done(Path(g.dir)) is None]
+    # left to do here: the @ rows and the +guard rows of stages trained before their row was asked for
+    pending = [g for job in train_jobs if read_done(Path(job.dir)) is not None for g in _extras(job) if not has(g)]
     if pending and not report_only:
         run_jobs(jobs.evaluate_guarded, pending, workers, address, progress=progress,
                  desc="evaluate + guard / sampling options")
-    trained += [done for g in guard_jobs if (done := read_done(Path(g.dir))) is not None]
-    references = run_jobs(jobs.evaluate_reference, ref_jobs, workers=1, progress=progress, desc="references")
-    session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers, "missing": missing}
-    results = report.write_report(plan, dataset, trained, references, train_jobs, out, session)
+    run_jobs(jobs.evaluate_reference, [r for r in ref_jobs if not has(r)], workers=1, progress=progress,
+             desc="references")
+    trained, missing = _records([s for job in train_jobs for s in [job, *_extras(job)]], published)
+    references, missing_refs = _records(ref_jobs, published)
+    session = {"wall_time_s_this_session": time.perf_counter() - start, "workers": workers,
+               "missing": missing + missing_refs, "ledger": _checked(trained + references, published, continue_from)}
+    results = report.write_report(plan, dataset, trained, references, out, session)
     if publish is not None:
         report.publish(out, publish)
-    if not missing:
+        ledger.write(publish, [r for r in trained + references if "outcomes" in r],
+                     {"stage": Path(ds_job.dir).name, "card": dataset["card"]})
+    if not session["missing"]:
         mark_done(out / "stages", {"results": str(out / "results.json")})
     return results
+
+
+def _dataset(job: DatasetJob, continue_from, needed: bool) -> dict:
+    """The dataset stage's record: collected (or found) here, or, where nothing is left to train,
+    the published one of the same stage."""
+    if not needed and read_done(Path(job.dir)) is None and continue_from:
+        record = ledger.read_dataset(continue_from)
+        if record is not None and record.get("stage") == Path(job.dir).name:
+            return record
+    return jobs.collect_dataset(job)
+
+
+def _records(stage_jobs: list, published: dict) -> tuple[list[dict], list[str]]:
+    """Every stage's done-record with its ``stage`` name and ``outcomes`` (this folder's where it
+    finished here, else the ledger's), and the names of the stages in neither."""
+    records, missing = [], []
+    for job in stage_jobs:
+        name = Path(job.dir).name
+        done = read_done(Path(job.dir))
+        if done is None:
+            if name in published:
+                records.append(published[name])
+            else:
+                missing.append(job.name)
+            continue
+        record = {**done, "stage": name, "eval_dir": str(Path(job.dir) / "eval")}  # the folder may have moved
+        if isinstance(job, ReferenceJob) and job.setting:
+            record["setting"] = job.setting
+        try:
+            record["outcomes"] = load_outcomes(done["eval_dir"])
+        except (ConfigError, KeyError):
+            pass  # reported from its metrics alone, as before the ledger
+        records.append(record)
+    return records, missing
+
+
+def _checked(records: list[dict], published: dict, continue_from) -> dict | None:
+    """What the ledger gave the table, and whether the stages rerun beside their entries agree."""
+    if continue_from is None:
+        return None
+    used = sum("published" in r for r in records)
+    rerun = [r for r in records if "published" not in r and r["stage"] in published and "outcomes" in r]
+    differ = [r["stage"] for r in rerun if not ledger.agreement(r["outcomes"], published[r["stage"]]["outcomes"])]
+    return {"from": str(continue_from), "used": used, "checked": len(rerun), "differ": differ}
 
 
 def planned_jobs(plan: Plan, out: Path, target: str, threads: int = 1, stop_after: int | None = None,

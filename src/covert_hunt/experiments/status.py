@@ -17,6 +17,7 @@ from collections import defaultdict
 from pathlib import Path
 from statistics import median
 
+from covert_hunt.experiments import ledger
 from covert_hunt.experiments.plan import Plan, TrainJob
 from covert_hunt.experiments.reproduce import planned_jobs
 from covert_hunt.experiments.stages import read_done
@@ -48,16 +49,19 @@ def _trained_share(job: TrainJob) -> float:
         return 1.0
 
 
-def plan_status(plan: Plan, out: str | Path) -> dict:
-    """Per row (in the plan's order): stages done and in all, job time spent, estimated left."""
+def plan_status(plan: Plan, out: str | Path, continue_from: str | Path | None = None) -> dict:
+    """Per row (in the plan's order): stages done and in all, job time spent, estimated left. With
+    ``continue_from``, a stage its ledger holds counts as done, with the job time it took there."""
     _, train_jobs, _ = planned_jobs(plan, Path(out), plan.target)
+    published = ledger.read(continue_from) if continue_from is not None else {}
     stages: list[tuple[str, str, object]] = []  # (row, learner, job)
     for job in train_jobs:
         stages.append((str(job.row), job.row.learner, job))
         for extra in ([job.guard] if job.guard else []) + list(job.variants or []):
             label = str(extra.row) + (f" [{extra.setting}]" if extra.setting else "")
             stages.append((label, job.row.learner, extra))
-    finished = {id(job): done for _, _, job in stages if (done := read_done(Path(job.dir))) is not None}
+    finished = {id(job): done for _, _, job in stages
+                if (done := read_done(Path(job.dir)) or published.get(Path(job.dir).name)) is not None}
     spent = defaultdict(list)
     for _, learner, job in stages:
         if id(job) in finished:
