@@ -24,13 +24,16 @@ demo: $(STAMP)
 	$(BIN)/covert-hunt reproduce --preset demo --seeds 1 --workers $(WORKERS) --out $(OUT)
 
 # The paper preset (Table I), 5 seeds x 200 test episodes, on a local Ray with WORKERS workers; rerun to resume.
+# CONTINUE=docs takes the stages the published ledger holds (docs/ledger/) and runs only the rest.
+CONTINUE ?=
+FROM := $(if $(CONTINUE),--continue-from $(CONTINUE))
 reproduce: $(STAMP)
-	$(BIN)/covert-hunt reproduce --preset paper --seeds $(SEEDS) --workers $(WORKERS) --out runs/paper --publish docs
+	$(BIN)/covert-hunt reproduce --preset paper --seeds $(SEEDS) --workers $(WORKERS) --out runs/paper --publish docs $(FROM)
 
 # Where being heard costs the hunt: every learner retrained on the alert-gated scenario's own dataset,
 # 3 seeds x 200 test episodes, published to docs/alert-gated/ (its own results page).
 reproduce-alert: $(STAMP)
-	$(BIN)/covert-hunt reproduce --preset alert-gated --workers $(WORKERS) --out runs/alert-gated --publish docs/alert-gated
+	$(BIN)/covert-hunt reproduce --preset alert-gated --workers $(WORKERS) --out runs/alert-gated --publish docs/alert-gated $(FROM)
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks studies

@@ -85,7 +85,7 @@ def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain
                 for job in train_jobs if not all(has(j) for j in [job, *_extras(job)])]
     if report_only and not any(has(job) for job in train_jobs):
         raise ConfigError(f"no finished training job in '{out}' to report; run without --report-only first")
-    dataset = _dataset(ds_job, continue_from if published else None, needed=bool(to_train))
+    dataset = _dataset(ds_job, continue_from if published else None, needed=bool(to_train) and not report_only)
     if not report_only:
         run_jobs(jobs.train_and_evaluate, to_train, workers, address, progress=progress, desc="train + evaluate")
     if stop_after is not None:
@@ -112,8 +112,8 @@ def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain
 
 
 def _dataset(job: DatasetJob, continue_from, needed: bool) -> dict:
-    """The dataset stage's record: collected (or found) here, or, where nothing is left to train,
-    the published one of the same stage."""
+    """The dataset stage's record: collected (or found) here, or, where nothing is left to train
+    (or only a report is asked for), the published one of the same stage."""
     if not needed and read_done(Path(job.dir)) is None and continue_from:
         record = ledger.read_dataset(continue_from)
         if record is not None and record.get("stage") == Path(job.dir).name:
