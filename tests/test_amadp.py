@@ -400,3 +400,38 @@ def test_a_planner_evaluation_cut_mid_way_resumes_to_the_same_end(tiny_dataset, 
     assert resumed.resumed_at == 6
     for key in ("positions", "kl", "active", "captured", "lengths", "guard_tier"):
         np.testing.assert_array_equal(getattr(resumed, key), getattr(whole, key), err_msg=key)
+
+
+def test_a_planner_skips_ended_episodes_and_plans_the_rest_as_before(tiny_dataset, tmp_path):
+    """An evaluation's batch runs until its longest episode ends; a planner told which episodes are
+    over (``Policy.finish``) stops planning for them, and every running episode's actions are
+    the ones it would have had (the same noise, drawn for every due plan)."""
+    from covert_hunt.learn.runs import load_policy
+    from covert_hunt.policies import make_target_policy
+    from covert_hunt.policies.guard import guarded
+
+    cfg = amadp.SPEC.make_config("quick", train_steps=2, horizon=16, dim=8, eval_every=0)
+    amadp.SPEC.train(tiny_dataset, cfg, tmp_path / "run", progress=False)
+    for wrap, decentralised in ((lambda p: p, True), (lambda p: p, False), (lambda p: guarded(p, "covert"), True)):
+        options = {"replan_every": 1, "decentralised": decentralised}
+        told, untold = (wrap(load_policy(tmp_path / "run", steps=2, plan_options=options)) for _ in range(2))
+        planner, rows = getattr(told, "policy", told), []
+        forward = planner.net.forward
+        planner.net.forward = lambda x, *rest, rows=rows, forward=forward: rows.append(len(x)) or forward(x, *rest)
+        world = HuntWorld(told.cfg, batch_size=6)
+        world.reset(seed=0, stream="validation")
+        target = make_target_policy("scripted", told.cfg)
+        for p in (told, untold, target):
+            p.reset(6)
+        ended = np.zeros(6, bool)
+        for t in range(8):
+            if t == 3:
+                ended[[0, 4]] = True
+            told.finish(ended)
+            obs = world.hunter_observations()
+            a, b = told.act(obs), untold.act(obs)
+            np.testing.assert_array_equal(a[~ended], b[~ended], err_msg=f"decision {t}")
+            world.step(b, target.act(world.target_observation()))
+        views = 2 * (3 if decentralised else 1)  # both guidance passes, each hunter's own view
+        assert rows == [6 * views] * 2 * 3 + [4 * views] * 2 * 5  # two denoising steps a decision
+    assert told.stats["decisions"] == 3 * 6 + 5 * 4 < untold.stats["decisions"] == 8 * 6

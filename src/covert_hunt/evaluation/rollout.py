@@ -54,6 +54,10 @@ class PolicyBlocks(Policy):
                         strict=True):
             p.reset(self.block, m)
 
+    def finish(self, ended):
+        for p, e in zip(self.policies, self._parts(ended), strict=True):
+            p.finish(e)
+
     def act(self, obs):
         return np.concatenate([np.asarray(p.act(o), dtype=float) for p, o in zip(self.policies, self._parts(obs),
                                                                                strict=True)])
@@ -111,6 +115,7 @@ def rollout_many(cfg: EnvConfig, hunters: list[Policy], target: Policy, episodes
         before, resumed_at = saved["elapsed_s"], len(pos) - 1
     every, last = SNAPSHOT_EVERY_S if snapshot_every_s is None else snapshot_every_s, time.perf_counter()
     while not world.done.all():
+        policy.finish(world.done.copy())
         actions = policy.act(world.hunter_observations())
         if getattr(policy, "tier", None) is not None:  # a covert guard: which of its steps decided
             tiers.append(policy.tier.astype(np.int8))

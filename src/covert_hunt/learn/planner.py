@@ -89,15 +89,17 @@ def make_scheduler(kind: str, config: dict):
 
 @torch.no_grad()
 def sample_plans(net, scheduler, first, returns, episode_time, steps: int, guidance: float,
-                 temperature: float, generator: torch.Generator, state=None, guide=None) -> torch.Tensor:
+                 temperature: float, generator: torch.Generator, state=None, guide=None,
+                 noise: torch.Tensor | None = None) -> torch.Tensor:
     """Reverse diffusion of joint plans (B, M, H, F) with the first step fixed to ``first``
     (plan frame), toward the conditions ``returns`` (B, C), conditioned on ``state`` (the
     denoiser's state input, (B, M, state_dim); ``first`` when None). ``guide`` (x -> x), applied
-    after every denoising step, steers the samples (:class:`~covert_hunt.learn.guidance.CovertGuidance`)."""
+    after every denoising step, steers the samples (:class:`~covert_hunt.learn.guidance.CovertGuidance`).
+    ``noise``: the initial sample (B, M, H, F), drawn here at ``temperature`` when None."""
     B, M, F = first.shape
     H = net.horizon
     scheduler.set_timesteps(steps)
-    x = temperature * torch.randn((B, M, H, F), generator=generator)
+    x = temperature * torch.randn((B, M, H, F), generator=generator) if noise is None else noise.clone()
     keep = torch.cat([torch.ones(B), torch.zeros(B)])
     state2 = (first if state is None else state).repeat(2, 1, 1)
     for k in scheduler.timesteps:
@@ -166,12 +168,21 @@ class DiffusionPlanner(Policy):
         self.tracker.reset(batch_size, mask)
         if self.age is None or mask is None or len(self.age) != batch_size:
             self.age = np.full(batch_size, 10**9)
+            self.ended = np.zeros(batch_size, bool)
             self.plan = None
         else:
             self.age[np.asarray(mask, dtype=bool)] = 10**9
+            self.ended[np.asarray(mask, dtype=bool)] = False
+
+    def finish(self, ended):
+        self.ended = np.asarray(ended, bool).copy()
 
     def _replan(self, obs, est, which):
         M, lay, arena = self.M, self.hunter_layout, self.cfg.world.arena_size
+        # an episode that is over is not planned for, but its initial noise is drawn all the same,
+        # so the running episodes' plans do not depend on which others have ended (DDIM draws
+        # nothing after it; DDPM draws at every step, so under DDPM every due plan is computed)
+        run = ~self.ended[which] if isinstance(self.scheduler, DDIMScheduler) else np.ones(int(which.sum()), bool)
         sub, sub_est = obs[which], est[which]                                   # (b, M, D), (b, M, 3)
         tnow = torch.as_tensor(lay.take(sub[:, 0], "time")[:, 0] * float(self.clock), dtype=torch.float32)
         if self.decentralised:  # every hunter rebuilds the joint picture from its own observation
@@ -182,9 +193,18 @@ class DiffusionPlanner(Policy):
             tnow = tnow.repeat_interleave(M)
         else:
             joint, joint_est = sub, sub_est
+        rows = np.repeat(run, M) if self.decentralised else run
         state = torch.as_tensor(plan_state(joint, lay, arena))
         origin = plan_origin(state)
         first = self.plan_norm(to_plan_frame(state, origin, self.frame))
+        noise = self.temperature * torch.randn((len(rows), M, self.net.horizon, first.shape[-1]),
+                                               generator=self.generator)
+        self.age[which] = 0
+        if not run.any():
+            return
+        keep = torch.as_tensor(rows)
+        joint, joint_est, tnow, origin, first, noise = (joint[rows], joint_est[rows], tnow[keep], origin[keep],
+                                                         first[keep], noise[keep])
         ego = self.norm(torch.as_tensor(self.encoder(joint, joint_est)))
         cond = self.target.expand(first.shape[0], -1)
         guide = None
@@ -192,19 +212,19 @@ class DiffusionPlanner(Policy):
             guide = CovertGuidance(self.cfg, self.covert_guidance, self.plan_norm, origin, self.frame,
                                    radius=self.covert_guidance_radius)
         plans = sample_plans(self.net, self.scheduler, first, cond, tnow, self.steps, self.guidance,
-                             self.temperature, self.generator, state=ego, guide=guide).numpy()
+                             self.temperature, self.generator, state=ego, guide=guide, noise=noise).numpy()
         origin = origin.numpy()
         self.network_calls += self.steps
         if self.decentralised:  # keep hunter i's slice of the plan it made from its own view
             diag = (np.arange(M), np.arange(M))
-            plans = plans.reshape(len(sub), M, M, *plans.shape[2:])[:, diag[0], diag[1]]
-            origin = origin.reshape(len(sub), M, M, 4)[:, diag[0], diag[1]]
+            plans = plans.reshape(int(run.sum()), M, M, *plans.shape[2:])[:, diag[0], diag[1]]
+            origin = origin.reshape(int(run.sum()), M, M, 4)[:, diag[0], diag[1]]
         if self.plan is None or self.plan.shape[0] != obs.shape[0]:
             self.plan = np.zeros((obs.shape[0],) + plans.shape[1:], dtype=np.float32)
             self.origin = np.zeros((obs.shape[0], M, 4), dtype=np.float32)
-        self.plan[which] = plans
-        self.origin[which] = origin
-        self.age[which] = 0
+        computed = np.flatnonzero(which)[run]
+        self.plan[computed] = plans
+        self.origin[computed] = origin
 
     def act(self, obs):
         obs = np.asarray(obs, dtype=np.float32)

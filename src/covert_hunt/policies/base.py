@@ -30,6 +30,11 @@ class Policy:
     def reset(self, batch_size: int, mask: np.ndarray | None = None) -> None:
         """Forget per-episode memory for the episodes in ``mask`` (all when None)."""
 
+    def finish(self, ended: np.ndarray) -> None:
+        """The episodes in ``ended`` (B,) are over: the world ignores their actions until they are
+        reset, so a costly policy may stop computing them (an evaluation's batch runs until its
+        longest episode ends: half a planner's plans were for episodes already over)."""
+
     def act(self, obs: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 

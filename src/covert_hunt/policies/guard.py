@@ -171,7 +171,7 @@ class CovertGuard(Policy):
         if guided is not None:
             self.policy = guided
         self.predictor = HunterPredictor(self.cfg, self.hunter_layout, clearance)
-        self._vel = self._prev = self._last = self._age = self._reached = None
+        self._vel = self._prev = self._last = self._age = self._reached = self._ended = None
         self.proposed_divergence = self.predicted_divergence = self.met = self.doomed = None
         self.predicted_target = self.tier = None
         self.stats = {"decisions": 0, "guarded": 0, "changed": 0, "infeasible": 0, "blind": 0}
@@ -203,14 +203,19 @@ class CovertGuard(Policy):
             self._last = np.full((batch_size, 2), np.nan)
             self._age = np.full(batch_size, 10**9)
             self._reached = np.zeros(batch_size, bool)
+            self._ended = np.zeros(batch_size, bool)
             if self.target_filter == "kalman":
                 self._kalman = self.make_filter(batch_size)
         else:
             mask = np.asarray(mask, bool)
             self._vel[mask], self._prev[mask], self._last[mask], self._age[mask] = 0.0, np.nan, np.nan, 10**9
-            self._reached[mask] = False
+            self._reached[mask] = self._ended[mask] = False
             if self._kalman is not None:
                 self._kalman.reset(mask)
+
+    def finish(self, ended):
+        self.policy.finish(ended)
+        self._ended = np.asarray(ended, bool).copy()
 
     def make_filter(self, batch_size: int) -> TargetKalman:
         """The guard's Kalman filter of the target for ``batch_size`` episodes (its noise and model)."""
@@ -282,8 +287,11 @@ class CovertGuard(Policy):
         w = self.cfg.world
         view = decode_hunters(obs, self.hunter_layout, w.arena_size, w.hunter_max_speed)
         now, vel, tracked = self._target(view)  # sensed, or dead-reckoned within memory
-        self.stats["decisions"] += len(proposed)
-        self.stats["blind"] += int((~tracked).sum())
+        if self._ended is None or len(self._ended) != len(proposed):
+            self._ended = np.zeros(len(proposed), bool)
+        live = ~self._ended  # an episode that is over is neither counted nor searched
+        self.stats["decisions"] += int(live.sum())
+        self.stats["blind"] += int((~tracked & live).sum())
         known = tracked.copy()
         if self.blind == "worst" and not tracked.all():  # guard against the worst place it can be
             lost = np.flatnonzero(~tracked)
@@ -296,10 +304,10 @@ class CovertGuard(Policy):
         d_next = self.divergence(np.linalg.norm(pos - nxt[:, None], axis=-1))
         if self._reached is None or len(self._reached) != len(proposed):
             self._reached = np.zeros(len(proposed), bool)
-        over = known & (d_next > self.budget)
+        over = known & live & (d_next > self.budget)
         self.doomed = np.zeros(len(proposed), bool)
         if self.viability:  # a covert step into a formation no next action keeps under the bound is not covert
-            check = np.flatnonzero(known & ~over)
+            check = np.flatnonzero(known & live & ~over)
             if len(check):
                 ahead = self.predictor.advance(states[check], proposed[check], view.obstacles[check])
                 later = now[check] + 2 * vel[check] * w.decision_period
