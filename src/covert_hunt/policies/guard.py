@@ -74,19 +74,17 @@ from covert_hunt.policies import guard_search
 from covert_hunt.policies.base import Policy, cap_norm, target_velocity_step
 from covert_hunt.policies.decode import decode_hunters
 from covert_hunt.policies.guard_config import (
+    CHANGE_COST,
     GUARDS,
     KALMAN_ACCEL_FRACTION,
     KALMAN_SIGMAS,
     KALMAN_SIGMAS_UNPLANNED,
+    MAX_COMBINATIONS,
     GuardConfig,
 )
 from covert_hunt.policies.guard_predict import HunterPredictor
 from covert_hunt.policies.target_filter import TargetKalman
 from covert_hunt.world import scenario
-
-#: most joint combinations examined per guarded episode and decision; with M hunters the
-#: number of candidate actions per hunter is the largest C with C**M under it (C = 34 for M = 3).
-MAX_COMBINATIONS = 50_000
 
 #: which step of the search decided each decision (``CovertGuard.tier``, the evaluation's per-tier
 #: violations): the target unknown (no guarding); the proposal kept (its worst-case D under the
@@ -96,11 +94,6 @@ MAX_COMBINATIONS = 50_000
 #: covert (the fastest way back)
 TIERS = ("blind", "kept", "margin", "bound", "forming", "recovering")
 BLIND, KEPT, MARGIN, BOUND, FORMING_TIER, RECOVERING = range(len(TIERS))
-
-#: a changed hunter costs this much more than any change of heading and speed, so the guard
-#: first changes as few hunters as it can, then changes them as little as it can.
-_CHANGE_COST = 10.0
-
 class CovertGuard(Policy):
     """Wraps ``policy`` so that every decision's predicted D stays under ``margin`` * 2 eps^2.
 
@@ -361,7 +354,7 @@ class CovertGuard(Policy):
         terms.append(self._pair_terms(two[..., [X, Y]], now + 2 * step, 2))
         apart = [self._pair_apart(one[..., [X, Y]], start), self._pair_apart(two[..., [X, Y]], start)]
         turn = np.abs((cand[..., 0] - proposed[:, :, None, 0] + 1.0) % 2.0 - 1.0)
-        cost = _CHANGE_COST + turn + 0.5 * np.abs(cand[..., 1] - proposed[:, :, None, 1])
+        cost = CHANGE_COST + turn + 0.5 * np.abs(cand[..., 1] - proposed[:, :, None, 1])
         cost[:, :, 0] = 0.0
         blocked = self.predictor.blocked(one[..., [X, Y]], start, obstacles)
         cost = np.where(blocked & (np.arange(C) > 0), np.inf, cost)

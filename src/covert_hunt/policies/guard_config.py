@@ -12,6 +12,14 @@ from dataclasses import dataclass, fields
 
 from covert_hunt.config import ConfigError
 
+#: most joint combinations examined per guarded episode and decision; with M hunters the
+#: number of candidate actions per hunter is the largest C with C**M under it (C = 34 for M = 3).
+MAX_COMBINATIONS = 50_000
+
+#: a changed hunter costs this much more than any change of heading and speed, so the guard
+#: first changes as few hunters as it can, then changes them as little as it can.
+CHANGE_COST = 10.0
+
 #: how the guard estimates the target's motion: the hunters' exponential velocity filter, or a
 #: Kalman filter of position and velocity for a known sensing noise (``sensing.target_noise``); ``auto``:
 #: the Kalman filter when there is sensing noise, the exponential one (exact) when there is none
