@@ -61,6 +61,9 @@ def test_a_fresh_folder_rebuilds_the_published_table_without_training(published,
     assert not list((tmp_path / "run" / "stages").glob("dataset-*"))
     assert again["session"]["ledger"]["used"] == len(ledger.read(root / "docs"))
     assert "from the published ledger" in (tmp_path / "run" / "results.md").read_text()
+    report = reproduce(plan(seeds=2, guard="covert"), tmp_path / "report", progress=False, report_only=True,
+                       continue_from=root / "docs")  # the table from the ledger alone, into no folder yet
+    assert evidence(report) == evidence(results) and report["session"]["missing"] == []
 
 
 def test_only_what_the_ledger_lacks_runs_and_a_rerun_is_checked_against_it(published, tmp_path):
@@ -100,3 +103,18 @@ def test_a_bad_ledger_is_refused_in_one_line(published, tmp_path):
     entry.write_text("{not json")
     with pytest.raises(ConfigError, match="cannot read the ledger entry"):
         ledger.read(docs)
+
+
+def test_a_moved_run_folder_publishes_the_same_ledger(published, tmp_path):
+    """Its done-records name the old evaluation folders; the ledger is read from where they are now."""
+    root, results = published
+    moved = tmp_path / "moved"
+    shutil.copytree(root / "run", moved)
+    (root / "run").rename(root / "away")  # where the records point is gone
+    try:
+        again = reproduce(plan(seeds=2, guard="covert"), moved, progress=False, report_only=True,
+                          publish=tmp_path / "docs")
+    finally:
+        (root / "away").rename(root / "run")
+    assert sorted(ledger.read(tmp_path / "docs")) == sorted(ledger.read(root / "docs"))
+    assert evidence(again) == evidence(results)

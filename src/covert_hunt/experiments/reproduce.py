@@ -67,6 +67,7 @@ def _reproduce(plan: Plan, out: Path, workers: int, address: str | None, retrain
     if publish is not None and Path(publish).exists() and not Path(publish).is_dir():
         raise ConfigError(f"--publish '{publish}' is a file; pass a folder (e.g. docs) to publish results.md into")
     published = ledger.read(continue_from) if continue_from is not None else {}
+    out.mkdir(parents=True, exist_ok=True)  # a report of a ledger alone starts from no folder
     write_json(out / "plan.json", plan.to_dict())
     env_cfg, target = plan.env_config, plan.target
     if retrain_evader:
@@ -138,8 +139,8 @@ def _records(stage_jobs: list, published: dict) -> tuple[list[dict], list[str]]:
         if isinstance(job, ReferenceJob) and job.setting:
             record["setting"] = job.setting
         try:
-            record["outcomes"] = load_outcomes(done["eval_dir"])
-        except (ConfigError, KeyError):
+            record["outcomes"] = load_outcomes(record["eval_dir"])
+        except ConfigError:
             pass  # reported from its metrics alone, as before the ledger
         records.append(record)
     return records, missing
