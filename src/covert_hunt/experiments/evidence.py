@@ -44,8 +44,8 @@ SCRIPTED = " (scripted)"
 
 def row_outcomes(trained: list[dict], references: list[dict]) -> dict[str, list[Outcomes]]:
     """Every row's evaluations in seed order (a scripted row is one evaluation): each record's
-    ``outcomes`` where it carries them (a ledger's), else its evaluation folder's; rows whose
-    folders cannot be read are left out."""
+    ``outcomes`` where it carries them (``reproduce`` attaches them, from its folders or a ledger),
+    else its evaluation folder's; rows whose folders cannot be read are left out."""
     rows: dict[str, list[tuple[int, Outcomes | str]]] = {}
     for record, suffix in [(job, "") for job in trained] + [(ref, SCRIPTED) for ref in references]:
         if (found := record.get("outcomes") or record.get("eval_dir")) is not None:
