@@ -1,6 +1,6 @@
 """Where a learner's time goes: AMADP's training step and decision, and the covert guard.
 
-    python benchmarks/bench_learners.py [--threads 2] [--episodes 50 200] [--sections train decision guard]
+    python benchmarks/bench_learners.py [--threads 2] [--episodes 50 200] [--sections train decision guard mlp]
 
 Prints, for the paper preset (Table I) with an untrained network on a real dataset batch:
 
@@ -9,7 +9,9 @@ Prints, for the paper preset (Table I) with an untrained network on a real datas
 2. a decision's stages (denoiser with classifier-free guidance's second pass, D-guided sampling,
    inverse dynamics, features, the rest) for each batch of episodes;
 3. the guard's decision and its joint search against the same search written as (b, C**M) NumPy
-   arrays, on the same inputs.
+   arrays, on the same inputs;
+4. each MLP learner's training step (paper preset: BC, IQL, TD3+BC, MACQL, OMAR) with its FLOP/s
+   against matmul's and the minutes its preset's steps take at that rate.
 
 The reference rows run the same code with ATen's ``nn.Mish`` in place of the package's
 (:class:`covert_hunt.learn.networks.Mish`), interleaved with the current rows in one run, so the
@@ -171,7 +173,7 @@ def guard_rows(env_cfg, episodes: int) -> None:
           f"as (b, C**M) arrays {arrays * 1e3:.1f} ms ({arrays / kernel:.1f}x); same picks: {same}")
 
 
-SECTIONS = ("train", "decision", "guard")
+SECTIONS = ("train", "decision", "guard", "mlp")
 
 
 def main() -> None:
@@ -180,7 +182,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, nargs="+", default=[50, 200])
     parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats of each decision row")
     parser.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS,
-                        help="what to measure (default: all three)")
+                        help="what to measure (default: all four)")
     args = parser.parse_args()
     if min(args.threads, args.repeats, *args.episodes) < 1:
         parser.error("--threads, --repeats and --episodes must be >= 1")
@@ -202,6 +204,38 @@ def main() -> None:
         print("\n3. Covert guard")
         for episodes in args.episodes:
             guard_rows(env_cfg, episodes)
+    if "mlp" in args.sections:
+        mlp_rows(env_cfg, matmul_flops())
+
+
+def mlp_rows(env_cfg, peak: float, names=("bc", "iql", "td3bc", "macql", "omar")) -> None:
+    """The MLP learners' step at their paper presets: compute-bound where FLOP/s is near matmul's."""
+    from covert_hunt.learn.registry import learner as learner_spec
+
+    print(f"\n4. MLP learners' training step (paper presets; torch.matmul {peak / 1e9:.0f} GFLOP/s)")
+    ds = Dataset(*collect(env_cfg, "mixed", 20, seed=0, target="scripted"))
+    for name in names:
+        spec = learner_spec(name)
+        cfg = spec.make_config("paper")
+        learner = spec.build(cfg, env_cfg)
+        learner.attach(ds)
+        rng = np.random.default_rng(0)
+        batches = [learner.sample(cfg.batch_size, rng) for _ in range(8)]
+        for i in range(2):
+            learner.update(batches[i], i)
+        with FlopCounterMode(display=False) as counter:  # two steps: the delayed actor updates every other
+            for i in (2, 3):
+                learner.update(batches[i], i)
+        flop = counter.get_total_flops() / 2
+
+        def steps(learner=learner, batches=batches):
+            for i in range(4, 8):
+                learner.update(batches[i], i)
+
+        step = median_time(steps, 3) / 4
+        print(f"  {name:<6s} batch {cfg.batch_size:>4d}: {step * 1e3:6.1f} ms a step, {flop / 1e9:.2f} GFLOP -> "
+              f"{flop / step / 1e9:.0f} GFLOP/s ({flop / step / peak:.0%} of matmul); "
+              f"{cfg.train_steps} steps in {cfg.train_steps * step / 60:.1f} min")
 
 
 def train_rows(learner, cfg, peak: float) -> None:
