@@ -426,6 +426,10 @@ def test_the_paper_ablations_train_three_seeds_beside_five():
     assert plan.seeds == 5
     assert plan.seeds_of(Row.parse("amadp:attention=off")) == 3 and plan.seeds_of(Row.parse("amadp")) == 5
     assert make_plan("paper", seeds=2).seeds_of(Row.parse("amadp:attention=self")) == 2
+    # named on their own, they are still the table's ablation rows: three seeds, no +guard twin
+    named = make_plan("paper", algorithms=["amadp", "amadp:attention=off"])
+    assert named.seeds_of(Row.parse("amadp:attention=off")) == 3 and named.seeds_of(Row.parse("amadp")) == 5
+    assert [str(r) for r in named.algorithms] == ["amadp", "amadp+guard", "amadp:attention=off"]
 
 
 def test_the_alert_gated_preset_is_the_scenario_config_against_the_gap_seeker():

@@ -69,12 +69,16 @@ def make_plan(preset: str, seeds: int | None = None, algorithms=None, target: st
     ``algorithms`` (rows, or their text) default to the preset's (every learner; the paper preset
     adds %BC, BC on the covert-seeking episodes, the paper's execution of the planners and the
     attention ablation). ``guard`` (default: the preset's; paper and demo ``covert``) adds a
-    ``+guard`` row for every learner and scripted reference: the same policy inside the covert guard."""
+    ``+guard`` row for every learner and scripted reference: the same policy inside the covert guard.
+    A named row that is one of the preset's ablations keeps the ablation's seeds and has no twin."""
     if preset not in PRESETS:
         raise ConfigError(f"unknown reproduce preset '{preset}'; choose one of {', '.join(PRESETS)}")
     base = PRESETS[preset]
-    ablations = rows(base.get("ablations", [])) if algorithms is None else ()
+    ablations = rows(base.get("ablations", []))
     learners = rows(base.get("algorithms", ALGORITHMS) if algorithms is None else algorithms)
+    if algorithms is not None:  # a named row the preset ablates stays its ablation row: its seeds, no twin
+        ablations = tuple(row for row in ablations if row in learners)
+        learners = tuple(row for row in learners if row not in ablations)
     seeds = base.get("seeds", 3) if seeds is None else seeds
     if seeds < 1:
         raise ConfigError(f"--seeds must be >= 1, got {seeds}")
