@@ -98,18 +98,49 @@ def per_hunter_dataset(ds, features: str = "egocentric", action: str = "heading"
         timeouts=trunc[idx].astype(np.float32), action_space=d3rlpy.ActionSpace.CONTINUOUS)
 
 
-def settings(name: str) -> dict:
+def settings(name: str, overrides: dict | None = None) -> dict:
     """The package's ``paper`` settings of learner ``name`` that d3rlpy is given (CQL: d3rlpy's
-    defaults at batch 256); recorded with every result, so a result of other settings is never
-    read back as this one."""
+    defaults at batch 256), with ``overrides`` (``--opt KEY=VALUE``) in place of the package's;
+    recorded with every result, so a result of other settings is never read back as this one."""
     if name == "cql":
-        return {"batch_size": 256}
-    ours = learner(name).make_config("paper")
-    keys = {"iql": ("batch_size", "learning_rate", "tau", "expectile", "beta", "max_weight"),
-            "td3bc": ("batch_size", "learning_rate", "tau", "bc_alpha"), "bc": ("batch_size", "learning_rate")}
-    if name not in keys:
-        raise ConfigError(f"unknown d3rlpy algorithm '{name}'; choose from {', '.join(ALGOS)}")
-    return {key: getattr(ours, key) for key in keys[name]}
+        ours = {"batch_size": 256}
+    else:
+        keys = {"iql": ("batch_size", "learning_rate", "tau", "expectile", "beta", "max_weight"),
+                "td3bc": ("batch_size", "learning_rate", "tau", "bc_alpha"), "bc": ("batch_size", "learning_rate")}
+        if name not in keys:
+            raise ConfigError(f"unknown d3rlpy algorithm '{name}'; choose from {', '.join(ALGOS)}")
+        cfg = learner(name).make_config("paper")
+        ours = {key: getattr(cfg, key) for key in keys[name]}
+    for key, value in (overrides or {}).items():
+        if key not in ours:
+            raise ConfigError(f"--opt {key}: d3rlpy's {name} is given no such setting; choose from {', '.join(ours)}")
+        try:
+            ours[key] = type(ours[key])(value)
+        except ValueError:
+            kind = "an integer" if isinstance(ours[key], int) else "a number"
+            raise ConfigError(f"--opt {key}={value}: {key} takes {kind}") from None
+    return ours
+
+
+def parse_opts(pairs: list[str] | None) -> dict:
+    """``["bc_alpha=2.5", ...]`` -> {"bc_alpha": "2.5"}; a pair without '=' is a one-line error."""
+    out = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--opt {pair}: expected KEY=VALUE, e.g. --opt bc_alpha=2.5")
+        out[key] = value
+    return out
+
+
+def actor_data_mse(algo, data) -> float:
+    """How far a trained actor sits from the data's actions: the mean over every transition of the
+    squared error of its output (the action features it regresses) against the data's, as the
+    package's learners log it (``train/mimic_loss``, ``train/bc_loss``)."""
+    obs = np.concatenate([ep.observations for ep in data.episodes])
+    act = np.concatenate([ep.actions for ep in data.episodes])
+    pred = np.concatenate([algo.predict(obs[i:i + 65_536]) for i in range(0, len(obs), 65_536)])
+    return float(((pred - act) ** 2).mean())
 
 
 def regression_actor_loss(impl, batch, action):
@@ -131,7 +162,7 @@ def use_regression_actor(algo, data) -> None:
     algo.impl.compute_actor_loss = regression_actor_loss.__get__(algo.impl)
 
 
-def make_algo(name: str, seed: int, batch_scale: int = 1):
+def make_algo(name: str, seed: int, batch_scale: int = 1, overrides: dict | None = None):
     """d3rlpy's algorithm with the package's ``paper`` settings of the same learner
     (:func:`settings`: width, learning rate, batch size, tau, expectile, beta, alpha; gamma 0.95,
     rewards x 0.01, observations standardised); CQL with d3rlpy's defaults at the shared width.
@@ -141,7 +172,7 @@ def make_algo(name: str, seed: int, batch_scale: int = 1):
     from d3rlpy.models import VectorEncoderFactory
 
     d3rlpy.seed(seed)
-    ours = settings(name)
+    ours = settings(name, overrides)
     ours["batch_size"] *= batch_scale
     enc = VectorEncoderFactory(hidden_units=[256, 256])
     common = {"gamma": GAMMA, "observation_scaler": d3rlpy.preprocessing.StandardObservationScaler(),
@@ -209,6 +240,8 @@ def main(argv=None) -> int:
     p.add_argument("--batch-per-hunter", action="store_true",
                    help="d3rlpy's batch times the number of hunters: its one network then sees as many of each "
                         "hunter's transitions a step as each of the package's per-hunter networks does")
+    p.add_argument("--opt", action="append", metavar="KEY=VALUE",
+                   help="give d3rlpy this setting in place of the package's (e.g. bc_alpha=2.5; repeatable)")
     p.add_argument("--threads", type=int, default=1)
     args = p.parse_args(argv)
     if min(args.threads, args.steps, args.episodes) < 1:
@@ -228,6 +261,9 @@ def main(argv=None) -> int:
     try:
         ds = relabel(read_dataset(dataset_file(args.dataset)), args.set)
         check_disjoint(dataset_seeding(ds.attrs), args.split, 0, args.episodes, what="d3rlpy")
+        opts = parse_opts(args.opt)
+        for name in args.algos:
+            settings(name, opts)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -237,7 +273,7 @@ def main(argv=None) -> int:
     for name in args.algos:
         for seed in args.seeds:
             folder = out / f"{name}-s{seed}"
-            wanted = {"d3rlpy": name, "training_seed": seed, "steps": args.steps, "settings": settings(name),
+            wanted = {"d3rlpy": name, "training_seed": seed, "steps": args.steps, "settings": settings(name, opts),
                       "reward": reward, "split": args.split, "episodes": args.episodes, "action": args.action}
             wanted["batch_per_hunter"] = args.batch_per_hunter
             if name == "iql":
@@ -249,7 +285,7 @@ def main(argv=None) -> int:
             except ConfigError as err:
                 print(f"error: {err}", file=sys.stderr)
                 return 2
-            algo = make_algo(name, seed, ds.config.world.num_hunters if args.batch_per_hunter else 1)
+            algo = make_algo(name, seed, ds.config.world.num_hunters if args.batch_per_hunter else 1, opts)
             if name == "iql" and args.iql_actor == "regression":
                 use_regression_actor(algo, data)
             start = time.perf_counter()
@@ -259,7 +295,8 @@ def main(argv=None) -> int:
             extra = {k: v for k, v in wanted.items() if k not in ("split", "episodes")}
             metrics, _ = evaluate_policy(D3RLPYPolicy(ds.config, algo, name, args.action), args.episodes, 0, "ddpg",
                                          folder, figures=False, split=args.split,
-                                         extra={**extra, "train_time_s": train_s})
+                                         extra={**extra, "train_time_s": train_s,
+                                                "actor_data_mse": actor_data_mse(algo, data)})
             print(f"d3rlpy {name} seed {seed}: success {metrics['success_rate']:.1%}, violations after first covert "
                   f"{metrics.get('violation_rate_after_first_covert', float('nan')):.1%}, trained {train_s:.0f} s")
     return 0

@@ -90,3 +90,37 @@ def test_iql_given_the_package_actor_loss_leaves_the_gaussian_deviation_alone():
                  logger_adapter=d3rlpy.logging.NoopAdapterFactory())
         moved[actor] = any(not torch.equal(a, b) for a, b in zip(before, logstd, strict=True))
     assert moved == {"gaussian": True, "regression": False}        # only the likelihood fits the deviation
+
+
+def test_options_replace_the_package_settings_and_bad_ones_are_one_line_errors():
+    from covert_hunt.config import ConfigError
+
+    bench = load_bench()
+    ours = bench.settings("td3bc")
+    given = bench.settings("td3bc", bench.parse_opts(["bc_alpha=2.5"]))
+    assert given == {**ours, "bc_alpha": 2.5} and isinstance(given["batch_size"], int)
+    assert bench.make_algo("td3bc", 0, overrides={"bc_alpha": "2.5"}).config.alpha == 2.5
+    with pytest.raises(ConfigError, match="no such setting; choose from batch_size"):
+        bench.settings("td3bc", {"expectile": "0.9"})
+    with pytest.raises(ConfigError, match="batch_size takes an integer"):
+        bench.settings("bc", {"batch_size": "big"})
+    with pytest.raises(ConfigError, match="expected KEY=VALUE"):
+        bench.parse_opts(["bc_alpha"])
+
+
+def test_actor_data_mse_is_the_squared_error_against_the_data_actions():
+    bench = load_bench()
+    cfg = EnvConfig().override(["world.max_steps=20"])
+    data = bench.per_hunter_dataset(Dataset(*collect(cfg, "mixed", 2, seed=0, target="scripted")))
+
+    class Echo:  # an actor that replays the data's actions, then one off by 0.5 everywhere
+        shift = 0.0
+
+        def predict(self, obs):
+            act = np.concatenate([ep.actions for ep in data.episodes])
+            return act + self.shift
+
+    echo = Echo()
+    assert bench.actor_data_mse(echo, data) == 0.0
+    echo.shift = 0.5
+    assert bench.actor_data_mse(echo, data) == pytest.approx(0.25)
