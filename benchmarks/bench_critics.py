@@ -13,7 +13,12 @@ For every trained run of a learner with a critic (MACQL, OMAR, IQL, TD3+BC) it p
   the mean change of Q when only the hunter's distance to its nearest wall is set to 7.5 m (a
   state the data holds almost only in cornered-target captures). A critic that reads "near a
   wall" as "about to capture" raises Q there; CQL does not penalise it (it penalises unseen
-  actions, not unseen states).
+  actions, not unseen states);
+* **the actor's distance from the data**: the mean squared error of the actor's output (the
+  action features it regresses, (cos theta, sin theta, a_1) with heading features) against the
+  data's actions over every transition — how far the critic's term moved a TD3+BC or IQL actor from
+  what BC (also accepted here, without the critic's columns) fits. ``benchmarks/d3rlpy_check.py``
+  records the same figure for d3rlpy's actors.
 
     python benchmarks/bench_critics.py runs/paper            # every Q-learner run of a reproduction
     python benchmarks/bench_critics.py RUN [RUN ...]          # run folders of `covert-hunt train`
@@ -33,9 +38,11 @@ from covert_hunt.data.relabel import with_reward
 from covert_hunt.data.samplers import returns_to_go
 from covert_hunt.data.schema import read_dataset
 from covert_hunt.learn.features import UNIT
+from covert_hunt.learn.mlp import HeadingActor, action_features
 from covert_hunt.learn.runs import load_run, run_files
 
 CRITICS = ("macql", "omar", "iql", "td3bc")
+ACTORS = (*CRITICS, "bc")
 WALL_PROBE_M = 7.5
 FAR_M = 500.0
 WALLS = slice(4, 8)  # the egocentric features' wall distances (learn/features.py)
@@ -58,7 +65,7 @@ def find_runs(paths: list[str]) -> list[Path]:
             found.append(p)
         elif (p / "stages").is_dir():
             found += sorted(r for r in (p / "stages").glob("train-*/run")
-                            if (r / "checkpoint.pt").is_file() and r.parent.name.split("-")[1] in CRITICS)
+                            if (r / "checkpoint.pt").is_file() and r.parent.name.split("-")[1] in ACTORS)
         else:
             raise ConfigError(f"'{p}' is neither a run folder (with checkpoint.pt) nor a reproduction (with stages/)")
     return found
@@ -67,8 +74,9 @@ def find_runs(paths: list[str]) -> list[Path]:
 @torch.no_grad()
 def diagnose(run: Path, chunk: int = 8192) -> dict:
     loaded = load_run(run)
-    if loaded.algorithm not in CRITICS:
-        raise ConfigError(f"'{run}' is a {loaded.algorithm} run: it has no critic (choose {', '.join(CRITICS)})")
+    if loaded.algorithm not in ACTORS:
+        raise ConfigError(f"'{run}' is a {loaded.algorithm} run: it has no critic and no MLP actor "
+                          f"(choose {', '.join(ACTORS)})")
     ds = with_reward(read_dataset(run_files(run)[2]["dataset"]), loaded.env_cfg)
     learner, cfg = loaded.learner, loaded.cfg
     learner.attach(ds)
@@ -80,6 +88,11 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
         return np.concatenate([core.critic.q1(core.norm(obs[i:i + chunk]), act[i:i + chunk]).mean(-1).numpy()
                                for i in range(0, len(obs), chunk)])
 
+    row = {"run": str(run), "algorithm": loaded.algorithm, "capture": ds.config.reward.capture,
+           "actor_data_mse": actor_error(core, data, chunk)}
+    if loaded.algorithm not in CRITICS:
+        return {**row, **dict.fromkeys(("spearman", "q_capture", "rtg_capture", "q_hover", "rtg_hover", "q_far",
+                                        "wall_gain"), float("nan")), "far_states": 0}
     q_data = q(data.obs, data.act)
     ep = ds.episodes
     rewards = ds["rewards"][:, 0] + getattr(cfg, "covert_weight", 0.0) * np.where(ds["covert_ok"], 1.0, -1.0)
@@ -98,11 +111,25 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
     nearest = walls.argmin(-1, keepdim=True)
     probe[..., WALLS] = walls.scatter(-1, nearest, WALL_PROBE_M / UNIT)
     wall_gain = q(probe, data.act[rows]) - q_data[far]
-    return {"run": str(run), "algorithm": loaded.algorithm, "capture": ds.config.reward.capture,
-            "spearman": spearman(q_data, rtg),
+    return {**row, "spearman": spearman(q_data, rtg),
             "q_capture": mean(q_data[captured]), "rtg_capture": mean(rtg[captured]),
             "q_hover": mean(q_data[hovering]), "rtg_hover": mean(rtg[hovering]),
             "q_far": mean(q_data[far]), "wall_gain": mean(wall_gain), "far_states": int(far.sum())}
+
+
+def actor_error(core, data, chunk: int = 8192) -> float:
+    """The mean squared error of the acting network's output against the data's actions, on the
+    action features it regresses (:meth:`HeadingActor.circular`), or on the action itself."""
+    actor = getattr(core, "policy_actor", core.actor)  # BC's EMA when it keeps one
+    total = 0.0
+    for i in range(0, len(data.obs), chunk):
+        obs, act = core.norm(data.obs[i:i + chunk]), data.act[i:i + chunk]
+        if isinstance(actor, HeadingActor):
+            out, want = actor.circular(obs), action_features(act, True)
+        else:
+            out, want = actor(obs), act
+        total += float(((out - want) ** 2).mean(-1).sum())
+    return total / (len(data.obs) * data.obs.shape[1])
 
 
 def main(argv=None) -> int:
@@ -113,20 +140,21 @@ def main(argv=None) -> int:
     try:
         runs = find_runs(args.runs)
         if not runs:
-            raise ConfigError(f"no run of {', '.join(CRITICS)} under {args.runs}; train one first")
+            raise ConfigError(f"no run of {', '.join(ACTORS)} under {args.runs}; train one first")
         rows = [diagnose(r) for r in runs]
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{'run':<58} {'capture':>8} {'rho(Q,G)':>9} {'Q capture':>10} {'G capture':>10} {'Q hover':>8} "
-          f"{'G hover':>8} {'Q far':>7} {'wall +Q':>8}")
+          f"{'G hover':>8} {'Q far':>7} {'wall +Q':>8} {'|pi-a|^2':>9}")
     for r in rows:
         print(f"{r['run'][-58:]:<58} {r['capture']:>8.0f} {r['spearman']:>9.3f} {r['q_capture']:>10.2f} "
               f"{r['rtg_capture']:>10.2f} {r['q_hover']:>8.2f} {r['rtg_hover']:>8.2f} {r['q_far']:>7.2f} "
-              f"{r['wall_gain']:>8.2f}")
+              f"{r['wall_gain']:>8.2f} {r['actor_data_mse']:>9.4f}")
     print(f"G: the discounted return-to-go of the same transitions (the run's gamma and reward scale); Q far: the "
           f"mean Q in states with the target > {FAR_M:.0f} m from every hunter; wall +Q: Q there with the nearest wall "
-          f"at {WALL_PROBE_M} m minus Q as stored")
+          f"at {WALL_PROBE_M} m minus Q as stored; |pi-a|^2: the actor's squared error against the data's actions "
+          f"(per action feature)")
     return 0
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from covert_hunt.config import ConfigError, EnvConfig
+from covert_hunt.config import EnvConfig
 from covert_hunt.data.collect import collect
 from covert_hunt.data.schema import write_dataset
 from covert_hunt.learn import bc, iql
@@ -41,8 +41,11 @@ def test_critic_diagnostics_of_a_trained_run(tmp_path, capsys):
     assert out["rtg_capture"] == pytest.approx(0.01 * ds["rewards"][captured, 0].mean(), rel=1e-5)
     assert bench.main([str(run)]) == 0 and "rho(Q,G)" in capsys.readouterr().out
 
+    assert 0.0 < out["actor_data_mse"] < 10.0
+
+    # BC has no critic: only the actor's distance from the data's actions is measured
     bc.SPEC.train(ds, bc.SPEC.make_config("quick", train_steps=2, eval_every=0), tmp_path / "bc", progress=False)
-    with pytest.raises(ConfigError, match="has no critic"):
-        bench.diagnose(tmp_path / "bc")
+    plain = bench.diagnose(tmp_path / "bc")
+    assert plain["algorithm"] == "bc" and np.isnan(plain["spearman"]) and np.isfinite(plain["actor_data_mse"])
     assert bench.main([str(tmp_path / "nothing")]) == 2
     assert bench.spearman(np.arange(5.0), np.arange(5.0) ** 3) == pytest.approx(1.0)
