@@ -276,3 +276,41 @@ def test_iql_and_td3bc_options():
     # the learning rates and alpha chosen on validation episodes (docs/baselines.md)
     assert iql.SPEC.make_config("paper").learning_rate == 3e-3
     assert (td3bc.SPEC.make_config("paper").learning_rate, td3bc.SPEC.make_config("paper").bc_alpha) == (1e-3, 1.0)
+
+
+
+def test_td3bc_q_term_reads_the_heading_direction_or_the_raw_vector():
+    """``q_reads``: the actor's Q term at (cos, sin) of atan2(v, u), the action taken, or at the raw
+    (u, v) itself; through the direction the critic's pull on the heading grows as 1/|(u, v)|."""
+    from covert_hunt.learn.mlp import action_features, action_from_features
+
+    with pytest.raises(ConfigError, match="q_reads must be 'direction' or 'raw'"):
+        td3bc.SPEC.make_config("paper", q_reads="both")
+    M, obs_dim = 3, 6
+    o = torch.randn(5, M, obs_dim, generator=torch.Generator().manual_seed(1))
+    for reads in ("direction", "raw"):
+        torch.manual_seed(0)
+        core = td3bc.TD3BCLearner(td3bc.SPEC.make_config("quick", q_reads=reads), M, obs_dim, 2,
+                                  np.zeros(obs_dim), np.ones(obs_dim))
+        seen = {}
+
+        def capture(o, act, pi, q_pi, raw, seen=seen):
+            seen.update(q=q_pi.detach(), raw=raw.detach())
+            return q_pi.sum(), {}
+
+        core.actor_loss = capture
+        core.actor_update(o, torch.zeros(5, M, 2))
+        raw = seen["raw"]
+        want = core.critic.q1_of_features(o, raw) if reads == "raw" else core.critic.q1(o, action_from_features(raw))
+        torch.testing.assert_close(seen["q"], want)
+    a = torch.rand(5, M, 2) * 2 - 1  # at an action's own features both read the same Q
+    torch.testing.assert_close(core.critic.q1(o, a), core.critic.q1_of_features(o, action_features(a, True)))
+
+    def heading_grad(raw):  # dQ/d(u, v) through the direction
+        raw = raw.clone().requires_grad_(True)
+        core.critic.q1(o, action_from_features(raw)).sum().backward()
+        return raw.grad[..., :2]
+
+    unit = action_features(a, True)
+    short = torch.cat([0.1 * unit[..., :2], unit[..., 2:]], -1)  # the same heading at a tenth of the length
+    torch.testing.assert_close(heading_grad(short), 10 * heading_grad(unit), rtol=1e-3, atol=1e-5)

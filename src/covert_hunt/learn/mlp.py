@@ -187,6 +187,11 @@ class TwinCritic(nn.Module):
     def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
         return self.net(torch.cat([obs, action_features(act, self.heading)], -1), slice(0, self.M))[..., 0]
 
+    def q1_of_features(self, obs: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """Q1 read at action features as given, e.g. a heading actor's raw (u, v, s) off the unit
+        circle (:meth:`HeadingActor.circular`), where :meth:`q1` reads (cos, sin) of its direction."""
+        return self.net(torch.cat([obs, features], -1), slice(0, self.M))[..., 0]
+
 
 class ObsNorm(nn.Module):
     """x -> (x - mean) / std per feature; std floored (near-constant features stay O(1))."""

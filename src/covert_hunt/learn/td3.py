@@ -81,6 +81,12 @@ class TD3Learner:
     linear_speed = False
     """the actor's speed is tanh-bounded: a maximised Q would otherwise push it past the bound"""
 
+    @property
+    def q_of_raw_heading(self) -> bool:
+        """whether the actor's Q term reads the heading actor's raw (u, v) rather than its direction
+        (TD3+BC's ``q_reads``)"""
+        return getattr(self.cfg, "q_reads", "direction") == "raw"
+
     def __init__(self, cfg: TD3Config, num_agents: int, obs_dim: int, act_dim: int, obs_mean, obs_std):
         self.cfg, self.M, self.act_dim = cfg, num_agents, act_dim
         self.norm = ObsNorm(obs_mean, obs_std)
@@ -144,7 +150,9 @@ class TD3Learner:
             pi = action_from_features(raw)
         else:
             raw, pi = None, self.actor(o)
-        loss, scalars = self.actor_loss(o, act, pi, self.critic.q1(o, pi), raw)
+        q_pi = self.critic.q1_of_features(o, raw) if raw is not None and self.q_of_raw_heading \
+            else self.critic.q1(o, pi)
+        loss, scalars = self.actor_loss(o, act, pi, q_pi, raw)
         loss = loss + 1e-3 * per_agent_mean((pi ** 2).mean(-1))
         optimise(self.actor_opt, loss, self.actor, self.M, self.cfg.grad_clip)
         self.critic.requires_grad_(True)

@@ -14,9 +14,11 @@ west (a_0 = -1 and +1) is one action.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 
+from covert_hunt.config import ConfigError
 from covert_hunt.learn.configs import check_ranges
 from covert_hunt.learn.mlp import DEMO, QUICK, MLPLearner, action_features, per_agent_mean
 from covert_hunt.learn.protocol import LearnerSpec
@@ -29,6 +31,8 @@ class TD3BCConfig(TD3Config):
     clipped at 0.5, delay 2) with the discount and reward scale of the other Q-learners (gamma
     0.95, rewards x 0.01), BC's budget of gradient steps (20 000), and the learning rate and alpha
     chosen on validation episodes within that budget (docs/baselines.md, "Tuning on validation")."""
+
+    ADDED_OPTIONS: ClassVar[dict] = {"q_reads": "direction"}  # learn.configs.added_options
 
     learning_rate: float = 1e-3
     """Adam learning rate of actor and critics (TD3+BC: 3e-4 over 1M steps; within 20 000 steps 1e-3
@@ -44,6 +48,12 @@ class TD3BCConfig(TD3Config):
     bc_alpha: float = 1.0
     """alpha: the weight of the normalised Q term against the imitation term (TD3+BC: 2.5; 1 captures
     22 points more validation episodes at lr 1e-3, shown; 0 is plain BC with a critic beside it)"""
+    q_reads: str = "direction"
+    """what of the heading actor's output (u, v) its Q term reads: ``direction``, the action it
+    takes (cos, sin of atan2(v, u)), or ``raw``, (u, v) itself, as d3rlpy's tanh actors feed their
+    critics. Through the direction the critic's pull on the heading grows as 1/|(u, v)| against the
+    imitation term's, and BC leaves |(u, v)| short wherever the data's headings disagree
+    (docs/baselines.md, "Why TD3+BC falls under BC")."""
     train_steps: int = 20_000
     """gradient steps (BC's budget)"""
     eval_every: int = 2000
@@ -54,6 +64,8 @@ class TD3BCConfig(TD3Config):
     def __post_init__(self):
         super().__post_init__()
         check_ranges(self, {"bc_alpha": (0.0, None)})
+        if self.q_reads not in ("direction", "raw"):
+            raise ConfigError(f"q_reads must be 'direction' or 'raw', got '{self.q_reads}'")
 
 
 PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 1000, "batch_size": 256}}
