@@ -18,7 +18,9 @@ For every trained run of a learner with a critic (MACQL, OMAR, IQL, TD3+BC) it p
   action features it regresses, (cos theta, sin theta, a_1) with heading features) against the
   data's actions over every transition — how far the critic's term moved a TD3+BC or IQL actor from
   what BC (also accepted here, without the critic's columns) fits. ``benchmarks/d3rlpy_check.py``
-  records the same figure for d3rlpy's actors.
+  records the same figure for d3rlpy's actors; and for a heading actor the share of transitions
+  whose heading vector (u, v) is short (|(u, v)| < 0.5), where an actor that maximises Q through
+  the heading's direction feels the critic twice as strongly or more (TD3+BC's ``q_reads``).
 
     python benchmarks/bench_critics.py runs/paper            # every Q-learner run of a reproduction
     python benchmarks/bench_critics.py RUN [RUN ...]          # run folders of `covert-hunt train`
@@ -45,6 +47,7 @@ CRITICS = ("macql", "omar", "iql", "td3bc")
 ACTORS = (*CRITICS, "bc")
 WALL_PROBE_M = 7.5
 FAR_M = 500.0
+SHORT = 0.5  # a heading vector this short: the critic's pull on its direction doubled or more
 WALLS = slice(4, 8)  # the egocentric features' wall distances (learn/features.py)
 
 
@@ -88,8 +91,9 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
         return np.concatenate([core.critic.q1(core.norm(obs[i:i + chunk]), act[i:i + chunk]).mean(-1).numpy()
                                for i in range(0, len(obs), chunk)])
 
+    mse, short = actor_error(core, data, chunk)
     row = {"run": str(run), "algorithm": loaded.algorithm, "capture": ds.config.reward.capture,
-           "actor_data_mse": actor_error(core, data, chunk)}
+           "actor_data_mse": mse, "short_heading_share": short}
     if loaded.algorithm not in CRITICS:
         return {**row, **dict.fromkeys(("spearman", "q_capture", "rtg_capture", "q_hover", "rtg_hover", "q_far",
                                         "wall_gain"), float("nan")), "far_states": 0}
@@ -117,19 +121,25 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
             "q_far": mean(q_data[far]), "wall_gain": mean(wall_gain), "far_states": int(far.sum())}
 
 
-def actor_error(core, data, chunk: int = 8192) -> float:
+def actor_error(core, data, chunk: int = 8192) -> tuple[float, float]:
     """The mean squared error of the acting network's output against the data's actions, on the
-    action features it regresses (:meth:`HeadingActor.circular`), or on the action itself."""
+    action features it regresses (:meth:`HeadingActor.circular`), or on the action itself; and
+    for a heading actor the share of transitions whose heading vector |(u, v)| is under
+    :data:`SHORT` (NaN for others): where the data's headings disagree BC shrinks it, and an actor
+    that maximises Q through its direction (TD3+BC) feels the critic's pull there 1/|(u, v)| as
+    strongly as the imitation's."""
     actor = getattr(core, "policy_actor", core.actor)  # BC's EMA when it keeps one
-    total = 0.0
+    total, short = 0.0, 0
     for i in range(0, len(data.obs), chunk):
         obs, act = core.norm(data.obs[i:i + chunk]), data.act[i:i + chunk]
         if isinstance(actor, HeadingActor):
             out, want = actor.circular(obs), action_features(act, True)
+            short += int((out[..., :2].norm(dim=-1) < SHORT).sum())
         else:
             out, want = actor(obs), act
         total += float(((out - want) ** 2).mean(-1).sum())
-    return total / (len(data.obs) * data.obs.shape[1])
+    count = len(data.obs) * data.obs.shape[1]
+    return total / count, short / count if isinstance(actor, HeadingActor) else float("nan")
 
 
 def main(argv=None) -> int:
@@ -146,15 +156,16 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{'run':<58} {'capture':>8} {'rho(Q,G)':>9} {'Q capture':>10} {'G capture':>10} {'Q hover':>8} "
-          f"{'G hover':>8} {'Q far':>7} {'wall +Q':>8} {'|pi-a|^2':>9}")
+          f"{'G hover':>8} {'Q far':>7} {'wall +Q':>8} {'|pi-a|^2':>9} {'|uv|<0.5':>9}")
     for r in rows:
         print(f"{r['run'][-58:]:<58} {r['capture']:>8.0f} {r['spearman']:>9.3f} {r['q_capture']:>10.2f} "
               f"{r['rtg_capture']:>10.2f} {r['q_hover']:>8.2f} {r['rtg_hover']:>8.2f} {r['q_far']:>7.2f} "
-              f"{r['wall_gain']:>8.2f} {r['actor_data_mse']:>9.4f}")
+              f"{r['wall_gain']:>8.2f} {r['actor_data_mse']:>9.4f} {r['short_heading_share']:>9.3f}")
     print(f"G: the discounted return-to-go of the same transitions (the run's gamma and reward scale); Q far: the "
           f"mean Q in states with the target > {FAR_M:.0f} m from every hunter; wall +Q: Q there with the nearest wall "
           f"at {WALL_PROBE_M} m minus Q as stored; |pi-a|^2: the actor's squared error against the data's actions "
-          f"(per action feature)")
+          f"(per action feature); |uv|<0.5: the share of transitions where a heading actor's (u, v) is shorter "
+          f"than {SHORT}")
     return 0
 
 

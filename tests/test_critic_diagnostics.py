@@ -41,7 +41,7 @@ def test_critic_diagnostics_of_a_trained_run(tmp_path, capsys):
     assert out["rtg_capture"] == pytest.approx(0.01 * ds["rewards"][captured, 0].mean(), rel=1e-5)
     assert bench.main([str(run)]) == 0 and "rho(Q,G)" in capsys.readouterr().out
 
-    assert 0.0 < out["actor_data_mse"] < 10.0
+    assert 0.0 < out["actor_data_mse"] < 10.0 and 0.0 <= out["short_heading_share"] <= 1.0
 
     # BC has no critic: only the actor's distance from the data's actions is measured
     bc.SPEC.train(ds, bc.SPEC.make_config("quick", train_steps=2, eval_every=0), tmp_path / "bc", progress=False)
