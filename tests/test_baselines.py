@@ -275,7 +275,8 @@ def test_iql_and_td3bc_options():
         assert (cfg.hidden_dim, cfg.batch_size, cfg.tau, cfg.gamma, cfg.reward_scale) == (256, 256, 0.005, 0.95, 0.01)
     # the learning rates and alpha chosen on validation episodes (docs/baselines.md)
     assert iql.SPEC.make_config("paper").learning_rate == 3e-3
-    assert (td3bc.SPEC.make_config("paper").learning_rate, td3bc.SPEC.make_config("paper").bc_alpha) == (1e-3, 1.0)
+    paper = td3bc.SPEC.make_config("paper")
+    assert (paper.learning_rate, paper.bc_alpha, paper.q_reads) == (1e-3, 1.0, "raw")
 
 
 
@@ -286,6 +287,11 @@ def test_td3bc_q_term_reads_the_heading_direction_or_the_raw_vector():
 
     with pytest.raises(ConfigError, match="q_reads must be 'direction' or 'raw'"):
         td3bc.SPEC.make_config("paper", q_reads="both")
+    from covert_hunt.learn.configs import flat_config, stored_config
+
+    # a run written before the option existed read the direction: it reads back so
+    old = {k: v for k, v in flat_config(td3bc.SPEC.make_config("paper")).items() if k != "q_reads"}
+    assert stored_config(td3bc.TD3BCConfig, old, "td3bc").q_reads == "direction"
     M, obs_dim = 3, 6
     o = torch.randn(5, M, obs_dim, generator=torch.Generator().manual_seed(1))
     for reads in ("direction", "raw"):

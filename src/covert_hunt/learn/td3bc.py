@@ -8,7 +8,8 @@ The critic is TD3's unchanged; the actor minimises (:meth:`TD3BCLearner.actor_lo
 
 so the balance set by ``bc_alpha`` (2.5 in the paper) does not depend on the reward's scale. With
 heading features the imitation term is the error on (cos theta, sin theta, a_1), as BC's, so due
-west (a_0 = -1 and +1) is one action.
+west (a_0 = -1 and +1) is one action, and the Q term reads the actor's raw output (u, v, s) there
+too (``q_reads``), so that the two terms weigh a heading as ``bc_alpha`` says.
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ from covert_hunt.learn.td3 import TD3Config, TD3Learner
 class TD3BCConfig(TD3Config):
     """TD3+BC hyper-parameters: the paper's (2 x 256, batch 256, tau 0.005, policy noise 0.2
     clipped at 0.5, delay 2) with the discount and reward scale of the other Q-learners (gamma
-    0.95, rewards x 0.01), BC's budget of gradient steps (20 000), and the learning rate and alpha
-    chosen on validation episodes within that budget (docs/baselines.md, "Tuning on validation")."""
+    0.95, rewards x 0.01), BC's budget of gradient steps (20 000), and the learning rate, alpha and
+    what the Q term reads chosen on validation episodes within that budget (docs/baselines.md,
+    "Tuning on validation")."""
 
     ADDED_OPTIONS: ClassVar[dict] = {"q_reads": "direction"}  # learn.configs.added_options
 
@@ -48,12 +50,14 @@ class TD3BCConfig(TD3Config):
     bc_alpha: float = 1.0
     """alpha: the weight of the normalised Q term against the imitation term (TD3+BC: 2.5; 1 captures
     22 points more validation episodes at lr 1e-3, shown; 0 is plain BC with a critic beside it)"""
-    q_reads: str = "direction"
-    """what of the heading actor's output (u, v) its Q term reads: ``direction``, the action it
-    takes (cos, sin of atan2(v, u)), or ``raw``, (u, v) itself, as d3rlpy's tanh actors feed their
-    critics. Through the direction the critic's pull on the heading grows as 1/|(u, v)| against the
-    imitation term's, and BC leaves |(u, v)| short wherever the data's headings disagree
-    (docs/baselines.md, "Why TD3+BC falls under BC")."""
+    q_reads: str = "raw"
+    """what of the heading actor's output (u, v) its Q term reads: ``raw``, (u, v) itself, as
+    TD3+BC's and d3rlpy's actors feed their critics their output, or ``direction``, the action it
+    takes (cos, sin of atan2(v, u); before this option existed). Through the direction the critic's
+    pull on the heading grows as 1/|(u, v)| against the imitation term's, and imitation leaves
+    |(u, v)| short wherever the data's headings disagree: raw captures 10.5 points more validation
+    episodes on the paper's reward (shown) and as many paying for capture (docs/baselines.md, "Why
+    TD3+BC falls under BC")."""
     train_steps: int = 20_000
     """gradient steps (BC's budget)"""
     eval_every: int = 2000
