@@ -31,6 +31,10 @@ apart) fitted on one batch of all hunters' transitions, a third as many per hunt
 
     make d3rlpy                      # the benchmark-only extra in .venv (d3rlpy without its pins), then this
     python benchmarks/d3rlpy_check.py --dataset runs/paper --out runs/d3rlpy-heading [--set reward.capture=14600]
+    python benchmarks/d3rlpy_check.py ... --algos td3bc --opt bc_alpha=2.5   # a setting other than the package's
+
+Each result records the settings it was made with and its actor's squared error against the
+data's actions (``actor_data_mse``, the figure ``benchmarks/bench_critics.py`` gives the package's).
 """
 
 from __future__ import annotations
