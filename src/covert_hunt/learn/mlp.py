@@ -185,7 +185,7 @@ class TwinCritic(nn.Module):
         return q[..., :self.M], q[..., self.M:]
 
     def q1(self, obs: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.cat([obs, action_features(act, self.heading)], -1), slice(0, self.M))[..., 0]
+        return self.q1_of_features(obs, action_features(act, self.heading))
 
     def q1_of_features(self, obs: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         """Q1 read at action features as given, e.g. a heading actor's raw (u, v, s) off the unit

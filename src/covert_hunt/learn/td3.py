@@ -81,12 +81,6 @@ class TD3Learner:
     linear_speed = False
     """the actor's speed is tanh-bounded: a maximised Q would otherwise push it past the bound"""
 
-    @property
-    def q_of_raw_heading(self) -> bool:
-        """whether the actor's Q term reads the heading actor's raw (u, v) rather than its direction
-        (TD3+BC's ``q_reads``)"""
-        return getattr(self.cfg, "q_reads", "direction") == "raw"
-
     def __init__(self, cfg: TD3Config, num_agents: int, obs_dim: int, act_dim: int, obs_mean, obs_std):
         self.cfg, self.M, self.act_dim = cfg, num_agents, act_dim
         self.norm = ObsNorm(obs_mean, obs_std)
@@ -143,6 +137,10 @@ class TD3Learner:
         loss = per_agent_mean(-q_pi)
         return loss, {"train/actor_loss": loss.item() / self.M}
 
+    def actor_q(self, o, pi, raw) -> torch.Tensor:
+        """Q1 at the actor's action, the term its loss maximises (TD3+BC may read ``raw`` instead)."""
+        return self.critic.q1(o, pi)
+
     def actor_update(self, o, act) -> dict:
         self.critic.requires_grad_(False)   # the actor's loss differentiates Q in a only
         if isinstance(self.actor, HeadingActor):
@@ -150,9 +148,7 @@ class TD3Learner:
             pi = action_from_features(raw)
         else:
             raw, pi = None, self.actor(o)
-        q_pi = self.critic.q1_of_features(o, raw) if raw is not None and self.q_of_raw_heading \
-            else self.critic.q1(o, pi)
-        loss, scalars = self.actor_loss(o, act, pi, q_pi, raw)
+        loss, scalars = self.actor_loss(o, act, pi, self.actor_q(o, pi, raw), raw)
         loss = loss + 1e-3 * per_agent_mean((pi ** 2).mean(-1))
         optimise(self.actor_opt, loss, self.actor, self.M, self.cfg.grad_clip)
         self.critic.requires_grad_(True)

@@ -78,6 +78,12 @@ PRESETS = {"paper": {}, "quick": QUICK, "demo": {**DEMO, "train_steps": 1000, "b
 class TD3BCLearner(TD3Learner):
     """Independent TD3 whose actor loss adds behaviour cloning."""
 
+    def actor_q(self, o, pi, raw) -> torch.Tensor:
+        """Q1 at the heading actor's raw output (u, v, s) with ``q_reads=raw``, else at its action."""
+        if raw is not None and self.cfg.q_reads == "raw":
+            return self.critic.q1_of_features(o, raw)
+        return self.critic.q1(o, pi)
+
     def actor_loss(self, o, act, pi, q_pi, raw) -> tuple[torch.Tensor, dict]:
         """TD3+BC: -lambda Q1(o, pi(o)) + ||pi(o) - a||^2 on the action features."""
         cfg = self.cfg
