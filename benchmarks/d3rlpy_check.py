@@ -51,9 +51,11 @@ from covert_hunt.config import ConfigError
 from covert_hunt.data.relabel import relabel
 from covert_hunt.data.schema import read_dataset
 from covert_hunt.experiments.stages import dataset_file
+from covert_hunt.learn.configs import coerce_option
 from covert_hunt.learn.features import EgoFeatures
 from covert_hunt.learn.mlp import FeaturePolicy, action_features, action_from_features, transition_features
 from covert_hunt.learn.registry import learner
+from covert_hunt.rows import parse_options
 
 ALGOS = ("iql", "td3bc", "cql", "bc")
 ACTIONS = ("heading", "raw")
@@ -118,23 +120,8 @@ def settings(name: str, overrides: dict | None = None) -> dict:
     for key, value in (overrides or {}).items():
         if key not in ours:
             raise ConfigError(f"--opt {key}: d3rlpy's {name} is given no such setting; choose from {', '.join(ours)}")
-        try:
-            ours[key] = type(ours[key])(value)
-        except ValueError:
-            kind = "an integer" if isinstance(ours[key], int) else "a number"
-            raise ConfigError(f"--opt {key}={value}: {key} takes {kind}") from None
+        ours[key] = coerce_option(f"--opt: d3rlpy's {name}", key, value, ours[key])
     return ours
-
-
-def parse_opts(pairs: list[str] | None) -> dict:
-    """``["bc_alpha=2.5", ...]`` -> {"bc_alpha": "2.5"}; a pair without '=' is a one-line error."""
-    out = {}
-    for pair in pairs or []:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"--opt {pair}: expected KEY=VALUE, e.g. --opt bc_alpha=2.5")
-        out[key] = value
-    return out
 
 
 def actor_data_mse(algo, data) -> float:
@@ -265,7 +252,7 @@ def main(argv=None) -> int:
     try:
         ds = relabel(read_dataset(dataset_file(args.dataset)), args.set)
         check_disjoint(dataset_seeding(ds.attrs), args.split, 0, args.episodes, what="d3rlpy")
-        opts = parse_opts(args.opt)
+        opts = parse_options(args.opt, "--opt", "--opt bc_alpha=2.5")
         for name in args.algos:
             settings(name, opts)
     except ConfigError as err:

@@ -94,18 +94,17 @@ def test_iql_given_the_package_actor_loss_leaves_the_gaussian_deviation_alone():
 
 def test_options_replace_the_package_settings_and_bad_ones_are_one_line_errors():
     from covert_hunt.config import ConfigError
+    from covert_hunt.rows import parse_options
 
     bench = load_bench()
     ours = bench.settings("td3bc")
-    given = bench.settings("td3bc", bench.parse_opts(["bc_alpha=2.5"]))
+    given = bench.settings("td3bc", parse_options(["bc_alpha=2.5"], "--opt", "--opt bc_alpha=2.5"))
     assert given == {**ours, "bc_alpha": 2.5} and isinstance(given["batch_size"], int)
     assert bench.make_algo("td3bc", 0, overrides={"bc_alpha": "2.5"}).config.alpha == 2.5
     with pytest.raises(ConfigError, match="no such setting; choose from batch_size"):
         bench.settings("td3bc", {"expectile": "0.9"})
-    with pytest.raises(ConfigError, match="batch_size takes an integer"):
+    with pytest.raises(ConfigError, match="option 'batch_size' must be a int"):
         bench.settings("bc", {"batch_size": "big"})
-    with pytest.raises(ConfigError, match="expected KEY=VALUE"):
-        bench.parse_opts(["bc_alpha"])
 
 
 def test_actor_data_mse_is_the_squared_error_against_the_data_actions():
