@@ -1,13 +1,15 @@
 """Where a learner's time goes: AMADP's training step and decision, and the covert guard.
 
-    python benchmarks/bench_learners.py [--threads 2] [--episodes 50 200] [--sections train decision guard mlp]
+    python benchmarks/bench_learners.py [--threads 2] [--episodes 50 200] [--ddim-steps 10]
+        [--sections train decision guard mlp]
 
 Prints, for the paper preset (Table I) with an untrained network on a real dataset batch:
 
 1. the training step's kernels (torch profiler, self time per step) with each one's achieved
    FLOP/s beside this machine's plain ``torch.matmul`` FLOP/s measured in the same run;
 2. a decision's stages (denoiser with classifier-free guidance's second pass, D-guided sampling,
-   inverse dynamics, features, the rest) for each batch of episodes;
+   inverse dynamics, features, the rest) for each batch of episodes, at the preset's denoising
+   steps and at each of ``--ddim-steps``;
 3. the guard's decision and its joint search against the same search written as (b, C**M) NumPy
    arrays, on the same inputs;
 4. each MLP learner's training step (paper preset: BC, IQL, TD3+BC, MACQL, OMAR) with its FLOP/s
@@ -109,10 +111,11 @@ def stage_timers(totals: dict):
             setattr(owner, attr, original)
 
 
-def decision_rows(learner, env_cfg, episodes: int, reference: bool) -> tuple[float, dict]:
-    """Mean wall time of a decision over one replanning period for ``episodes`` episodes, by stage."""
+def decision_rows(learner, env_cfg, episodes: int, reference: bool, steps: int) -> tuple[float, dict]:
+    """Mean wall time of a decision over one replanning period for ``episodes`` episodes at DDIM-``steps``,
+    by stage."""
     use_activation(learner.ema.module, reference)
-    policy = learner.policy(env_cfg)
+    policy = learner.policy(env_cfg, plan_options={"sampling_steps": steps})
     world = HuntWorld(env_cfg, batch_size=episodes)
     world.reset(seed=0, stream="validation")
     target = make_target_policy("ddpg", env_cfg)
@@ -181,11 +184,14 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--episodes", type=int, nargs="+", default=[50, 200])
     parser.add_argument("--repeats", type=int, default=3, help="interleaved repeats of each decision row")
+    parser.add_argument("--ddim-steps", type=int, nargs="+", default=[10],
+                        help="denoising step counts timed beside the preset's (docs/amadp.md: DDIM-10 measured "
+                             "harmless on validation)")
     parser.add_argument("--sections", nargs="+", default=list(SECTIONS), choices=SECTIONS,
                         help="what to measure (default: all four)")
     args = parser.parse_args()
-    if min(args.threads, args.repeats, *args.episodes) < 1:
-        parser.error("--threads, --repeats and --episodes must be >= 1")
+    if min(args.threads, args.repeats, *args.episodes, *args.ddim_steps) < 1:
+        parser.error("--threads, --repeats, --episodes and --ddim-steps must be >= 1")
     from covert_hunt.threads import set_threads
     set_threads(args.threads)  # torch's and the simulator kernel's
     env_cfg = EnvConfig()
@@ -199,7 +205,7 @@ def main() -> None:
             print(f"torch.matmul 1024x1024: {peak / 1e9:.0f} GFLOP/s on {args.threads} threads")
             train_rows(learner, cfg, peak)
         if "decision" in args.sections:
-            decision_table(learner, cfg, env_cfg, args.episodes, args.repeats)
+            decision_table(learner, cfg, env_cfg, args.episodes, args.repeats, args.ddim_steps)
     if "guard" in args.sections:
         print("\n3. Covert guard")
         for episodes in args.episodes:
@@ -260,22 +266,35 @@ def train_rows(learner, cfg, peak: float) -> None:
           f"{cfg.train_steps} steps in {now * cfg.train_steps / 60:.1f} min")
 
 
-def decision_table(learner, cfg, env_cfg, episode_counts: list[int], repeats: int) -> None:
+def decision_table(learner, cfg, env_cfg, episode_counts: list[int], repeats: int, fewer: list[int]) -> None:
+    """The preset's decision (DDIM ``sampling_steps``) with ATen's Mish (the reference) and now, and
+    now at each of the ``fewer`` step counts; the speed issue's target reads the per-episode cost
+    at the largest batch against the reference's at the smallest."""
     sc = cfg.sampling
-    print(f"\n2. AMADP decision (DDIM {sc.sampling_steps} steps, replanning every {sc.replan_every}, "
+    print(f"\n2. AMADP decision (DDIM {sc.sampling_steps} steps unless named, replanning every {sc.replan_every}, "
           f"decentralised: one joint plan per hunter)")
     learner.net.eval()
+    kinds = {"reference": (True, sc.sampling_steps), "now": (False, sc.sampling_steps),
+             **{f"now, DDIM-{n}": (False, n) for n in fewer if n != sc.sampling_steps}}
+    per_episode = {}
     for episodes in episode_counts:
-        runs = {"reference": [], "now": []}
+        runs = {kind: [] for kind in kinds}
         for _ in range(repeats):  # interleaved; the median of the repeats by wall time
-            for kind in runs:
-                runs[kind].append(decision_rows(learner, env_cfg, episodes, kind == "reference"))
+            for kind, (reference, steps) in kinds.items():
+                runs[kind].append(decision_rows(learner, env_cfg, episodes, reference, steps))
         rows = {kind: sorted(r, key=lambda row: row[0])[len(r) // 2] for kind, r in runs.items()}
         for kind, (wall, stages) in rows.items():
             parts = ", ".join(f"{k} {v * 1e3:.0f}" for k, v in stages.items())
             print(f"  {episodes} episodes, {kind}: {wall * 1e3:.0f} ms a decision ({wall / episodes * 1e3:.2f} ms an "
                   f"episode): {parts}, rest {(wall - sum(stages.values())) * 1e3:.0f} ms")
-        print(f"    ratio {rows['reference'][0] / rows['now'][0]:.2f}x")
+            per_episode[kind, episodes] = wall / episodes
+        print("    ratio " + ", ".join(f"reference / {kind} {rows['reference'][0] / rows[kind][0]:.2f}x"
+                                       for kind in kinds if kind != "reference"))
+    small, large = min(episode_counts), max(episode_counts)
+    if large > small:
+        print(f"  per-episode cost at {large} episodes against the reference's at {small}: " + ", ".join(
+            f"{kind} 1/{per_episode['reference', small] / per_episode[kind, large]:.1f}"
+            for kind in kinds if kind != "reference"))
 
 
 if __name__ == "__main__":
