@@ -183,6 +183,9 @@ def test_filtered_bc_and_the_covert_weight_change_the_data_as_documented(tiny_da
     best = ep["returns"] >= np.median(ep["returns"])
     assert len(full.data.act) == tiny_dataset.num_transitions
     assert len(half.data.act) == int(ep["lengths"][best].sum()) < len(full.data.act)
+    iql_half = learner("iql").build(tiny_config("iql", top_fraction=0.5), tiny_dataset.config)
+    iql_half.attach(tiny_dataset)  # the same episodes, with their rewards and next observations
+    assert torch.equal(iql_half.data.act, half.data.act) and len(iql_half.data.rew) == len(half.data.act)
     plain = learner("macql").build(tiny_config("macql"), tiny_dataset.config)
     plain.attach(tiny_dataset)
     shaped = learner("macql").build(tiny_config("macql", covert_weight=50.0), tiny_dataset.config)
@@ -274,3 +277,15 @@ def test_an_unfinished_run_is_not_reported_as_final(tiny_dataset, tmp_path):
     assert not (run / "eval").exists() and (run / "eval-step3" / "metrics.json").is_file()
     metrics, _ = evaluate_run(run, 2, target="scripted", figures=False)
     assert metrics["checkpoint_step"] == cfg.train_steps and metrics["training_finished"] is True
+
+
+def test_iqls_episode_filter_leaves_the_stages_trained_before_it_existed_alone():
+    from covert_hunt.experiments.presets import make_plan
+    from covert_hunt.experiments.reproduce import _resolved_config
+    from covert_hunt.rows import Row
+
+    plan = make_plan("paper")
+    assert "top_fraction" not in _resolved_config(plan, Row.parse("iql"), {}, 0)  # the same stage hash as before
+    assert _resolved_config(plan, Row.parse("iql:top_fraction=0.8"), {"top_fraction": 0.8}, 0)["top_fraction"] == 0.8
+    with pytest.raises(ConfigError, match="top_fraction"):
+        tiny_config("iql", top_fraction=0.0)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch
 
@@ -51,6 +52,8 @@ class IQLConfig(CriticConfig):
     0.01), BC's budget of gradient steps (20 000) and the learning rate chosen on validation
     episodes within that budget (docs/baselines.md, "Tuning on validation")."""
 
+    ADDED_OPTIONS: ClassVar[dict] = {"top_fraction": 1.0}  # learn.configs.added_options
+
     learning_rate: float = 3e-3
     """Adam learning rate of every network (IQL: 3e-4 over 1M steps; within 20 000 steps 1e-3 captures
     35.5 points more validation episodes than 3e-4, shown, and 3e-3 the most; docs/baselines.md)"""
@@ -74,10 +77,14 @@ class IQLConfig(CriticConfig):
     """steps between success-rate evaluations (0: never)"""
     checkpoint_every: int = 2000
     """steps between checkpoints"""
+    top_fraction: float = 1.0
+    """learn only from the transitions of the episodes whose return ranks in this top fraction, as
+    %BC does (1: all); beyond IQL, which weighs every transition by its advantage instead"""
 
     def __post_init__(self):
         super().__post_init__()
-        check_ranges(self, {"expectile": (0.5, 1.0), "beta": (0.0, None), "max_weight": (1e-6, None)})
+        check_ranges(self, {"expectile": (0.5, 1.0), "beta": (0.0, None), "max_weight": (1e-6, None),
+                            "top_fraction": (1e-3, 1.0)})
         if self.expectile >= 1.0:  # the range's open end
             raise ConfigError(f"IQL option expectile={self.expectile} must be below 1 (at 1 the value would be the "
                               "maximum over the data's actions, which the loss cannot fit); use e.g. 0.9")
