@@ -43,7 +43,6 @@ def main(argv=None) -> int:
         print(f"error: the runs' folder names repeat ({names}): name each run's folder once", file=sys.stderr)
         return 2
     out = Path(args.out)
-    walls = {}
     try:
         for n in args.steps:
             folders = [out / f"steps{n}" / name for name in names]
@@ -52,8 +51,8 @@ def main(argv=None) -> int:
             start = time.perf_counter()
             evaluate_runs(runs, args.episodes, args.seed, "ddpg", folders, figures=False, split="validation",
                           plan_options={"sampler": "ddim", "sampling_steps": n})
-            walls[n] = time.perf_counter() - start
-            print(f"DDIM-{n}: {len(runs)} runs x {args.episodes} validation episodes in {walls[n]:.0f} s", flush=True)
+            print(f"DDIM-{n}: {len(runs)} runs x {args.episodes} validation episodes in "
+                  f"{time.perf_counter() - start:.0f} s", flush=True)
         base = [load_outcomes(out / f"steps{args.steps[0]}" / name) for name in names]
         for n in args.steps[1:]:
             other = [load_outcomes(out / f"steps{n}" / name) for name in names]
