@@ -20,7 +20,10 @@ For every trained run of a learner with a critic (MACQL, OMAR, IQL, TD3+BC) it p
   what BC (also accepted here, without the critic's columns) fits. ``benchmarks/d3rlpy_check.py``
   records the same figure for d3rlpy's actors; and for a heading actor the share of transitions
   whose heading vector (u, v) is short (|(u, v)| < 0.5), where an actor that maximises Q through
-  the heading's direction feels the critic twice as strongly or more (TD3+BC's ``q_reads``).
+  the heading's direction feels the critic twice as strongly or more (TD3+BC's ``q_reads``);
+* **IQL's effective sample share**: (sum w)^2 / (N sum w^2) of the actor's advantage weights
+  w = min(exp(beta (Q - V)), max_weight) over the data's transitions (1: every transition counts
+  alike, as in BC; 0.08: the regression learns from about one transition in twelve).
 
     python benchmarks/bench_critics.py runs/paper            # every Q-learner run of a reproduction
     python benchmarks/bench_critics.py RUN [RUN ...]          # run folders of `covert-hunt train`
@@ -95,8 +98,8 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
     row = {"run": str(run), "algorithm": loaded.algorithm, "capture": ds.config.reward.capture,
            "actor_data_mse": mse, "short_heading_share": short}
     if loaded.algorithm not in CRITICS:
-        return {**row, **dict.fromkeys(("spearman", "q_capture", "rtg_capture", "q_hover", "rtg_hover", "q_far",
-                                        "wall_gain"), float("nan")), "far_states": 0}
+        return {**row, **dict.fromkeys(("spearman", "weight_ess", "q_capture", "rtg_capture", "q_hover", "rtg_hover",
+                                        "q_far", "wall_gain"), float("nan")), "far_states": 0}
     q_data = q(data.obs, data.act)
     ep = ds.episodes
     rewards = ds["rewards"][:, 0] + getattr(cfg, "covert_weight", 0.0) * np.where(ds["covert_ok"], 1.0, -1.0)
@@ -115,10 +118,25 @@ def diagnose(run: Path, chunk: int = 8192) -> dict:
     nearest = walls.argmin(-1, keepdim=True)
     probe[..., WALLS] = walls.scatter(-1, nearest, WALL_PROBE_M / UNIT)
     wall_gain = q(probe, data.act[rows]) - q_data[far]
-    return {**row, "spearman": spearman(q_data, rtg),
+    return {**row, "spearman": spearman(q_data, rtg), "weight_ess": weight_ess(core, data, cfg, chunk),
             "q_capture": mean(q_data[captured]), "rtg_capture": mean(rtg[captured]),
             "q_hover": mean(q_data[hovering]), "rtg_hover": mean(rtg[hovering]),
             "q_far": mean(q_data[far]), "wall_gain": mean(wall_gain), "far_states": int(far.sum())}
+
+
+def weight_ess(core, data, cfg, chunk: int = 8192) -> float:
+    """The effective share of the data in IQL's advantage-weighted regression (eq. 7), Kish's
+    (sum w)^2 / (N sum w^2) of the weights the actor's loss gives the data's transitions under the
+    trained target critics and value; NaN for learners without advantage weights."""
+    if not hasattr(cfg, "beta"):
+        return float("nan")
+    weights = []
+    for i in range(0, len(data.obs), chunk):
+        obs, act = core.norm(data.obs[i:i + chunk]), data.act[i:i + chunk]
+        advantage = torch.min(*core.critic_target(obs, act)) - core.v(obs)
+        weights.append(torch.exp(cfg.beta * advantage).clamp(max=cfg.max_weight).flatten().double())
+    w = torch.cat(weights)
+    return float(w.sum() ** 2 / (len(w) * (w * w).sum()))
 
 
 def actor_error(core, data, chunk: int = 8192) -> tuple[float, float]:
@@ -156,16 +174,17 @@ def main(argv=None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"{'run':<58} {'capture':>8} {'rho(Q,G)':>9} {'Q capture':>10} {'G capture':>10} {'Q hover':>8} "
-          f"{'G hover':>8} {'Q far':>7} {'wall +Q':>8} {'|pi-a|^2':>9} {'|uv|<0.5':>9}")
+          f"{'G hover':>8} {'Q far':>7} {'wall +Q':>8} {'|pi-a|^2':>9} {'|uv|<0.5':>9} {'ESS':>6}")
     for r in rows:
         print(f"{r['run'][-58:]:<58} {r['capture']:>8.0f} {r['spearman']:>9.3f} {r['q_capture']:>10.2f} "
               f"{r['rtg_capture']:>10.2f} {r['q_hover']:>8.2f} {r['rtg_hover']:>8.2f} {r['q_far']:>7.2f} "
-              f"{r['wall_gain']:>8.2f} {r['actor_data_mse']:>9.4f} {r['short_heading_share']:>9.3f}")
+              f"{r['wall_gain']:>8.2f} {r['actor_data_mse']:>9.4f} {r['short_heading_share']:>9.3f} "
+              f"{r['weight_ess']:>6.3f}")
     print(f"G: the discounted return-to-go of the same transitions (the run's gamma and reward scale); Q far: the "
           f"mean Q in states with the target > {FAR_M:.0f} m from every hunter; wall +Q: Q there with the nearest wall "
           f"at {WALL_PROBE_M} m minus Q as stored; |pi-a|^2: the actor's squared error against the data's actions "
           f"(per action feature); |uv|<0.5: the share of transitions where a heading actor's (u, v) is shorter "
-          f"than {SHORT}")
+          f"than {SHORT}; ESS: IQL's effective share of the data in its actor's advantage-weighted regression")
     return 0
 
 

@@ -1,5 +1,6 @@
 """benchmarks/bench_critics.py reads a Q-learner's run back and measures its critic on its own data."""
 
+import dataclasses
 import importlib.util
 from pathlib import Path
 
@@ -42,10 +43,17 @@ def test_critic_diagnostics_of_a_trained_run(tmp_path, capsys):
     assert bench.main([str(run)]) == 0 and "rho(Q,G)" in capsys.readouterr().out
 
     assert 0.0 < out["actor_data_mse"] < 10.0 and 0.0 <= out["short_heading_share"] <= 1.0
+    # IQL's advantage weights: a share of the data in (0, 1]; at beta 0 every transition weighs 1 (BC's)
+    assert 0.0 < out["weight_ess"] <= 1.0
+    loaded = bench.load_run(run)
+    loaded.learner.attach(ds)
+    flat = dataclasses.replace(loaded.cfg, beta=0.0)
+    assert bench.weight_ess(loaded.learner.core, loaded.learner.data, flat) == pytest.approx(1.0)
 
     # BC has no critic: only the actor's distance from the data's actions is measured
     bc.SPEC.train(ds, bc.SPEC.make_config("quick", train_steps=2, eval_every=0), tmp_path / "bc", progress=False)
     plain = bench.diagnose(tmp_path / "bc")
-    assert plain["algorithm"] == "bc" and np.isnan(plain["spearman"]) and np.isfinite(plain["actor_data_mse"])
+    assert plain["algorithm"] == "bc" and np.isnan(plain["spearman"]) and np.isnan(plain["weight_ess"])
+    assert np.isfinite(plain["actor_data_mse"])
     assert bench.main([str(tmp_path / "nothing")]) == 2
     assert bench.spearman(np.arange(5.0), np.arange(5.0) ** 3) == pytest.approx(1.0)
