@@ -31,6 +31,10 @@ CLAIMS = [
     # for capture does to the learners that read rewards
     ("B: IQL, capture paid, vs %BC", "iql:reward.capture=14600", "bc:top_fraction=0.8"),
     ("B: TD3+BC, capture paid, vs %BC", "td3bc:reward.capture=14600", "bc:top_fraction=0.8"),
+    ("B: IQL on %BC's episodes, capture paid, vs %BC", "iql:reward.capture=14600,top_fraction=0.8",
+     "bc:top_fraction=0.8"),
+    ("B: IQL on %BC's episodes vs on every episode, capture paid", "iql:reward.capture=14600,top_fraction=0.8",
+     "iql:reward.capture=14600"),
     ("B: IQL vs BC", "iql", "bc"),
     ("B: TD3+BC vs BC", "td3bc", "bc"),
     ("B: MACQL vs BC", "macql", "bc"),
