@@ -73,8 +73,10 @@ def test_a_default_capture_reward_leaves_stored_configs_and_stage_keys_as_they_w
     aligned = [str(r) for r in make_plan("paper").algorithms if r.reward_overrides]
     assert aligned == ["iql:reward.capture=14600", "td3bc:reward.capture=14600",    # the paper preset's
                        "iql:reward.capture=14600,top_fraction=0.8",                 # aligned rows
+                       "iql:reward.capture=14600,top_fraction=0.8,beta=0.3",
                        "iql+guard:reward.capture=14600", "td3bc+guard:reward.capture=14600",
-                       "iql+guard:reward.capture=14600,top_fraction=0.8"]
+                       "iql+guard:reward.capture=14600,top_fraction=0.8",
+                       "iql+guard:reward.capture=14600,top_fraction=0.8,beta=0.3"]
     with pytest.raises(ConfigError, match="reward.capture"):
         EnvConfig().override(["reward.capture=-1"])
 

@@ -28,8 +28,9 @@ PRESETS = {
                              "bc:min_covert_share=0.8",  # BC on the covert-seeking episodes
                              # the objective that pays for capture (docs/baselines.md), beside the paper's
                              *(f"{name}:reward.capture={CAPTURE_REWARD:g}" for name in ("iql", "td3bc")),
-                             # IQL on %BC's episodes: the best IQL on validation (docs/baselines.md)
+                             # IQL on %BC's episodes, at its beta and at 0.3, chosen on validation (docs/baselines.md)
                              f"iql:reward.capture={CAPTURE_REWARD:g},top_fraction=0.8",
+                             f"iql:reward.capture={CAPTURE_REWARD:g},top_fraction=0.8,beta=0.3",
                              "amadp" + PAPER_EXECUTION, "madiff" + PAPER_EXECUTION],
               # claim 3, the attention ablation: rows of the same table without +guard twins, 3 seeds
               "ablations": ["amadp:attention=self", "amadp:attention=off"], "ablation_seeds": 3,
