@@ -25,6 +25,9 @@ CLAIMS = [
     ("2: AMADP vs IQL", "amadp", "iql"),
     ("2: AMADP vs TD3+BC", "amadp", "td3bc"),
     ("2: AMADP vs BC", "amadp", "bc"),
+    ("2: AMADP vs %BC", "amadp", "bc:top_fraction=0.8"),
+    ("2: AMADP vs IQL on %BC's episodes at beta 0.3, capture paid", "amadp",
+     "iql:reward.capture=14600,top_fraction=0.8,beta=0.3"),
     ("3: adaptive vs self-attention", "amadp", "amadp:attention=self"),
     ("3: adaptive vs no attention", "amadp", "amadp:attention=off"),
     # the baselines' checks (docs/baselines.md): offline RL against BC and %BC, and what paying
