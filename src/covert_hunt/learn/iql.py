@@ -68,8 +68,8 @@ class IQLConfig(CriticConfig):
     expectile: float = 0.7
     """the value's expectile of the in-data Q (IQL MuJoCo: 0.7; AntMaze 0.9); 0.5 is SARSA's mean"""
     beta: float = 3.0
-    """inverse temperature of the advantage weights (IQL MuJoCo: 3; AntMaze 10); 0 is plain BC. On %BC's
-    episodes paying for capture 0.3 captures more validation episodes than 3 (docs/baselines.md)"""
+    """inverse temperature of the advantage weights (IQL MuJoCo: 3; AntMaze 10); 0 is plain BC. The paper
+    preset's row on %BC's episodes paying for capture names 0.3, chosen on validation (docs/baselines.md)"""
     max_weight: float = 100.0
     """the advantage weights are clipped at this (the authors' code: 100)"""
     train_steps: int = 20_000
